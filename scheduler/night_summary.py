@@ -36,7 +36,7 @@ from linecal_env.calibration.result_file import (
     load_result_json,
 )
 from linecal_env.identification.result import display_value
-from linecal_env.kinematic_errors import parameter_unit
+from linecal_env.kinematic_errors import DH_GROUPS, LASER_NAMES, parameter_unit
 from linecal_env.robot_config import ConfigError, load_robot
 
 LENGTH_PREFIXES = ("da", "dd")
@@ -79,11 +79,29 @@ def summary_text(identified: IdentifiedParameters, doc: dict[str, Any], folder: 
         width = max(len(n) for n in identified.held)
         for name in identified.held:
             lines.append(f"  {name:<{width}}  {identified.held_reasons.get(name) or 'the data cannot see it'}")
+    unfitted = not_identified(identified)
+    if unfitted:
+        lines.append(f"not in this run's parameters (their errors stay in the robot, and in no figure below): "
+                     f"{', '.join(unfitted)}")
     lines.append(_accuracy_line(doc.get("predicted_accuracy")))
     lines.append("quality:")
     lines.extend(f"  {flag}" for flag in quality_flags(identified, doc))
     lines.append("next: " + next_command(identified, folder))
     return "\n".join(lines)
+
+
+def not_identified(identified: IdentifiedParameters) -> list[str]:
+    """The error parameters neither fitted nor held, by DH group (``dd1-dd6``) or by name."""
+    seen = set(identified.names) | set(identified.held)
+    out: list[str] = []
+    for group, indices in DH_GROUPS.items():
+        missing = [i for i in indices if f"{group}{i}" not in seen]
+        if len(missing) == len(indices):
+            out.append(f"{group}{indices[0]}-{group}{indices[-1]}")
+        else:
+            out.extend(f"{group}{i}" for i in missing)
+    out.extend(n for n in LASER_NAMES if n not in seen)
+    return out
 
 
 def _joint_zero_lines(identified: IdentifiedParameters, folder: Path) -> list[str]:

@@ -160,6 +160,17 @@ def test_summary_of_an_unfinished_night_says_to_finish_it(nights):
     assert night_summary(nights["partial"] / "nothing-here") is None
 
 
+def test_summary_names_the_parameters_the_run_did_not_identify(nights):
+    """PARAMS fits four joint zeros: the summary says which errors it leaves in the robot, by group."""
+    text = night_summary(nights["finished"])
+    line = next(li for li in text.splitlines() if li.startswith("not in this run's parameters"))
+    fitted_or_held = set(load_result_json(nights["finished"] / "result.json").names) | set(
+        load_result_json(nights["finished"] / "result.json").held)
+    assert "dd1-dd6" in line and "da0-da5" in line and "dalpha0-dalpha5" in line and "laser_rz" in line
+    for name in fitted_or_held:
+        assert f" {name}," not in line and not line.endswith(f" {name}")
+
+
 def test_summary_gives_pulses_where_the_robot_config_knows_them(nights, tmp_path):
     folder = tmp_path / "night"
     folder.mkdir()
