@@ -183,7 +183,79 @@ def test_saturated_centre_is_fine_and_reported():
     assert truth.saturated_pixels > 0
     d = detect_cross(image)
     assert d.u == pytest.approx(truth.u, abs=0.15)
-    assert 0.0 <= d.saturated_fraction <= ROBUST.max_saturated_fraction
+    assert 0.0 <= d.saturated_fraction < 0.5
+
+
+def glare_beside_the_arms(image: np.ndarray, spec: CrossImageSpec, share: float) -> np.ndarray:
+    """A copy of ``image`` with a full-scale band (a reflection) touching the lower side of the
+    near-horizontal line, over ``share`` of each arm from 15 px out: those cross-sections'
+    plateaus lose their lower flank."""
+    out = image.copy()
+    row = int(round(spec.v0)) + 4
+    length = int(share * spec.arm_half_length_px)
+    for sign in (1, -1):
+        lo, hi = sorted((int(spec.u0 + sign * 15), int(spec.u0 + sign * (15 + length))))
+        out[row:row + 16, lo:hi] = spec.full_scale
+    return out
+
+
+def clipped_errors(peak: float, seeds: range, glare: float = 0.0) -> tuple[np.ndarray, float]:
+    """Rows of (du, dv, dangle, stated sigma u, v, angle) on SMALL frames at ``peak`` (of full
+    well), and the mean reported clipped share."""
+    rows, shares = [], []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        spec = dataclasses.replace(centred(SMALL, rng, 1.0, 5.0), peak_fraction=peak)
+        image, truth = render_cross(spec, rng)
+        d = detect_cross(glare_beside_the_arms(image, spec, glare) if glare else image)
+        rows.append([d.u - truth.u, d.v - truth.v, d.angle_deg - truth.angle_deg, d.sigma_u, d.sigma_v, d.sigma_angle_deg])
+        shares.append(d.saturated_fraction)
+    return np.array(rows), float(np.mean(shares))
+
+
+@pytest.mark.parametrize("peak, share", [(0.42, (0.0, 0.02)), (1.0, (0.1, 0.5)), (1.5, (0.6, 0.95)), (4.0, (0.95, 1.0))])
+def test_clipped_cores_are_measured_within_their_stated_sigma(peak, share):
+    """From unclipped to every cross-section clipped: the error divided by the stated sigma
+    scatters with a std near 1 over many noisy frames, so the sigmas follow the real error."""
+    e, clipped = clipped_errors(peak, range(40))
+    assert share[0] <= clipped <= share[1]
+    z = e[:, :3] / e[:, 3:]
+    assert np.all(z.std(axis=0) > 0.7) and np.all(z.std(axis=0) < 1.5), z.std(axis=0)
+    assert np.all(np.abs(z.mean(axis=0)) < 0.5)  # no bias hidden by the sigmas
+    assert np.all(np.sqrt(np.mean(e[:, :2] ** 2, axis=0)) < 0.06)
+
+
+def test_stated_sigma_grows_with_the_error_when_flanks_are_lost():
+    """Glare beside a third of the arms takes those clipped cores' flanks: they are left out,
+    the centre gets less certain, and the stated sigma grows with the real scatter."""
+    clean, _ = clipped_errors(2.0, range(30))
+    glared, _ = clipped_errors(2.0, range(30), glare=0.3)
+    for e in (clean, glared):
+        z = e[:, :3] / e[:, 3:]
+        assert np.all(z.std(axis=0) > 0.7) and np.all(z.std(axis=0) < 1.5), z.std(axis=0)
+    assert np.median(glared[:, 4]) > 1.1 * np.median(clean[:, 4])  # sigma_v grows ...
+    assert np.std(glared[:, 1]) > np.std(clean[:, 1])  # ... as the scatter of v does
+
+
+@pytest.mark.parametrize("params", [ROBUST, THESIS_SMALL], ids=["robust", "thesis"])
+def test_clipped_cores_without_flanks_are_refused(params):
+    spec = dataclasses.replace(SMALL, peak_fraction=2.0, centre_u=200.3, centre_v=150.6)
+    image, _ = render_cross(spec, 0)
+    with pytest.raises(Saturated, match=r"no unclipped flank on \d+ .*centre cannot be located; shorten the exposure"):
+        detect_cross(glare_beside_the_arms(image, spec, 0.8), params)
+
+
+def test_clipping_flags_a_plateau_by_its_flanks():
+    from linecal_env.vision.profiles import clipping
+
+    profile = np.array([10, 12, 60, 200, 255, 255, 255, 210, 70, 11, 10], np.float32)
+    no_left_flank = np.array([10, 255, 255, 255, 255, 255, 255, 210, 70, 11, 10], np.float32)
+    at_the_edge = np.array([255, 255, 255, 210, 70, 11, 10, 10, 10, 10, 10], np.float32)
+    unclipped = profile * 0.5
+    clip = clipping(np.stack([profile, no_left_flank, at_the_edge, unclipped]), 255.0, 20.0)
+    assert clip.saturated.tolist() == [True, True, True, False]
+    assert clip.measurable.tolist() == [True, False, False, True]
+    assert clipping(np.stack([profile]), None, 20.0).measurable.all()  # full scale unknown
 
 
 def test_quality_figures_describe_the_line():
@@ -274,10 +346,14 @@ def test_cross_near_the_edge(params, u, v):
         detect_cross(image, params)
 
 
-def test_overexposed_arms_are_saturated():
-    image, _ = render_cross(dataclasses.replace(SMALL, peak_fraction=4.0), 0)
-    with pytest.raises(Saturated):
-        detect_cross(image)
+@pytest.mark.parametrize("params", [ROBUST, THESIS_SMALL], ids=["robust", "thesis"])
+def test_overexposed_arms_are_measured_and_flagged(params):
+    """Lines 4x brighter than full scale: every core clips, the flanks still place them."""
+    spec = dataclasses.replace(SMALL, peak_fraction=4.0, centre_u=200.4, centre_v=149.7, angle_deg=0.7)
+    image, truth = render_cross(spec, 0)
+    d = detect_cross(image, params)
+    assert d.saturated and d.saturated_fraction > 0.9 and d.to_dict()["saturated"] is True
+    assert abs(d.u - truth.u) < max(4 * d.sigma_u, 0.1) and abs(d.v - truth.v) < max(4 * d.sigma_v, 0.1)
 
 
 def test_overexposed_frame_is_saturated():
@@ -287,10 +363,11 @@ def test_overexposed_frame_is_saturated():
 
 
 def test_12bit_saturation_is_recognised_in_a_16bit_container():
-    image, _ = render_cross(dataclasses.replace(SMALL, bit_depth=12, peak_fraction=4.0), 0)
+    image, truth = render_cross(dataclasses.replace(SMALL, bit_depth=12, peak_fraction=4.0), 0)
     assert image.max() == 4095
-    with pytest.raises(Saturated):
-        detect_cross(image)
+    d = detect_cross(image)
+    assert d.saturated_fraction > 0.9  # full scale taken as 4095, not 65535
+    assert abs(d.u - truth.u) < 0.1 and abs(d.v - truth.v) < 0.1
 
 
 def test_two_crosses_are_ambiguous():

@@ -35,7 +35,7 @@ class LineMeasurement:
     arm: np.ndarray
     fit: FittedLine
     width_fwhm_px: float  # perpendicular to the line
-    saturated: np.ndarray  # bool per sample: its profile peak is at full scale
+    saturated: np.ndarray  # bool per sample: its core is clipped at full scale (and measurable)
     pixels: int
 
 
@@ -54,16 +54,28 @@ def check_arm_lengths(
         raise NoCross(f"the {name} arm has only {count} usable samples{note} (need {params.min_samples_per_arm}): incomplete cross")
 
 
-def check_saturation(measurements: tuple[LineMeasurement, LineMeasurement], params: DetectParams) -> float:
-    """Fraction of used samples with a saturated peak; raise Saturated above the limit."""
-    flags = np.concatenate([m.saturated[m.fit.kept] for m in measurements])
-    fraction = float(flags.mean()) if flags.size else 0.0
-    if fraction > params.max_saturated_fraction:
+def check_clipping(direction: str, arm: np.ndarray, unflanked: np.ndarray, params: DetectParams) -> None:
+    """Raise Saturated when an arm's clipped cross-sections without an unclipped flank (see
+    :class:`~linecal_env.vision.profiles.Clipping`) exceed ``params.max_unflanked_fraction``
+    of its lit ones or leave it fewer than ``min_samples_per_arm``: its centre is then not
+    measurable. ``arm`` (0/1) and ``unflanked`` (bool) are per lit cross-section."""
+    for k, name in enumerate(ARM_NAMES[direction]):
+        on_arm = arm == k
+        lit = int(np.count_nonzero(on_arm))
+        bad = int(np.count_nonzero(unflanked & on_arm))
+        if bad == 0 or (bad <= params.max_unflanked_fraction * lit and lit - bad >= params.min_samples_per_arm):
+            continue
         raise Saturated(
-            f"{100 * fraction:.0f} % of the arm cross-sections reach full scale "
-            f"(limit {100 * params.max_saturated_fraction:.0f} %): shorten the exposure or lower the gain"
+            f"the {name} arm's line core is clipped at full scale with no unclipped flank on {bad} of its "
+            f"{lit} cross-sections ({100 * bad / lit:.0f} %, limit {100 * params.max_unflanked_fraction:.0f} %): "
+            "its centre cannot be located; shorten the exposure or lower the gain (or remove the glare beside the line)"
         )
-    return fraction
+
+
+def saturated_share(measurements: tuple[LineMeasurement, LineMeasurement]) -> float:
+    """Fraction of the cross-sections used in the two fits whose core is clipped at full scale."""
+    flags = np.concatenate([m.saturated[m.fit.kept] for m in measurements])
+    return float(flags.mean()) if flags.size else 0.0
 
 
 def _line_fit_summary(m: LineMeasurement) -> LineFit:

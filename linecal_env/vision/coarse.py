@@ -74,7 +74,7 @@ def _to_full(coarse_px: np.ndarray | float, factor: int) -> np.ndarray | float:
 def background_map(coarse: np.ndarray, block: int = _BACKGROUND_BLOCK) -> np.ndarray:
     """Smooth background of a (coarse) frame: medians of ``block``-px tiles, interpolated.
 
-    The cross's thin lines fill only a small share of any tile, so the median ignores them
+    The cross's thin lines fill only a small share of most tiles, so the median ignores them
     while following ambient gradients that a single global level can't.
     """
     h, w = coarse.shape
@@ -85,6 +85,16 @@ def background_map(coarse: np.ndarray, block: int = _BACKGROUND_BLOCK) -> np.nda
     # Every second pixel of a tile in each direction is plenty for its median.
     tiles = tiles[:, ::2, :, ::2]
     medians = np.median(tiles.transpose(0, 2, 1, 3).reshape(tiles.shape[0], tiles.shape[2], -1), axis=2)
+    # A bright (clipped, wide) line can fill more than half of the tiles it crosses, and
+    # then their median is the line, not the background (the mask would lose the arms). A
+    # 3x3 grey opening of the tile grid removes such ridges of one or two tiles and keeps
+    # linear ambient gradients; it replaces only tiles lifted more than half-way to the
+    # brightest level, so ordinary frames keep their map.
+    if min(medians.shape) >= 3:
+        medians = medians.astype(np.float32)
+        opened = cv2.morphologyEx(medians, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+        lifted = medians - opened > 0.5 * (float(coarse.max()) - float(opened.min()))
+        medians = np.where(lifted, opened, medians)
     full = cv2.resize(medians.astype(np.float32), (padded.shape[1], padded.shape[0]), interpolation=cv2.INTER_LINEAR)
     return full[:h, :w]
 

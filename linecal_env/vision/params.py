@@ -30,7 +30,10 @@ class DetectParams:
 
     # --- checks ---
     min_peak_snr: float = 8.0  # arm peak / pixel noise below this -> LowContrast
-    max_saturated_fraction: float = 0.25  # arm samples with a saturated peak above this -> Saturated
+    # Clipped line cores are measured (a clipped symmetric profile keeps its centre); only
+    # cross-sections whose plateau lacks an unclipped flank on a side are left out, and when
+    # more than this share of an arm's are, the centre is not measurable -> Saturated.
+    max_unflanked_fraction: float = 0.5
     max_overexposed_fraction: float = 0.5  # frame pixels at full scale above this -> Saturated
     min_samples_per_arm: int = 30  # fewer usable columns/rows on any arm -> NearEdge / NoCross
     bit_depth: int | None = None  # None: inferred from the data (see image_io.saturation_level)
@@ -57,5 +60,7 @@ class DetectParams:
             raise ValueError("min_samples_per_arm must be >= 3 and end_trim_samples >= 0")
         if self.window_sigmas < 1.0 or self.outlier_sigmas <= 0 or self.centroid_power <= 0:
             raise ValueError("window_sigmas must be >= 1, outlier_sigmas and centroid_power > 0")
+        if not 0.0 <= self.max_unflanked_fraction < 1.0 or not 0.0 < self.max_overexposed_fraction <= 1.0:
+            raise ValueError("max_unflanked_fraction must lie in [0, 1) and max_overexposed_fraction in (0, 1]")
         if self.bit_depth is not None and not 1 <= self.bit_depth <= 16:
             raise ValueError(f"bit_depth must be 1..16, got {self.bit_depth}")

@@ -53,22 +53,33 @@ def edge_background(strips: Strips, n_edge: int = 3) -> np.ndarray:
     return 0.5 * (v[:, :n_edge].mean(axis=1) + v[:, -n_edge:].mean(axis=1))
 
 
-def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int = 101) -> np.ndarray:
+def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int = 101,
+                  saturation: float | None = None) -> np.ndarray:
     """Background slope across each strip (image units per px), smoothed along each arm.
 
     A constant background cancels in a centroid over a symmetric window, but a slope
     across the window (ambient gradients) pulls it by slope * sum((x - c)^2) / flux, tens
     of millipixels on a faint, wide line. One strip's slope is noisy, the ambient light
     varies slowly, so a running median over ``smooth`` samples of the same arm is used.
+    Strips whose edge pixels reach ``saturation`` (glare, a clipped plateau wider than the
+    strip) measure no background slope: they are left out and get their neighbours' value.
     """
     v = strips.values
     k = v.shape[1]
     spacing = (k - 1) - (n_edge - 1)
     slope = (v[:, -n_edge:].mean(axis=1) - v[:, :n_edge].mean(axis=1)) / spacing
-    out = np.empty_like(slope)
+    usable = np.ones(slope.size, bool)
+    if saturation is not None:
+        edges = np.concatenate([v[:, :n_edge], v[:, -n_edge:]], axis=1)
+        usable = ~(edges >= np.float32(0.999 * saturation)).any(axis=1)
+    out = np.zeros_like(slope)
     for a in np.unique(arm):
-        sel = arm == a
-        out[sel] = smooth_along(slope[sel], smooth)
+        sel = np.flatnonzero(arm == a)
+        good = sel[usable[sel]]
+        if good.size == 0:
+            continue
+        smoothed = smooth_along(slope[good], smooth)
+        out[sel] = np.interp(sel, good, smoothed) if good.size < sel.size else smoothed
     return out
 
 
@@ -131,6 +142,52 @@ def windowed_centroids(strips: Strips, background: np.ndarray, centre: np.ndarra
         flux.astype(np.float64),
         window.sum(axis=1).astype(np.float64),
     )
+
+
+@dataclass(frozen=True)
+class Clipping:
+    """Which cross-sections reach full scale, and which of those can still be located.
+
+    A line core clipped at full scale is a flat plateau, but a plateau cut from a symmetric
+    profile is symmetric about the same centre, and its unclipped flanks still carry the
+    position. A clipped cross-section is *measurable* when, inside the pixels given, there
+    is at least one unclipped flank pixel above the noise on each side of the plateau; with
+    a flank missing (the plateau runs into the window's edge, glare beside the line) its
+    centroid would be pulled towards the missing side.
+    """
+
+    saturated: np.ndarray  # (n,) bool: some pixel of the cross-section is at full scale
+    measurable: np.ndarray  # (n,) bool: unclipped, or clipped with a flank on both sides
+
+    @property
+    def unflanked(self) -> np.ndarray:
+        """(n,) bool: clipped with no unclipped flank on at least one side."""
+        return ~self.measurable
+
+
+def clipping(values: np.ndarray, saturation: float | None, lit_floor: np.ndarray | float,
+             valid: np.ndarray | None = None) -> Clipping:
+    """:class:`Clipping` of cross-sections ``values`` (n, k) at full scale ``saturation``.
+
+    A pixel at ``0.999 * saturation`` or above is clipped; a flank pixel is an unclipped
+    pixel above ``lit_floor`` (per cross-section, image units) outside the clipped run.
+    ``valid`` (n, k) limits both to the pixels that enter the measurement (the window).
+    """
+    n = values.shape[0]
+    if saturation is None:
+        return Clipping(np.zeros(n, bool), np.ones(n, bool))
+    valid = np.ones(values.shape, bool) if valid is None else valid
+    clipped = (values >= np.float32(0.999 * saturation)) & valid
+    saturated = clipped.any(axis=1)
+    k = values.shape[1]
+    first = np.argmax(clipped, axis=1)
+    last = k - 1 - np.argmax(clipped[:, ::-1], axis=1)
+    floor = np.broadcast_to(np.asarray(lit_floor, np.float32), (n,))
+    flank = valid & ~clipped & (values > floor[:, None])
+    index = np.arange(k)[None, :]
+    left = (flank & (index < first[:, None])).any(axis=1)
+    right = (flank & (index > last[:, None])).any(axis=1)
+    return Clipping(saturated, ~saturated | (left & right))
 
 
 def plain_centroid(values: np.ndarray, positions: np.ndarray, power: float = 1.0) -> np.ndarray:

@@ -47,11 +47,18 @@ class CrossDetection:
     horizontal: LineFit
     vertical: LineFit
     skew_deg: float  # horizontal line's rotation minus the vertical line's (non-orthogonality)
-    saturated_fraction: float  # of the arm samples whose profile peak is at full scale
+    # Of the arm cross-sections in the fits, the share whose core is clipped at full scale
+    # (measured from their flanks; the sigmas come from the same fits, so they include it).
+    saturated_fraction: float
     pixels_used: int  # pixels that entered the centroids
     peak_snr: float  # median arm peak over the background noise of one pixel
     background: float  # DN (or image units)
     noise_sigma: float  # DN per pixel
+
+    @property
+    def saturated(self) -> bool:
+        """Some of the cross-sections used were clipped at full scale (the exposure is long)."""
+        return self.saturated_fraction > 0.0
 
     @property
     def samples_used(self) -> int:
@@ -62,4 +69,5 @@ class CrossDetection:
         """Plain JSON-ready dictionary of every field."""
         data = asdict(self)
         data["samples_used"] = self.samples_used
+        data["saturated"] = self.saturated
         return data

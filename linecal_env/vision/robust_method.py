@@ -9,8 +9,13 @@ Per direction of the cross (near-horizontal line sampled per column, near-vertic
 2. Two passes of a background-subtracted centroid (thesis Eq. 3.1 with the local
    background removed) in a window exactly symmetric about the current line, its width
    following the line's measured width; after each pass a Tukey-biweight line fit.
-3. Strips much wider than the line (dust, speckle clumps) and residual outliers are
-   dropped; the fit's sigmas are inflated by the residuals' correlation length.
+3. Strips much wider than the line (dust, speckle clumps), clipped cores without an
+   unclipped flank on both sides of the plateau, and residual outliers are dropped; the
+   fit's sigmas are inflated by the residuals' correlation length.
+
+Clipped line cores (peaks at full scale) are measured like any other: the centroid of a
+clipped symmetric profile over a symmetric window is its centre (see
+:func:`_windowed_passes`). Too many cross-sections without flanks on an arm raise Saturated.
 
 Compared with the thesis stage this removes the background bias of plain centroids over
 fixed rectangles (which pulls tilted lines towards the rectangle's middle), ignores dust
@@ -25,14 +30,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from linecal_env.vision.assemble import LineMeasurement, assemble_detection, check_arm_lengths, check_saturation
+from linecal_env.vision.assemble import (
+    LineMeasurement,
+    assemble_detection,
+    check_arm_lengths,
+    check_clipping,
+    saturated_share,
+)
 from linecal_env.vision.coarse import CoarseCross
 from linecal_env.vision.frame_stats import FrameStats
 from linecal_env.vision.line_fit import FittedLine, fit_line
 from linecal_env.vision.params import DetectParams
 from linecal_env.vision.profiles import (
+    Clipping,
     Strips,
     WindowedCentroids,
+    clipping,
     edge_background,
     edge_gradient,
     gather_strips,
@@ -234,10 +247,18 @@ class _Windowed:
     sigma: np.ndarray  # smoothed profile sigma along the measured axis, px
     amplitude: np.ndarray  # line peak estimate per sample
     good: np.ndarray  # inside the image and lit
+    clip: Clipping  # cores at full scale, and whether each still has both flanks in its window
 
 
-def _windowed_passes(image: np.ndarray, geo: _Geometry, located: _Located, params: DetectParams) -> _Windowed:
-    """Step 2: background-subtracted centroids in windows that follow the line and its width."""
+def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, located: _Located,
+                     params: DetectParams) -> _Windowed:
+    """Step 2: background-subtracted centroids in windows that follow the line and its width.
+
+    A clipped core needs nothing special: the window is symmetric about the line, and so is
+    a plateau cut from a symmetric profile, so the centroid stays on the centre while its
+    unclipped flanks carry the position (and their scatter sets the fit's sigma). Only the
+    cross-sections whose plateau has no flank on a side inside the window are marked.
+    """
     t, arm, fit = located.t, located.arm, located.fit
     sigma = np.full(t.size, geo.sigma_axis)
     rms_ratio = _truncated_rms_ratio(params.window_sigmas)
@@ -247,20 +268,25 @@ def _windowed_passes(image: np.ndarray, geo: _Geometry, located: _Located, param
         half_width = params.window_sigmas * sigma
         strips = gather_strips(image, geo.direction, t, predicted, math.ceil(float(half_width.max())) + 1 + _EDGE_PIXELS)
         if gradient is None:  # the ambient slope (DN/px) doesn't depend on the window
-            gradient = edge_gradient(strips, arm)
-        result = windowed_centroids(strips, edge_background(strips), predicted, half_width, params.centroid_power, gradient)
+            gradient = edge_gradient(strips, arm, saturation=stats.saturation)
+        background = edge_background(strips)
+        result = windowed_centroids(strips, background, predicted, half_width, params.centroid_power, gradient)
         amplitude = result.flux / (math.sqrt(2.0 * math.pi) * sigma)
         good = strips.inside & (amplitude >= located.gate_level)
-        measured = np.where(good, result.sigma / rms_ratio, np.nan)
-        typical = float(np.nanmedian(measured)) if good.any() else geo.sigma_axis
+        offsets = (strips.first - predicted)[:, None] + np.arange(strips.values.shape[1])[None, :]
+        in_window = np.abs(offsets) < half_width[:, None] + 0.5
+        clip = clipping(strips.values, stats.saturation, background + _NOISE_GATE_SIGMAS * stats.noise_sigma, in_window)
+        usable = good & clip.measurable  # a plateau without both flanks steers neither widths nor lines
+        measured = np.where(usable, result.sigma / rms_ratio, np.nan)
+        typical = float(np.nanmedian(measured)) if usable.any() else geo.sigma_axis
         for k in range(2):
             sel = arm == k
             sigma[sel] = smooth_along(np.where(np.isnan(measured[sel]), typical, measured[sel]))
         sigma = np.maximum(sigma, 0.5)
-        if window_pass < _WINDOW_PASSES - 1:
-            fit = fit_line(t[good], result.centroid[good], geo.t_centre, arm[good], True, params.outlier_sigmas,
+        if window_pass < _WINDOW_PASSES - 1 and usable.sum() >= 2:
+            fit = fit_line(t[usable], result.centroid[usable], geo.t_centre, arm[usable], True, params.outlier_sigmas,
                            estimate_correlation=False, max_iterations=4)
-    return _Windowed(strips, result, sigma, amplitude, good)
+    return _Windowed(strips, result, sigma, amplitude, good, clip)
 
 
 def _final_fit(geo: _Geometry, located: _Located, win: _Windowed, params: DetectParams) -> tuple[np.ndarray, FittedLine]:
@@ -272,7 +298,8 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed, params: Detect
     refers to the candidates, so that its rejected count includes every dropped sample.
     """
     t, arm, centroid = located.t, located.arm, win.centroids.centroid
-    candidate = win.good.copy()
+    check_clipping(geo.direction, arm[win.good], win.clip.unflanked[win.good], params)
+    candidate = win.good & win.clip.measurable
     for k in range(2):
         idx = np.flatnonzero((arm == k) & candidate)
         n_trim = min(_END_TRIM, max(idx.size - params.min_samples_per_arm, 0))
@@ -297,12 +324,9 @@ def _measure_line(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, dir
     line's median peak over the pixel noise."""
     geo, half1 = _geometry(coarse, direction, image.shape, params)
     located = _locate_arms(image, stats, geo, half1, params)
-    win = _windowed_passes(image, geo, located, params)
+    win = _windowed_passes(image, stats, geo, located, params)
     candidate, fit = _final_fit(geo, located, win, params)
     kept = np.flatnonzero(candidate)[fit.kept]
-    saturated = np.zeros(int(candidate.sum()), bool)
-    if stats.saturation is not None:
-        saturated = win.strips.values[candidate].max(axis=1) >= 0.999 * stats.saturation
     measurement = LineMeasurement(
         direction=direction,
         t=located.t[candidate].astype(float),
@@ -310,7 +334,7 @@ def _measure_line(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, dir
         arm=located.arm[candidate],
         fit=fit,
         width_fwhm_px=_FWHM_PER_SIGMA * float(np.median(win.sigma[kept])) / math.hypot(1.0, fit.slope),
-        saturated=saturated,
+        saturated=win.clip.saturated[candidate],
         pixels=int(round(float(win.centroids.pixels[kept].sum()))),
     )
     return measurement, float(np.median(win.amplitude[kept])) / stats.noise_sigma
@@ -321,5 +345,5 @@ def measure_robust(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, pa
     horizontal, snr_h = _measure_line(image, stats, coarse, "horizontal", params)
     vertical, snr_v = _measure_line(image, stats, coarse, "vertical", params)
     peak_snr = min(snr_h, snr_v)
-    saturated = check_saturation((horizontal, vertical), params)
-    return assemble_detection(horizontal, vertical, "robust", "bisector", stats, peak_snr, saturated)
+    return assemble_detection(horizontal, vertical, "robust", "bisector", stats, peak_snr,
+                              saturated_share((horizontal, vertical)))

@@ -1,6 +1,8 @@
-"""Quick checks on the arms before any sub-pixel work: is the cross bright enough, and not
-clipped? Both methods run them, so a faint or overexposed cross gets the same answer
-(LowContrast, Saturated) whatever method is chosen, before geometry can fail on it.
+"""Quick checks on the arms before any sub-pixel work: is the cross bright enough, and is
+its centre still measurable where it clips? Both methods run them, so a faint or hopelessly
+overexposed cross gets the same answer (LowContrast, Saturated) whatever method is chosen,
+before geometry can fail on it. The exposure meter (:mod:`linecal_env.vision.exposure_meter`)
+reads the same strips.
 
 A few dozen short strips across each coarse line, between 20 % and 80 % of each arm.
 """
@@ -16,9 +18,20 @@ from linecal_env.vision.coarse import CoarseCross
 from linecal_env.vision.errors import LowContrast, Saturated
 from linecal_env.vision.frame_stats import FrameStats
 from linecal_env.vision.params import DetectParams
-from linecal_env.vision.profiles import edge_background, gather_strips
+from linecal_env.vision.profiles import Clipping, clipping, edge_background, gather_strips
 
 _STRIPS_PER_ARM = 24
+_FLANK_SIGMAS = 4.0  # a flank pixel clears the background by this many noise sigmas
+
+
+@dataclass(frozen=True)
+class LineStrips:
+    """Strips across one coarse line: each one's peak above its local background (image
+    units, a 3-px running mean so single noisy pixels don't read high) and its clipping."""
+
+    direction: str
+    peaks: np.ndarray
+    clip: Clipping
 
 
 @dataclass(frozen=True)
@@ -29,8 +42,8 @@ class ArmScreening:
     saturated_fraction: float
 
 
-def _line_strips(image: np.ndarray, coarse: CoarseCross, direction: str) -> tuple[np.ndarray, np.ndarray]:
-    """Peaks above the local background and raw maxima of strips across one coarse line."""
+def line_strips(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, direction: str) -> LineStrips:
+    """The screening strips across one coarse line (those lying wholly inside the image)."""
     if direction == "horizontal":
         t_c, m_c, slope, reaches, width = coarse.u, coarse.v, coarse.slope_h, coarse.reach[:2], coarse.width_h
         signs, n_t = (1, -1), image.shape[1]
@@ -45,34 +58,36 @@ def _line_strips(image: np.ndarray, coarse: CoarseCross, direction: str) -> tupl
     half = math.ceil(width / cos_tilt + 2 * coarse.factor + 3)
     strips = gather_strips(image, direction, t, m_c + slope * (t - t_c), half)
     inside = strips.inside
-    v = strips.values
-    # Peak of a 3-px running mean: the maximum of single noisy pixels would read high.
+    v = strips.values[inside]
+    background = edge_background(strips)[inside]
     smoothed = (v[:, :-2] + v[:, 1:-1] + v[:, 2:]) / np.float32(3.0)
-    peaks = smoothed.max(axis=1) - edge_background(strips)
-    return peaks[inside], v.max(axis=1)[inside]
+    peaks = (smoothed.max(axis=1) - background).astype(np.float64)
+    clip = clipping(v, stats.saturation, background + _FLANK_SIGMAS * stats.noise_sigma)
+    return LineStrips(direction, peaks, clip)
 
 
 def screen_arms(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, params: DetectParams) -> ArmScreening:
-    """Raise LowContrast or Saturated for the weaker / more clipped of the two lines."""
+    """Raise Saturated (clipped cores without flanks) or LowContrast for the worse line."""
     snrs, saturated = [], []
     for direction in ("horizontal", "vertical"):
-        peaks, maxima = _line_strips(image, coarse, direction)
-        if peaks.size == 0:
+        line = line_strips(image, stats, coarse, direction)
+        if line.peaks.size == 0:
             continue
-        snrs.append(float(np.median(peaks)) / stats.noise_sigma)
-        if stats.saturation is not None:
-            saturated.append(float(np.mean(maxima >= 0.999 * stats.saturation)))
+        snrs.append(float(np.median(line.peaks)) / stats.noise_sigma)
+        saturated.append(float(np.mean(line.clip.saturated)))
+        unflanked = float(np.mean(line.clip.unflanked))
+        if unflanked > params.max_unflanked_fraction:
+            raise Saturated(
+                f"the {direction} line's core is clipped at full scale with no unclipped flank on "
+                f"{100 * unflanked:.0f} % of its cross-sections (limit {100 * params.max_unflanked_fraction:.0f} %): "
+                "its centre cannot be located; shorten the exposure or lower the gain"
+            )
     if not snrs:
         return ArmScreening(math.inf, 0.0)  # nothing to judge: the arm checks will say why
-    snr, clipped = min(snrs), max(saturated, default=0.0)
-    if clipped > params.max_saturated_fraction:
-        raise Saturated(
-            f"{100 * clipped:.0f} % of the arm cross-sections reach full scale "
-            f"(limit {100 * params.max_saturated_fraction:.0f} %): shorten the exposure or lower the gain"
-        )
+    snr = min(snrs)
     if snr < params.min_peak_snr:
         raise LowContrast(
             f"the cross peaks at {snr:.1f} noise sigmas (need {params.min_peak_snr:g}): "
             "exposure too short, laser too weak or too much ambient light"
         )
-    return ArmScreening(snr, clipped)
+    return ArmScreening(snr, max(saturated, default=0.0))

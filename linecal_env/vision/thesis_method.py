@@ -28,14 +28,20 @@ from collections.abc import Iterator
 import cv2
 import numpy as np
 
-from linecal_env.vision.assemble import LineMeasurement, assemble_detection, check_arm_lengths, check_saturation
+from linecal_env.vision.assemble import (
+    LineMeasurement,
+    assemble_detection,
+    check_arm_lengths,
+    check_clipping,
+    saturated_share,
+)
 from linecal_env.vision.coarse import CoarseCross, cross_from_hough, mask_points
 from linecal_env.vision.errors import NoCross
 from linecal_env.vision.frame_stats import FrameStats
 from linecal_env.vision.hough import hough_pair
 from linecal_env.vision.line_fit import fit_line
 from linecal_env.vision.params import DetectParams
-from linecal_env.vision.profiles import plain_centroid
+from linecal_env.vision.profiles import clipping, plain_centroid
 from linecal_env.vision.results import CrossDetection
 
 
@@ -117,8 +123,8 @@ def _measure_line(image: np.ndarray, cross: CoarseCross, direction: str, low: fl
 
     Also returns the median peak of the ROI columns/rows above the background (image units).
     """
-    saturation = stats.saturation
-    t_parts, c_parts, arm_parts, sat_parts, peak_parts, counts, cuts = [], [], [], [], [], [], []
+    t_parts, c_parts, arm_parts, sat_parts, ok_parts, peak_parts, counts, cuts = [], [], [], [], [], [], [], []
+    lit_floor = stats.background + 4.0 * stats.noise_sigma
     pixels = 0
     scale = 1.0 / (high - low)
     for arm_index, t, m_lo, m_hi, cut in _arm_rois(cross, direction, image.shape, columns, params.centre_exclusion_px):
@@ -141,17 +147,23 @@ def _measure_line(image: np.ndarray, cross: CoarseCross, direction: str, low: fl
         arm_parts.append(np.full(t.size, arm_index))
         peaks = roi.max(axis=1).astype(float)
         peak_parts.append(peaks - stats.background)
-        sat_parts.append(peaks >= 0.999 * saturation if saturation is not None else np.zeros(t.size, bool))
+        clip = clipping(roi, stats.saturation, lit_floor)
+        sat_parts.append(clip.saturated)
+        ok_parts.append(clip.measurable)
         pixels += roi.size
     note = f" after dropping {params.end_trim_samples} at each end" if params.end_trim_samples else ""
     check_arm_lengths(direction, tuple(counts), tuple(cuts), params, note)
-    t = np.concatenate(t_parts)
     arm = np.concatenate(arm_parts)
-    centroid = np.concatenate(c_parts)
+    # A clipped core keeps its centre (symmetric plateau) unless a flank is missing.
+    measurable = np.concatenate(ok_parts)
+    check_clipping(direction, arm, ~measurable, params)
+    arm = arm[measurable]
+    t = np.concatenate(t_parts)[measurable]
+    centroid = np.concatenate(c_parts)[measurable]
     t_c = cross.u if direction == "horizontal" else cross.v
     fit = fit_line(t, centroid, t_c, arm, robust=False)
     width = cross.width_h if direction == "horizontal" else cross.width_v
-    measurement = LineMeasurement(direction, t, centroid, arm, fit, width, np.concatenate(sat_parts), pixels)
+    measurement = LineMeasurement(direction, t, centroid, arm, fit, width, np.concatenate(sat_parts)[measurable], pixels)
     return measurement, float(np.median(np.concatenate(peak_parts)))
 
 
@@ -168,5 +180,5 @@ def measure_thesis(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, pa
     horizontal, peak_h = _measure_line(image, cross, "horizontal", low, high, stats, columns, params)
     vertical, peak_v = _measure_line(image, cross, "vertical", low, high, stats, columns, params)
     peak_snr = min(peak_h, peak_v) / stats.noise_sigma  # reported; faint crosses were refused by the screening
-    saturated = check_saturation((horizontal, vertical), params)
-    return assemble_detection(horizontal, vertical, "thesis", "vertical", stats, peak_snr, saturated)
+    return assemble_detection(horizontal, vertical, "thesis", "vertical", stats, peak_snr,
+                              saturated_share((horizontal, vertical)))
