@@ -21,6 +21,14 @@ uint16), and whose ``time`` is the wall clock (s, ``time.time()``) at the end of
   :mod:`drivers.frame_server`, which ``linecal emulate`` serves for the simulated cell; any
   snapshot server that answers a GET with a mono PNG works).
 
+Exposure: :meth:`Camera.exposure_s` / :meth:`Camera.set_exposure_s` (seconds) are the camera
+side of the :class:`~linecal_env.backend.ExposureControl` capability that auto-exposure
+(:mod:`linecal_env.auto_exposure`) drives. GenICam sets the SFNC ``ExposureTime`` (µs, auto
+off); OpenCV sets ``CAP_PROP_EXPOSURE``, whose unit depends on OpenCV's capture backend, so
+the config names it (``exposure_units``: ``v4l2`` = 100 µs steps with
+``CAP_PROP_AUTO_EXPOSURE`` 1 = manual, ``dshow`` = log2 seconds); replay and HTTP snapshots
+raise :class:`~linecal_env.backend.ExposureUnsupported`, saying where to set it instead.
+
 Failures carry the campaign's :class:`~linecal_env.failures.Failure` values: a camera that
 cannot be reached is ``connection_lost`` (the campaign reconnects), a late frame
 ``camera_timeout`` (it pauses), a frame that does not decode ``unreadable``.
@@ -32,6 +40,7 @@ import abc
 import http.client
 import importlib
 import logging
+import math
 import time
 import urllib.parse
 from pathlib import Path
@@ -39,7 +48,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from linecal_env.backend import BackendError, CameraFrame, CameraTimeoutError, ConnectionLostError
+from linecal_env.backend import (
+    BackendError,
+    CameraFrame,
+    CameraTimeoutError,
+    ConnectionLostError,
+    ExposureUnsupported,
+    check_exposure_s,
+)
 from linecal_env.failures import Failure
 from linecal_env.vision.errors import UnreadableImage
 from linecal_env.vision.image_io import as_mono, load_image
@@ -91,6 +107,18 @@ class Camera(abc.ABC):
     def close(self) -> None:  # noqa: B027 - a no-op default, not abstract: replay cameras hold no device
         """Release the device; calling it twice is safe."""
 
+    def exposure_s(self) -> float:
+        """Exposure time (s) of the next frames; :class:`ExposureUnsupported` if not known."""
+        raise ExposureUnsupported(self._no_exposure_control())
+
+    def set_exposure_s(self, seconds: float) -> float:
+        """Expose the next frames for ``seconds``; returns the time in effect (the device's
+        rounding and limits). :class:`ExposureUnsupported` if the camera cannot."""
+        raise ExposureUnsupported(self._no_exposure_control())
+
+    def _no_exposure_control(self) -> str:
+        return f"camera {self.camera}: {self.description} has no exposure control from LineCal; set it on the camera"
+
     def __enter__(self) -> Camera:
         self.open()
         return self
@@ -99,16 +127,45 @@ class Camera(abc.ABC):
         self.close()
 
 
+ExposureUnits = Literal["v4l2", "dshow"]
+#: Seconds per ``CAP_PROP_EXPOSURE`` step of OpenCV's V4L2 backend (``exposure_time_absolute``).
+V4L2_EXPOSURE_STEP_S = 100e-6
+#: ``CAP_PROP_AUTO_EXPOSURE`` value that selects manual exposure on V4L2 (V4L2_EXPOSURE_MANUAL).
+V4L2_MANUAL_EXPOSURE = 1.0
+
+
+def exposure_property(seconds: float, units: ExposureUnits) -> float:
+    """``CAP_PROP_EXPOSURE`` value for ``seconds``: V4L2 counts 100 µs steps, DirectShow and
+    Media Foundation take log2 of the seconds (-5 = 1/32 s)."""
+    seconds = check_exposure_s(seconds)
+    return seconds / V4L2_EXPOSURE_STEP_S if units == "v4l2" else math.log2(seconds)
+
+
+def exposure_from_property(value: float, units: ExposureUnits) -> float:
+    """Seconds of a ``CAP_PROP_EXPOSURE`` value (inverse of :func:`exposure_property`)."""
+    return float(value) * V4L2_EXPOSURE_STEP_S if units == "v4l2" else 2.0 ** float(value)
+
+
 class OpenCVCamera(Camera):
-    """``cv2.VideoCapture(device)``: an index (0, 1, ...) or a path/URL; frames made mono."""
+    """``cv2.VideoCapture(device)``: an index (0, 1, ...) or a path/URL; frames made mono.
+
+    ``exposure`` is a raw ``CAP_PROP_EXPOSURE`` value set when opening; ``exposure_units``
+    (``v4l2`` or ``dshow``) says what the property means on this capture backend, and only
+    with it can the exposure be set in seconds (:meth:`set_exposure_s`).
+    """
 
     def __init__(self, camera: int, device: int | str = 0, *, width: int | None = None, height: int | None = None,
-                 exposure: float | None = None, timeout_s: float = 2.0):
+                 exposure: float | None = None, exposure_units: ExposureUnits | None = None, timeout_s: float = 2.0):
         super().__init__(camera)
+        if exposure_units not in (None, "v4l2", "dshow"):
+            raise ValueError(f"camera {camera}: exposure_units must be v4l2 or dshow, got {exposure_units!r}")
         self.device = device
         self.width, self.height, self.exposure = width, height, exposure
+        self.exposure_units: ExposureUnits | None = exposure_units
         self.timeout_s = timeout_s
         self._capture: Any = None  # a cv2.VideoCapture once open (cv2 is untyped)
+        self._manual_exposure = False
+        self._exposure_set_s: float | None = None  # set in seconds: kept when the device is reopened
 
     @property
     def description(self) -> str:
@@ -131,6 +188,8 @@ class OpenCVCamera(Camera):
             if value is not None and not capture.set(prop, value):
                 log.warning("camera %d: the device ignored OpenCV property %s = %s", self.camera, prop, value)
         self._capture = capture
+        if self._exposure_set_s is not None:
+            self.set_exposure_s(self._exposure_set_s)
 
     def grab(self) -> CameraFrame:
         self.open()
@@ -149,6 +208,51 @@ class OpenCVCamera(Camera):
         if self._capture is not None:
             self._capture.release()
             self._capture = None
+            self._manual_exposure = False
+
+    def _units(self) -> ExposureUnits:
+        if self.exposure_units is None:
+            raise ExposureUnsupported(
+                f"camera {self.camera}: the unit of OpenCV's CAP_PROP_EXPOSURE depends on the capture backend; "
+                "give exposure_units (v4l2: 100 us steps, dshow: log2 seconds) in the camera's hardware config"
+            )
+        return self.exposure_units
+
+    def exposure_s(self) -> float:
+        import cv2
+
+        units = self._units()
+        self.open()
+        value = float(self._capture.get(cv2.CAP_PROP_EXPOSURE))
+        if units == "v4l2" and value <= 0:  # OpenCV answers 0 or -1 for a property it can't read
+            raise ExposureUnsupported(f"camera {self.camera}: {self.device!r} reports no CAP_PROP_EXPOSURE ({value:g})")
+        return exposure_from_property(value, units)
+
+    def set_exposure_s(self, seconds: float) -> float:
+        """Set ``CAP_PROP_EXPOSURE`` (V4L2: auto exposure switched to manual first) and read it
+        back; a device that refuses the property raises :class:`ExposureUnsupported`."""
+        import cv2
+
+        units = self._units()
+        value = exposure_property(seconds, units)
+        self.open()
+        if units == "v4l2" and not self._manual_exposure:
+            # An auto-exposure left on would fight the set value and change it between frames.
+            if not self._capture.set(cv2.CAP_PROP_AUTO_EXPOSURE, V4L2_MANUAL_EXPOSURE):
+                log.warning("camera %d: %r ignored CAP_PROP_AUTO_EXPOSURE = %g (manual)", self.camera, self.device,
+                            V4L2_MANUAL_EXPOSURE)
+            self._manual_exposure = True
+        if not self._capture.set(cv2.CAP_PROP_EXPOSURE, value):
+            self._exposure_set_s = None
+            raise ExposureUnsupported(
+                f"camera {self.camera}: {self.device!r} refused CAP_PROP_EXPOSURE = {value:g} ({seconds * 1e3:g} ms, "
+                f"{units} units): this device or OpenCV backend has no settable exposure"
+            )
+        self._exposure_set_s = check_exposure_s(seconds)
+        try:
+            return self.exposure_s()
+        except ExposureUnsupported:
+            return self._exposure_set_s  # set, but the device can't report it
 
 
 def _import_harvesters():
@@ -230,6 +334,25 @@ class GenICamCamera(Camera):
         nodes.Gain.value = float(self.gain_db)
         nodes.PixelFormat.value = self.pixel_format
 
+    def exposure_s(self) -> float:
+        return self.exposure_us * 1e-6
+
+    def set_exposure_s(self, seconds: float) -> float:
+        """Write SFNC ``ExposureTime`` (µs, within the node's min/max when it states them;
+        ``ExposureAuto`` is already off) and read back what the camera took."""
+        microseconds = check_exposure_s(seconds) * 1e6
+        self.open()
+        try:
+            node = self._acquirer.remote_device.node_map.ExposureTime
+            low, high = getattr(node, "min", None), getattr(node, "max", None)
+            if low is not None and high is not None:
+                microseconds = min(max(microseconds, float(low)), float(high))
+            node.value = float(microseconds)
+            self.exposure_us = float(node.value)
+        except Exception as exc:  # GenApi raises its own types (e.g. AccessException)
+            raise ExposureUnsupported(f"camera {self.camera}: cannot set ExposureTime = {microseconds:g} us: {exc}") from None
+        return self.exposure_s()
+
     def grab(self) -> CameraFrame:
         self.open()
         try:
@@ -289,6 +412,9 @@ class ReplayCamera(Camera):
                 f"camera {self.camera}: no PNG/TIFF files matching {self.pattern!r} in {self.folder}"
             )
         self._files = files
+
+    def _no_exposure_control(self) -> str:
+        return f"camera {self.camera}: replayed frames ({self.folder}) were exposed when they were recorded"
 
     def grab(self) -> CameraFrame:
         files = self.files
@@ -374,3 +500,7 @@ class HttpPngCamera(Camera):
             if value is not None:
                 info[header.lower().removeprefix("x-").replace("-", "_")] = value
         return CameraFrame(camera=self.camera, time=time.time(), image=mono, info=info)
+
+    def _no_exposure_control(self) -> str:
+        return (f"camera {self.camera}: HTTP PNG snapshots ({self.url}) carry no exposure control; "
+                "set the exposure at the frame server's camera")

@@ -22,7 +22,8 @@ Schema (degrees and mm, like every config)::
           residual_mm: 0.0004      # RMS fit residual on the target's corners
           residual_px: 0.02
           # or the linear form: {mm_per_px: 0.0195, centre_px: [1279.5, 959.5], mirror: false}
-      - {kind: opencv, device: 0}  # other kinds: replay (folder, pattern, loop), http (url, timeout_s)
+      - {kind: opencv, device: 0, exposure_units: v4l2}  # units: what CAP_PROP_EXPOSURE means (v4l2 | dshow)
+        # other kinds: replay (folder, pattern, loop), http (url, timeout_s); neither can set its exposure
       - {kind: replay, folder: night_2024_05_01/cam2}
       - {kind: http, url: "http://127.0.0.1:16080/camera/2.png"}   # linecal emulate's frame server
     box:                           # the camera box as placed for the night (mm along the beam)
@@ -181,7 +182,10 @@ class OpenCVCameraConfig(_CameraBase):
     device: int | str = 0
     width: int | None = Field(default=None, gt=0)
     height: int | None = Field(default=None, gt=0)
-    exposure: float | None = None
+    exposure: float | None = None  # raw CAP_PROP_EXPOSURE value set when opening
+    # what CAP_PROP_EXPOSURE means on this capture backend (v4l2: 100 us steps, dshow: log2 s);
+    # without it LineCal's auto-exposure cannot set this camera
+    exposure_units: Literal["v4l2", "dshow"] | None = None
     timeout_s: float = Field(default=2.0, gt=0)
 
 
@@ -430,7 +434,8 @@ def build_camera(hw: LoadedHardware, slot: int) -> Camera:
     """Camera ``slot`` (1 or 2) as configured (not opened yet)."""
     c = hw.config.cameras[slot - 1]
     if isinstance(c, OpenCVCameraConfig):
-        return OpenCVCamera(slot, c.device, width=c.width, height=c.height, exposure=c.exposure, timeout_s=c.timeout_s)
+        return OpenCVCamera(slot, c.device, width=c.width, height=c.height, exposure=c.exposure,
+                            exposure_units=c.exposure_units, timeout_s=c.timeout_s)
     if isinstance(c, GenICamCameraConfig):
         return GenICamCamera(slot, hw.resolve(c.cti), serial_number=c.serial_number, exposure_us=c.exposure_us,
                              gain_db=c.gain_db, pixel_format=c.pixel_format, timeout_s=c.timeout_s)

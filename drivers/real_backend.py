@@ -136,6 +136,18 @@ class RealBackend(Backend):
         frame.camera = camera
         return frame
 
+    def exposure_s(self, camera: int) -> float:
+        """Exposure time (s) of ``camera`` (:class:`~linecal_env.backend.ExposureControl`);
+        ``ExposureUnsupported`` for a camera without control (HTTP snapshots, replay)."""
+        if camera not in (1, 2):
+            raise ValueError(f"camera must be 1 or 2, got {camera!r}")
+        return self.cameras[camera - 1].exposure_s()
+
+    def set_exposure_s(self, camera: int, seconds: float) -> float:
+        if camera not in (1, 2):
+            raise ValueError(f"camera must be 1 or 2, got {camera!r}")
+        return self.cameras[camera - 1].set_exposure_s(seconds)
+
     def camera_calibration(self, camera: int):
         if self._calibrations is None:
             raise NotImplementedError("no camera calibration was given to this RealBackend")

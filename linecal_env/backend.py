@@ -10,7 +10,8 @@ What only some backends can do is a small runtime-checkable protocol, tested wit
 ``isinstance``: :class:`Resettable` (restart a simulated night from a seed),
 :class:`Reseedable` (a simulated night replayed point by point, for resuming it exactly),
 :class:`Renderable` (an RGB picture of the cell), :class:`SpeedOverride` (the controller's
-speed override), :class:`JogLimited` (a jog-size limit the env must clip to) and :class:`SimulatorTruth` (the true robot, for tests and benchmarks).
+speed override), :class:`JogLimited` (a jog-size limit the env must clip to),
+:class:`ExposureControl` (cameras whose exposure time can be set) and :class:`SimulatorTruth` (the true robot, for tests and benchmarks).
 """
 
 from __future__ import annotations
@@ -253,6 +254,34 @@ class JogLimited(Protocol):
     def jog_limits(self) -> tuple[float, float]:
         """Largest tool translation (mm) and rotation (rad) of one jog."""
         ...
+
+
+class ExposureUnsupported(NotImplementedError):
+    """This camera's exposure time cannot be read or set from here; the message says why and
+    where it can be set instead (the camera's own tool, the frame server)."""
+
+
+@runtime_checkable
+class ExposureControl(Protocol):
+    """Cameras whose exposure time (s) can be read and set, per box camera (1 or 2).
+
+    ``set_exposure_s`` returns the exposure in effect afterwards (the device rounds to its
+    steps and keeps to its limits). Both raise :class:`ExposureUnsupported` for a camera that
+    cannot (e.g. HTTP snapshots), ``ValueError`` for a time that is not positive and finite.
+    The frames after a change are exposed for the new time.
+    """
+
+    def exposure_s(self, camera: int) -> float: ...
+
+    def set_exposure_s(self, camera: int, seconds: float) -> float: ...
+
+
+def check_exposure_s(seconds: float) -> float:
+    """``seconds`` as a float; ValueError unless positive and finite."""
+    value = float(seconds)
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"an exposure time must be positive and finite (s), got {seconds!r}")
+    return value
 
 
 @runtime_checkable

@@ -33,6 +33,13 @@ is at |e| = 1) clipped at 10, plus ``+1`` on success and ``-10`` on a failed rea
 
 What outlives an episode (the plan, the nominal readings, the accepted poses, the acceptance
 test and the reward) is the env's :class:`~linecal_env.session.LineSession`, ``env.session``.
+
+Exposure (``EnvSettings.auto_exposure``, rendered readings on a backend with the
+:class:`~linecal_env.backend.ExposureControl` capability): before every nominal reading the
+cameras' exposure is brought into its band (:mod:`linecal_env.auto_exposure`), so the
+nominal and the points after it are read at one exposure; :meth:`LineCalEnv.adjust_exposure`
+does the same on request (the campaign asks when frames clip or fade). What it changed is
+kept for :meth:`LineCalEnv.pop_exposure_adjustments`.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from linecal_env.auto_exposure import AutoExposure, AutoExposureSettings, ExposureAdjustment
 from linecal_env.backend import (
     Backend,
     BackendError,
@@ -85,6 +93,7 @@ class EnvSettings:
     predict_from_accepted: bool = True
     fusion: FusionConfig = field(default_factory=FusionConfig)
     nominal_fusion: FusionConfig | None = None  # more frames for the nominal reading
+    auto_exposure: AutoExposureSettings | None = None  # None: exposures are left as they are
 
     def __post_init__(self) -> None:
         if self.readings not in ("rendered", "analytic"):
@@ -145,6 +154,9 @@ class LineCalEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
         limit = np.array([OBS_LIMIT_MM, OBS_LIMIT_MM, OBS_LIMIT_DEG] * 2, dtype=np.float32)
         self.observation_space = spaces.Box(-limit, limit, dtype=np.float32)
+        wants_exposure = self.settings.auto_exposure is not None and self.settings.readings == "rendered"
+        self.auto_exposure = AutoExposure(self.settings.auto_exposure) if wants_exposure else None
+        self._exposure_log: list[ExposureAdjustment] = []
         self._fuser = ReadingFuser(self.settings.fusion)
         self._nominal_fuser = ReadingFuser(self.settings.nominal_fusion or self.settings.fusion)
         self.session = LineSession(line, backend.robot, self._acceptance(), self.settings.reward,
@@ -268,6 +280,24 @@ class LineCalEnv(gym.Env):
             raise ReadFailedError(f"no nominal reading at roll {self._roll:g}°", Failure.NOT_ACCEPTED)
         return reading
 
+    def adjust_exposure(self) -> list[ExposureAdjustment]:
+        """Bring the cameras' exposure into the band where the arm stands (nothing without
+        ``auto_exposure``); returns what was done (also kept for :meth:`pop_exposure_adjustments`).
+        Its frames count as images; a camera failure raises as a capture does."""
+        if self.auto_exposure is None:
+            return []
+        try:
+            done = self.auto_exposure.run(self.backend)
+        finally:
+            self._images += self.auto_exposure.frames
+        self._exposure_log += done
+        return done
+
+    def pop_exposure_adjustments(self) -> list[ExposureAdjustment]:
+        """What auto-exposure did since the last call (oldest first), for the night's log."""
+        done, self._exposure_log = self._exposure_log, []
+        return done
+
     # -- internals ------------------------------------------------------------------------
     def _reset_counters(self) -> None:
         self._steps = 0
@@ -290,6 +320,7 @@ class LineCalEnv(gym.Env):
 
     def _take_nominal(self, roll: float) -> None:
         self._approach(self.line.target_pose(self.backend.robot, 0, roll), planned=self.session.planned_joints(0, roll))
+        self.adjust_exposure()  # the nominal and the points after it at one (good) exposure
         reading = self._read_both(fuser=self._nominal_fuser)
         if reading is None:
             # _read_both records why before it returns None; BACKEND only if it ever did not

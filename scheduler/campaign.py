@@ -11,7 +11,10 @@ the fusion gate), a lost connection (reconnect with back-off). A robot fault sto
 campaign for an operator unless the config says ``on_robot_fault: retry``. A nominal
 reading spoiled by vibration is retaken; a resumed set whose nominal reading no longer
 matches the stored one (the box or the laser was knocked) is aborted and a new set begins
-(event ``nominal_disturbed``, the set's reason says so).
+(event ``nominal_disturbed``, the set's reason says so). With rendered readings the cameras'
+exposure is set before every nominal reading and again when a point's frames clip or fade
+(``saturated``, ``low-contrast``: the point is retried at once if it changed); each change is
+an ``exposure`` event.
 
 Resuming loses at most the point in progress. Every pose's IK branch is part of the line plan
 (:class:`~linecal_env.line_plan.LinePlan`, branches chosen for identifiability), so a restarted
@@ -91,6 +94,12 @@ FAILURE_ACTIONS: dict[Failure, Action] = {
     Failure.UNREACHABLE: Action.ABORT,
     Failure.SAFETY: Action.ABORT,
 }
+
+
+#: Frames too bright or too dim: auto-exposure is asked before the table's action.
+EXPOSURE_FAILURES = frozenset({Failure.SATURATED, Failure.LOW_CONTRAST})
+#: Immediate retries of one point after an exposure change (then the table's action).
+MAX_EXPOSURE_RETRIES = 2
 
 
 class CampaignStopped(Exception):
@@ -263,6 +272,7 @@ class Campaign:
         settings = EnvSettings(
             readings=cfg.readings, threshold_px=cfg.threshold_px, angle_threshold_deg=cfg.angle_threshold_deg,
             max_steps=cfg.max_steps, fusion=fusion, nominal_fusion=nominal_fusion,
+            auto_exposure=cfg.exposure.settings() if cfg.exposure.auto else None,
         )
         return LineCalEnv(backend, plan, settings, owns_backend=False)
 
@@ -502,12 +512,14 @@ class Campaign:
             try:
                 reading = env.take_nominal(roll)
             except BackendError as exc:
+                self._log_exposure(env, set_id, None)
                 if FAILURE_ACTIONS[exc.reason] is Action.ABORT:
                     raise CampaignStopped(f"line {line_id} roll {roll:g}: {exc}; change the run config") from None
                 self._recover(exc.reason, str(exc), set_id, None)
                 self.event("nominal_retry", f"roll {roll:g}: {exc.reason}: {exc}", set_id)
                 self._sleep(cfg.suspenders.pause_s)
                 continue
+            self._log_exposure(env, set_id, None)
             rejection = max((q.rejection_rate for q in env.nominal_quality), default=0.0)
             if rejection > cfg.suspenders.max_gate_rejection:
                 self.event("suspend", f"vibration during the nominal image (gate rejected {rejection:.0%}); retaking", set_id)
@@ -521,14 +533,19 @@ class Campaign:
     def _point_with_suspenders(self, env, policy, set_id: int, point: int, roll: float) -> PointOutcome:
         """Run one point until accepted, acting on each failure per :data:`FAILURE_ACTIONS`."""
         cfg = self.config
-        pauses = tries = 0
+        pauses = tries = exposures = 0
         while True:
             outcome = run_point(env, policy, point, roll)
+            self._log_exposure(env, set_id, point)
             if outcome.success:
                 return outcome
             failure = outcome.failure or Failure.NOT_ACCEPTED  # run_point names every failure
             action = FAILURE_ACTIONS[failure]
             what = f"point {point}: {outcome.describe()}"
+            if failure in EXPOSURE_FAILURES and exposures < MAX_EXPOSURE_RETRIES and self._reexpose(env, set_id, point):
+                exposures += 1
+                self.event("retry", f"{what}; exposure adjusted", set_id, point)
+                continue
             if action in (Action.RECONNECT, Action.CLEAR_FAULT):
                 self._recover(failure, outcome.detail, set_id, point)
                 continue
@@ -543,6 +560,21 @@ class Campaign:
                 self.event("retry", what, set_id, point)
                 continue
             return outcome
+
+    def _log_exposure(self, env: LineCalEnv, set_id: int | None, point: int | None) -> None:
+        """Write what auto-exposure did since the last call into the event log."""
+        for adjustment in env.pop_exposure_adjustments():
+            self.event("exposure", adjustment.describe(), set_id, point)
+
+    def _reexpose(self, env: LineCalEnv, set_id: int, point: int) -> bool:
+        """Frames clipped or faded: adjust the exposure where the arm stands; True if it changed."""
+        try:
+            changed = any(a.changed for a in env.adjust_exposure())
+        except BackendError as exc:  # a camera failing now is the suspenders' business
+            self.event("exposure", f"auto-exposure failed: {exc.reason}: {exc}", set_id, point)
+            changed = False
+        self._log_exposure(env, set_id, point)
+        return changed
 
     def _recover(self, failure: Failure, detail: str, set_id: int | None, point: int | None) -> None:
         """Act on a lost link or a robot fault (the table's RECONNECT / CLEAR_FAULT); other

@@ -16,6 +16,7 @@ Example (``configs/runs/demo-sim.yaml``)::
     start_time: "2026-12-14T19:00"
     retries: {point: 2, nominal: 3, aborted_sets: 2, reconnect_backoff_s: [1, 2, 5, 10, 30]}
     suspenders: {max_gate_rejection: 0.5, pause_s: 60, max_pauses_per_point: 5, on_robot_fault: stop}
+    exposure: {auto: true, target: [0.7, 0.9], max_step: 4, range_s: [0.0001, 0.5], max_frames: 6}
     identification: {method: constraint, params: null}
     output: ../../runs/demo-sim    # relative paths are relative to this file
 
@@ -37,6 +38,7 @@ from typing import Literal
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
+from linecal_env.auto_exposure import AutoExposureSettings
 from linecal_env.config_base import StrictModel
 from linecal_env.identification import EstimatorName
 from linecal_env.policies import PolicyName
@@ -159,6 +161,26 @@ class SuspenderSpec(StrictModel):
     on_robot_fault: Literal["stop", "retry"] = "stop"
 
 
+class ExposureSpec(StrictModel):
+    """Auto-exposure (:mod:`linecal_env.auto_exposure`): before each nominal reading and when
+    frames clip or fade, the line cores are brought to ``target`` (share of full scale), in
+    steps of at most ``max_step`` x, within ``range_s`` (s). Rendered readings only."""
+
+    auto: bool = True
+    target: tuple[float, float] = (0.7, 0.9)
+    max_step: float = Field(4.0, gt=1.0, le=100.0)
+    range_s: tuple[float, float] = (1e-4, 0.5)
+    max_frames: int = Field(6, ge=1, le=100)
+
+    @model_validator(mode="after")
+    def _valid(self) -> ExposureSpec:
+        self.settings()  # AutoExposureSettings says what is wrong
+        return self
+
+    def settings(self) -> AutoExposureSettings:
+        return AutoExposureSettings(self.target, self.max_step, self.range_s, self.max_frames)
+
+
 class IdentificationSpec(StrictModel):
     method: EstimatorName = "constraint"
     params: list[str] | None = None
@@ -181,6 +203,7 @@ class RunConfig(StrictModel):
     start_time: str = "2026-12-14T19:00"
     retries: RetrySpec = RetrySpec()
     suspenders: SuspenderSpec = SuspenderSpec()
+    exposure: ExposureSpec = ExposureSpec()
     identification: IdentificationSpec = IdentificationSpec()
     output: str
 
@@ -240,7 +263,7 @@ class RunConfig(StrictModel):
             path = Path(value)
             return str((path if path.is_absolute() else root / path).resolve())
 
-        payload = self.model_dump(exclude={"output", "window", "sets"})
+        payload = self._data_settings()
         payload["backend"]["cell"] = canonical(self.backend.cell)
         payload["backend"]["hardware"] = canonical(self.backend.hardware)
         payload["policy_model"] = canonical(self.policy_model)
@@ -250,7 +273,13 @@ class RunConfig(StrictModel):
         """The digest of LineCal 0.1 (paths as written in the file): campaigns started by it
         carry this one; :meth:`~scheduler.store.CampaignStore.bind_config` accepts it once and
         re-binds the campaign to :meth:`digest`."""
-        return _hash(self.model_dump(exclude={"output", "window", "sets"}))
+        return _hash(self._data_settings())
+
+    def _data_settings(self) -> dict:
+        """The settings that enter the digest; the default ``exposure`` section is left out, so
+        campaigns begun before it existed keep their digest and resume."""
+        exclude = {"output", "window", "sets"} | ({"exposure"} if self.exposure == ExposureSpec() else set())
+        return self.model_dump(exclude=exclude)
 
 
 def _hash(payload: dict) -> str:

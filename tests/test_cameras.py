@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 import types
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -14,11 +15,14 @@ from drivers.cameras import (
     CameraUnavailableError,
     FrameUnreadableError,
     GenICamCamera,
+    HttpPngCamera,
     OpenCVCamera,
     ReplayCamera,
     ReplayExhausted,
+    exposure_from_property,
+    exposure_property,
 )
-from linecal_env.backend import CameraFrame, CameraTimeoutError
+from linecal_env.backend import CameraFrame, CameraTimeoutError, ExposureUnsupported
 
 
 def write_frames(folder, count=3, dtype=np.uint8, suffix=".png"):
@@ -258,3 +262,72 @@ def test_genicam_missing_producer_file(fake_harvesters, tmp_path):
 def test_genicam_rejects_other_pixel_formats(cti):
     with pytest.raises(ValueError, match="Mono8 or Mono12"):
         GenICamCamera(1, cti, pixel_format="BayerRG8")
+
+
+# -- exposure control -------------------------------------------------------------------------
+
+def write_video(path, frames=3):
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 5.0, (32, 24))
+    assert writer.isOpened(), "OpenCV cannot write an MJPG AVI here"
+    for k in range(frames):
+        writer.write(np.full((24, 32, 3), 40 * k, np.uint8))
+    writer.release()
+    return path
+
+
+def test_opencv_exposure_units_convert_seconds_both_ways():
+    assert exposure_property(0.01, "v4l2") == pytest.approx(100.0)  # 100 us steps
+    assert exposure_property(1 / 32, "dshow") == pytest.approx(-5.0)  # log2 seconds
+    for units in ("v4l2", "dshow"):
+        assert exposure_from_property(exposure_property(0.0123, units), units) == pytest.approx(0.0123)
+    with pytest.raises(ValueError, match="positive and finite"):
+        exposure_property(0.0, "v4l2")
+
+
+def test_opencv_exposure_is_requested_on_the_capture_and_a_refusal_is_reported(tmp_path):
+    """A video file is a real VideoCapture whose backend has no exposure: the request for
+    CAP_PROP_EXPOSURE (10 ms = 100 V4L2 steps) reaches it and its refusal comes back as
+    ExposureUnsupported, never as a silently ignored setting."""
+    video = write_video(tmp_path / "night.avi")
+    with OpenCVCamera(1, str(video), exposure_units="v4l2") as camera:
+        assert camera.grab().image.shape == (24, 32)
+        with pytest.raises(ExposureUnsupported, match=r"refused CAP_PROP_EXPOSURE = 100 \(10 ms, v4l2 units\)"):
+            camera.set_exposure_s(0.01)
+        with pytest.raises(ExposureUnsupported, match="reports no CAP_PROP_EXPOSURE"):
+            camera.exposure_s()
+    with OpenCVCamera(1, str(video)) as camera, pytest.raises(ExposureUnsupported, match="give exposure_units"):
+        camera.set_exposure_s(0.01)
+    with pytest.raises(ValueError, match="v4l2 or dshow"):
+        OpenCVCamera(1, str(video), exposure_units="seconds")  # type: ignore[arg-type]
+
+
+@pytest.mark.skipif(not Path("/dev/video0").exists(), reason="no V4L2 camera (/dev/video0) on this machine")
+def test_opencv_sets_and_reads_back_a_v4l2_cameras_exposure():
+    with OpenCVCamera(1, 0, exposure_units="v4l2") as camera:
+        try:
+            applied = camera.set_exposure_s(0.01)
+        except ExposureUnsupported as exc:
+            pytest.skip(f"this V4L2 device has no settable exposure: {exc}")
+        assert applied == pytest.approx(0.01, rel=0.2)
+        assert camera.exposure_s() == pytest.approx(applied)
+
+
+def test_genicam_sets_exposure_time_in_microseconds_and_keeps_it_when_reopened(fake_harvesters, cti):
+    camera = GenICamCamera(1, cti, exposure_us=20000)
+    assert camera.exposure_s() == pytest.approx(0.02)
+    assert camera.set_exposure_s(0.004) == pytest.approx(0.004)
+    assert fake_harvesters.node_map.values["ExposureTime"] == pytest.approx(4000.0)
+    assert fake_harvesters.node_map.values["ExposureAuto"] == "Off"
+    camera.close()
+    fake_harvesters.node_map.values.clear()
+    camera.grab()  # reopened: configured with the exposure it was last given
+    assert fake_harvesters.node_map.values["ExposureTime"] == pytest.approx(4000.0)
+    camera.close()
+
+
+def test_replay_and_http_cameras_say_where_exposure_is_set(tmp_path):
+    write_frames(tmp_path / "cam1", count=1)
+    with pytest.raises(ExposureUnsupported, match="exposed when they were recorded"):
+        ReplayCamera(1, tmp_path / "cam1").set_exposure_s(0.01)
+    with pytest.raises(ExposureUnsupported, match="HTTP PNG snapshots .* set the exposure at the frame server"):
+        HttpPngCamera(2, "http://127.0.0.1:9/camera/2.png").exposure_s()

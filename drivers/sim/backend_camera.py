@@ -3,13 +3,14 @@
 With it a :class:`~drivers.real_backend.RealBackend` can drive an emulated controller (RMI or
 HSES emulator in front of the PyBullet cell) and still see the cell's optics: the robot
 goes over the network protocol, the frames come straight from the cell. For end-to-end
-tests of the real stack; a real cell uses :mod:`drivers.cameras`.
+tests of the real stack; a real cell uses :mod:`drivers.cameras`. Its exposure is the
+backend's (:class:`~linecal_env.backend.ExposureControl`), so auto-exposure works through it.
 """
 
 from __future__ import annotations
 
 from drivers.cameras import Camera
-from linecal_env.backend import Backend, CameraFrame
+from linecal_env.backend import Backend, CameraFrame, ExposureControl, ExposureUnsupported, capability
 
 
 class BackendCamera(Camera):
@@ -25,3 +26,16 @@ class BackendCamera(Camera):
 
     def grab(self) -> CameraFrame:
         return self.backend.capture(self.camera)
+
+    def _control(self) -> ExposureControl:
+        control = capability(self.backend, ExposureControl)
+        if control is None:
+            raise ExposureUnsupported(self._no_exposure_control())
+        return control
+
+    def exposure_s(self) -> float:
+        return self._control().exposure_s(self.camera)
+
+    def set_exposure_s(self, seconds: float) -> float:
+        """The backend's exposure of this camera (the simulated cell's, when it has one)."""
+        return self._control().set_exposure_s(self.camera, seconds)

@@ -13,6 +13,9 @@ what it must draw from where the beam is and how far it has travelled (thesis 3.
 - speckle dots, dust, ambient light, shot and read noise, gain, black level, saturation
   come from the renderer with the cell's sensor settings (its dust spots are drawn anew on
   the arms for every frame; the renderer has no way to pin them to the screen);
+- the exposure time scales the light collected (the laser, the ambient light and bright
+  dust's scatter, all given for the config's ``cameras.exposure_s``): shot noise follows
+  the light, read noise and the black level do not, and the sensor clips at full scale;
 - camera 2's frame is mirrored (:attr:`ScreenCamera.mirrored`).
 
 Lengths are configured on the screen in mm and converted with the camera's mm per pixel.
@@ -53,16 +56,17 @@ class CrossImager:
         self.camera = camera
         self.optics = optics
 
-    def spec(self, view: CrossView) -> CrossImageSpec:
-        """The renderer's description of one frame."""
+    def spec(self, view: CrossView, light: float = 1.0) -> CrossImageSpec:
+        """The renderer's description of one frame; ``light`` is the exposure over the
+        config's (the light collected scales with it)."""
         o, cam = self.optics, self.camera
         s = cam.mm_per_px
         k = cam.index - 1
         common: dict[str, Any] = dict(
             width=cam.width,
             height=cam.height,
-            ambient_fraction=o.ambient_fraction,
-            ambient_gradient_fraction=min(o.ambient_gradient_fraction, o.ambient_fraction),
+            ambient_fraction=light * o.ambient_fraction,
+            ambient_gradient_fraction=light * min(o.ambient_gradient_fraction, o.ambient_fraction),
             full_well_e=o.full_well_e,
             read_noise_e=o.read_noise_e,
             gain=o.gain,
@@ -92,13 +96,14 @@ class CrossImager:
             line_sigma_px=sigma_mm / s,
             line_sigma_end_px=o.line_end_widening * sigma_mm / s,
             blur_sigma_px=blur_mm / s,
-            peak_fraction=o.peak_fraction[k],
+            peak_fraction=light * o.peak_fraction[k],
             speckle_contrast=o.speckle_contrast,
             speckle_pitch_px=o.speckle_pitch_mm / s,
             speckle_dot_sigma_px=o.speckle_dot_mm / s,
             dust_count=o.dust_count[k],
             dust_sigma_px=DUST_SIZE_MM / s,
-            dust_amplitude=o.dust_amplitude,
+            # bright dust scatters the laser (more light, longer exposure); a shadow is a share
+            dust_amplitude=light * o.dust_amplitude if o.dust_amplitude > 0 else o.dust_amplitude,
             side_shapes=sides,
             side_gap_px=o.side_gap_mm / s,
             side_length_px=max(side_mm, 0.0) / s,
@@ -107,7 +112,8 @@ class CrossImager:
             **common,
         )
 
-    def render(self, view: CrossView, rng: np.random.Generator) -> tuple[np.ndarray, CrossTruth | None]:
-        """(image, truth): the mono frame and the renderer's ground truth (None: no cross)."""
-        image, truth = render_cross(self.spec(view), rng)
+    def render(self, view: CrossView, rng: np.random.Generator, light: float = 1.0) -> tuple[np.ndarray, CrossTruth | None]:
+        """(image, truth): the mono frame and the renderer's ground truth (None: no cross);
+        ``light`` as in :meth:`spec`."""
+        image, truth = render_cross(self.spec(view, light), rng)
         return image, (truth if view.visible else None)

@@ -130,13 +130,22 @@ class CameraSection(StrictModel):
     height: int = Field(1920, ge=48, le=MAX_CAMERA_SIDE_PX)
     field_width_mm: float = Field(50.0, gt=0)  # screen width seen by the image
     mm_per_px: float | None = Field(None, gt=0)  # overrides field_width_mm / width
+    # Exposure at the start of a night (s): the light of ``optics`` (peak_fraction, ambient,
+    # bright dust) is what this exposure collects; another exposure scales it in proportion,
+    # shot noise with it, read noise not (``PyBulletCell.set_exposure_s``).
     exposure_s: float = Field(0.05, gt=0)
+    exposure_limits_s: tuple[float, float] = (2e-5, 2.0)  # the camera's settable range (s)
     transfer_s: float = Field(0.15, ge=0)  # USB transfer and software after the exposure
     timeout_s: float = Field(2.0, gt=0)  # a dropped frame costs this long
 
     @model_validator(mode="after")
     def _pixels(self) -> CameraSection:
         check_image_size(self.width, self.height)
+        low, high = self.exposure_limits_s
+        if not 0 < low < high:
+            raise ValueError(f"exposure_limits_s must be [shortest, longest] with 0 < shortest < longest, got {list(self.exposure_limits_s)}")
+        if not low <= self.exposure_s <= high:
+            raise ValueError(f"exposure_s {self.exposure_s:g} s lies outside exposure_limits_s {list(self.exposure_limits_s)}")
         return self
 
     @property

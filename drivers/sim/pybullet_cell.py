@@ -15,6 +15,9 @@ The cell is the thesis's factory floor (chapters 3 and 5), not an ideal world:
   (``analytic``), always with the exact reading as ``truth`` for tests;
 - a **simulated clock** (:mod:`drivers.sim.clock`) advances by move, settle, exposure and
   transfer times; vibration (ringing after stops, random bursts) shakes the exposures;
+- each camera's **exposure time** can be set (:meth:`set_exposure_s`, the
+  :class:`~linecal_env.backend.ExposureControl` capability): it sets how long a frame takes
+  and how much light a rendered frame collects (brightness, shot noise, clipping);
 - faults can be injected (:meth:`drop_camera`, :meth:`lose_connection`, :meth:`block_laser`,
   :meth:`force_vibration`; random rates in the config).
 
@@ -53,7 +56,7 @@ from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
 from drivers.sim.robot_body import RobotBody
-from linecal_env.backend import Backend, BackendError, CameraFrame, PointKey
+from linecal_env.backend import Backend, BackendError, CameraFrame, PointKey, check_exposure_s
 from linecal_env.optics.box_geometry import BoxGeometry
 from linecal_env.robot_config import ConfigError, load_robot
 from linecal_env.robot_model import RobotModel
@@ -203,6 +206,7 @@ class PyBulletCell(Backend):
         self._q_true = self.controller.joints
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
+        self._exposure = [float(self.config.cameras.exposure_s)] * 2
         self.moves = 0
         self.frames = 0
 
@@ -225,7 +229,8 @@ class PyBulletCell(Backend):
         """What the next point starts from, JSON-ready: ``time_s`` (clock, s), ``joints``
         (controller angles, rad), ``true_joints`` (where the true arm stands: controller +
         backlash + repeatability, rad), ``backlash`` (arm-minus-motor offset, rad),
-        ``last_stop_s`` (s, None if never stopped) and ``speed_percent``."""
+        ``last_stop_s`` (s, None if never stopped), ``speed_percent`` and ``exposure_s`` (both
+        cameras' exposure times, s)."""
         self._check_open()
         return {
             "time_s": float(self.clock.now),
@@ -234,6 +239,7 @@ class PyBulletCell(Backend):
             "backlash": [float(v) for v in self.backlash.offset],
             "last_stop_s": float(self._last_stop) if np.isfinite(self._last_stop) else None,
             "speed_percent": int(self.speed_percent),
+            "exposure_s": [float(e) for e in self._exposure],
         }
 
     @_serialised
@@ -253,6 +259,8 @@ class PyBulletCell(Backend):
         last = state.get("last_stop_s")
         self._last_stop = -np.inf if last is None else float(last)
         self.speed_percent = int(state.get("speed_percent", self.speed_percent))
+        for camera, seconds in enumerate(list(state.get("exposure_s", self._exposure)), start=1):
+            self.set_exposure_s(camera, seconds)
 
     # -- Backend: robot -----------------------------------------------------------------------
     @_serialised
@@ -303,7 +311,8 @@ class PyBulletCell(Backend):
             raise camera_timeout(camera, cam_cfg.timeout_s)
         self.clock.wait_until(self._last_stop + self.config.motion.settle_time_s)
         t0 = self.clock.now
-        poses, shake = self._exposure_poses(t0, t0 + cam_cfg.exposure_s)
+        exposure = self._exposure[camera - 1]
+        poses, shake = self._exposure_poses(t0, t0 + exposure)
         hits = self.tracer.trace(poses).screens[camera - 1]
         screen_camera = self.cameras[camera - 1]
         readings = screen_camera.readings(hits)
@@ -311,19 +320,19 @@ class PyBulletCell(Backend):
         exposed = readings[1:] if len(readings) > 1 else readings
         mean = average_readings(exposed)
         smear = float(np.sqrt(0.5 * np.mean(np.sum((exposed[:, :2] - mean[:2]) ** 2, axis=1)))) if visible else 0.0
-        self.clock.advance(cam_cfg.exposure_s)
+        self.clock.advance(exposure)
         frame = CameraFrame(camera=camera, time=self.clock.now)
         frame.truth = readings[0].copy() if hits.visible[0] else None
         blocked = next((str(b) for b in hits.blocked_by if b), "")
         frame.info = {"visible": visible, "blocked_by": blocked, "shake_peak": shake, "smear_mm": smear,
-                      "mode": self.config.readings.mode}
+                      "mode": self.config.readings.mode, "exposure_s": exposure}
         rng = self._streams[f"camera{camera}"]
         if self.config.readings.mode == "analytic":
             frame.reading = self._noisy_reading(camera, mean, visible, rng)
         else:
             u, v, angle = screen_camera.to_pixels(mean)[0] if visible else (0.0, 0.0, 0.0)
             view = CrossView(visible, float(u), float(v), float(angle), float(np.nanmean(hits.path_mm)) if visible else 0.0, smear)
-            frame.image, truth = self._imagers[camera - 1].render(view, rng)
+            frame.image, truth = self._imagers[camera - 1].render(view, rng, exposure / cam_cfg.exposure_s)
             frame.info["image_truth"] = truth
         frame.info["in_view"] = bool(visible and screen_camera.in_view(mean)[0])
         self.clock.advance(cam_cfg.transfer_s)
@@ -351,6 +360,25 @@ class PyBulletCell(Backend):
         if not visible or not self.cameras[camera - 1].in_view(mean, r.edge_margin_fraction)[0]:
             return None
         return mean + noise
+
+    # -- ExposureControl ------------------------------------------------------------------------
+    @_serialised
+    def exposure_s(self, camera: int) -> float:
+        """Exposure time (s) of ``camera``'s next frames."""
+        if camera not in (1, 2):
+            raise ValueError(f"camera must be 1 or 2, got {camera!r}")
+        return self._exposure[camera - 1]
+
+    @_serialised
+    def set_exposure_s(self, camera: int, seconds: float) -> float:
+        """Expose ``camera``'s next frames for ``seconds``, kept within the config's
+        ``cameras.exposure_limits_s``; returns the time set. A rendered frame collects light in
+        proportion (analytic readings keep their configured noise)."""
+        if camera not in (1, 2):
+            raise ValueError(f"camera must be 1 or 2, got {camera!r}")
+        low, high = self.config.cameras.exposure_limits_s
+        self._exposure[camera - 1] = float(np.clip(check_exposure_s(seconds), low, high))
+        return self._exposure[camera - 1]
 
     @_serialised
     def camera_calibration(self, camera: int) -> CameraCalibration:

@@ -2,7 +2,8 @@
 
 Entry points: :func:`detect_cross` (an array) and :func:`detect_cross_in_file`, returning a
 :class:`CrossDetection` or raising a :class:`DetectionError` subclass;
-:class:`CameraCalibration` turns pixels into screen millimetres.
+:class:`CameraCalibration` turns pixels into screen millimetres; :func:`meter_exposure`
+says how brightly a frame shows the cross (for auto-exposure).
 """
 
 from linecal_env.vision.camera_model import CameraCalibration, ScreenCross
@@ -16,6 +17,7 @@ from linecal_env.vision.errors import (
     Saturated,
     UnreadableImage,
 )
+from linecal_env.vision.exposure_meter import ExposureReading, meter_exposure
 from linecal_env.vision.image_io import load_image
 from linecal_env.vision.params import METHODS, DetectParams
 from linecal_env.vision.results import CrossDetection, LineFit
@@ -28,6 +30,7 @@ __all__ = [
     "CrossNearEdge",
     "DetectParams",
     "DetectionError",
+    "ExposureReading",
     "LineFit",
     "LowContrast",
     "NoCross",
@@ -37,4 +40,5 @@ __all__ = [
     "detect_cross",
     "detect_cross_in_file",
     "load_image",
+    "meter_exposure",
 ]

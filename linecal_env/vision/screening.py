@@ -27,10 +27,12 @@ _FLANK_SIGMAS = 4.0  # a flank pixel clears the background by this many noise si
 @dataclass(frozen=True)
 class LineStrips:
     """Strips across one coarse line: each one's peak above its local background (image
-    units, a 3-px running mean so single noisy pixels don't read high) and its clipping."""
+    units, a 3-px running mean so single noisy pixels don't read high), its brightest pixel
+    (image units, background included) and its clipping."""
 
     direction: str
     peaks: np.ndarray
+    maxima: np.ndarray
     clip: Clipping
 
 
@@ -62,8 +64,9 @@ def line_strips(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, direc
     background = edge_background(strips)[inside]
     smoothed = (v[:, :-2] + v[:, 1:-1] + v[:, 2:]) / np.float32(3.0)
     peaks = (smoothed.max(axis=1) - background).astype(np.float64)
+    maxima = v.max(axis=1).astype(np.float64)
     clip = clipping(v, stats.saturation, background + _FLANK_SIGMAS * stats.noise_sigma)
-    return LineStrips(direction, peaks, clip)
+    return LineStrips(direction, peaks, maxima, clip)
 
 
 def screen_arms(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, params: DetectParams) -> ArmScreening:
