@@ -1,7 +1,7 @@
 """Benchmark: cross detection against the share of clipped (saturated) arm cross-sections.
 
-    python bench/bench_saturation.py [--seeds 12] [--shares 0,10,20,30,40,50,60] [--speckle 0.3,0.8]
-                                     [--estimators] [--label new]
+    python bench/bench_saturation.py [--seeds 12] [--shares 0,10,20,30,40,50,60] [--overexposed 2,4,10]
+                                     [--speckle 0.3,0.8] [--estimators] [--label new]
 
 Frames are the detection benchmark's nominal 2560x1920 frames (:mod:`bench_detect`: the
 renderer's default spec, centre within +-100 px and angle within +-3 deg of upright) made
@@ -9,7 +9,9 @@ brighter until a given share of the arms' cross-sections clips at full scale. Th
 measured on the image, independently of the detector: cross-sections every pixel along each
 arm from 10 % to 90 % of its length (the centre, where the two lines add, left out), each
 clipped when a pixel within 3 profile sigmas of the line's true centre reads full scale.
-For each share the laser brightness (``peak_fraction``) is found by bisection on two frames.
+For each share the laser brightness (``peak_fraction``) is found by bisection on two frames;
+``--overexposed`` adds lasers that many times brighter than full scale (every core clipped).
+Every share sees the same seeds (centre, angle, dot pattern), so rows differ by light only.
 Two lasers: the nominal one (speckle contrast 0.3) and a bright, strongly speckled one (0.8).
 
 Per share: frames measured / refused (and why), centre error (radial rms, px), angle error
@@ -233,6 +235,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=12, help="frames per share")
     parser.add_argument("--shares", default="0,10,20,30,40,50,60", help="clipped cross-sections, percent")
+    parser.add_argument("--overexposed", default="2,4,10", help="extra rows: peak at these multiples of full well")
     parser.add_argument("--speckle", default="0.3,0.8", help="speckle contrasts of the lasers")
     parser.add_argument("--estimators", action="store_true", help="add the per-cross-section estimator comparison")
     parser.add_argument("--label", default="this tree", help="names the code measured in the output")
@@ -247,10 +250,11 @@ def main() -> None:
               "angle rms deg | stated radial sigma px (median) | error/sigma std u/v/angle |")
         print("|---|---|---|---|---|---|---|---|---|")
         examples = []
-        for share in shares:
-            peak = peak_for_share(share, speckle)
+        rows = [(f"{share:.0%}", peak_for_share(share, speckle)) for share in shares]
+        rows += [(f"{x:g}x full scale", float(x)) for x in args.overexposed.split(",") if x]
+        for label, peak in rows:
             tally = run_condition(peak, speckle, args.seeds)
-            print(f"| {share:.0%} | {peak:.3f} | {tally.row()} |")
+            print(f"| {label} | {peak:.3f} | {tally.row()} |")
             examples += tally.messages
         for message in examples[:1]:
             print(f"\nfirst refusal: {message}")

@@ -124,3 +124,14 @@ def test_linecal_main_runs_detect(frames, capsys):
     assert main(["detect", paths["png"], "--centre", "1,2"]) == 1
     assert "--centre needs --mm-per-px" in capsys.readouterr().err
     assert main(["detect", paths["blank"]]) == 2
+
+
+def test_an_overexposed_frame_is_measured_and_says_its_cores_clip(tmp_path, capsys):
+    image, truth = render_cross(dataclasses.replace(SPEC, peak_fraction=3.0), 3)
+    path = tmp_path / "bright.png"
+    cv2.imwrite(str(path), image)
+    assert run_detect([str(path)]) == 0
+    line = capsys.readouterr().out.strip()
+    match = re.search(r"u=([-\d.]+) v=([-\d.]+) px .*\[cores clipped on (\d+) % of the cross-sections\]", line)
+    assert match, line
+    assert float(match.group(1)) == pytest.approx(truth.u, abs=0.2) and int(match.group(3)) > 90

@@ -18,6 +18,8 @@ clock: simulated
 start_time: "2026-12-14T18:55"
 retries: {point: 2, nominal: 3}
 suspenders: {max_gate_rejection: 0.5, pause_s: 60, max_pauses_per_point: 5, on_robot_fault: stop}
+# Line cores at 70-90 % of full scale, set before each nominal reading and when frames clip or fade.
+exposure: {auto: true, target: [0.7, 0.9], max_step: 4, range_s: [0.0001, 0.5]}
 # Joint zeros, twists and the laser's mounting: a single 1.1 m line pins the link lengths down
 # only to 0.1-6 mm, and fitted that loosely they cost more accuracy than they correct
 # (docs/BENCHMARKS.md, the main job). What the data cannot see among these is held and reported.

@@ -95,6 +95,8 @@ def _text_line(image: str, result: dict) -> str:
     )
     if "x_mm" in result:
         line += f"  x={result['x_mm']:.4f} z={result['z_mm']:.4f} mm gamma={result['gamma_deg']:.4f} deg"
+    if result["saturated"]:
+        line += f"  [cores clipped on {100 * result['saturated_fraction']:.0f} % of the cross-sections]"
     return line
 
 
