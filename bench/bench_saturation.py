@@ -251,7 +251,7 @@ def main() -> None:
         print("|---|---|---|---|---|---|---|---|---|")
         examples = []
         rows = [(f"{share:.0%}", peak_for_share(share, speckle)) for share in shares]
-        rows += [(f"{x:g}x full scale", float(x)) for x in args.overexposed.split(",") if x]
+        rows += [(f"{float(x):g}x full scale", float(x)) for x in args.overexposed.split(",") if x]
         for label, peak in rows:
             tally = run_condition(peak, speckle, args.seeds)
             print(f"| {label} | {peak:.3f} | {tally.row()} |")

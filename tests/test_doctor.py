@@ -94,6 +94,7 @@ def test_doctor_fanuc_all_good(linecal, rmi, frames, tmp_path, capsys):
     assert "FANUC Remote Motion Interface (R912), RMI 1.0" in out
     assert "J1     5.000" in out and "differs from the robot config's FK by 0.000 mm" in out
     assert out.count("cross: u ") == 2 and "all checks passed" in out
+    assert out.count("exposure: not adjustable from LineCal (camera ") == 2  # replayed frames: said, not a problem
     assert [p for p in rmi.received if "Instruction" in p] == []  # doctor never moves
     assert "FRC_Disconnect" in [p.get("Communication") for p in rmi.received]
 

@@ -69,9 +69,9 @@ def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int 
     spacing = (k - 1) - (n_edge - 1)
     slope = (v[:, -n_edge:].mean(axis=1) - v[:, :n_edge].mean(axis=1)) / spacing
     usable = np.ones(slope.size, bool)
-    if saturation is not None:
+    if reaches_full_scale(v, saturation):
         edges = np.concatenate([v[:, :n_edge], v[:, -n_edge:]], axis=1)
-        usable = ~(edges >= np.float32(0.999 * saturation)).any(axis=1)
+        usable = ~(edges >= np.float32(0.999 * float(saturation or 0.0))).any(axis=1)
     out = np.zeros_like(slope)
     for a in np.unique(arm):
         sel = np.flatnonzero(arm == a)
@@ -164,6 +164,16 @@ class Clipping:
         """(n,) bool: clipped with no unclipped flank on at least one side."""
         return ~self.measurable
 
+    @classmethod
+    def none(cls, n: int) -> Clipping:
+        """``n`` cross-sections of which none is clipped."""
+        return cls(np.zeros(n, bool), np.ones(n, bool))
+
+
+def reaches_full_scale(values: np.ndarray, saturation: float | None) -> bool:
+    """Whether any pixel of ``values`` is at full scale (the quick test before :func:`clipping`)."""
+    return saturation is not None and values.size > 0 and float(values.max()) >= 0.999 * saturation
+
 
 def clipping(values: np.ndarray, saturation: float | None, lit_floor: np.ndarray | float,
              valid: np.ndarray | None = None) -> Clipping:
@@ -174,8 +184,8 @@ def clipping(values: np.ndarray, saturation: float | None, lit_floor: np.ndarray
     ``valid`` (n, k) limits both to the pixels that enter the measurement (the window).
     """
     n = values.shape[0]
-    if saturation is None:
-        return Clipping(np.zeros(n, bool), np.ones(n, bool))
+    if saturation is None or not reaches_full_scale(values, saturation):
+        return Clipping.none(n)
     valid = np.ones(values.shape, bool) if valid is None else valid
     clipped = (values >= np.float32(0.999 * saturation)) & valid
     saturated = clipped.any(axis=1)

@@ -49,6 +49,7 @@ from linecal_env.vision.profiles import (
     edge_background,
     edge_gradient,
     gather_strips,
+    reaches_full_scale,
     smooth_along,
     thresholded_centroid,
     windowed_centroids,
@@ -273,9 +274,13 @@ def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, locat
         result = windowed_centroids(strips, background, predicted, half_width, params.centroid_power, gradient)
         amplitude = result.flux / (math.sqrt(2.0 * math.pi) * sigma)
         good = strips.inside & (amplitude >= located.gate_level)
-        offsets = (strips.first - predicted)[:, None] + np.arange(strips.values.shape[1])[None, :]
-        in_window = np.abs(offsets) < half_width[:, None] + 0.5
-        clip = clipping(strips.values, stats.saturation, background + _NOISE_GATE_SIGMAS * stats.noise_sigma, in_window)
+        if reaches_full_scale(strips.values, stats.saturation):
+            offsets = (strips.first - predicted)[:, None] + np.arange(strips.values.shape[1])[None, :]
+            in_window = np.abs(offsets) < half_width[:, None] + 0.5
+            clip = clipping(strips.values, stats.saturation, background + _NOISE_GATE_SIGMAS * stats.noise_sigma,
+                            in_window)
+        else:
+            clip = Clipping.none(t.size)
         usable = good & clip.measurable  # a plateau without both flanks steers neither widths nor lines
         measured = np.where(usable, result.sigma / rms_ratio, np.nan)
         typical = float(np.nanmedian(measured)) if usable.any() else geo.sigma_axis

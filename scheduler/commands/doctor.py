@@ -27,7 +27,7 @@ from drivers.hardware_config import (
     inspect_hardware_config,
 )
 from drivers.tool_jog import pose_difference
-from linecal_env.backend import BackendError, ConnectionLostError, RobotFaultError
+from linecal_env.backend import BackendError, ConnectionLostError, ExposureUnsupported, RobotFaultError
 from linecal_env.robot_config import ConfigError
 from scheduler.errors import CliError
 
@@ -220,6 +220,10 @@ def _check_camera(hw: LoadedHardware, slot: int, detect, findings: Findings) -> 
             findings.problem(f"camera {slot}: the frame has no image")
             return
         print(f"  frame: {image.shape[1]}x{image.shape[0]} px, {image.dtype}, DN {int(image.min())}..{int(image.max())}")
+        try:
+            print(f"  exposure: {1e3 * camera.exposure_s():.4g} ms (auto-exposure adjusts it)")
+        except ExposureUnsupported as exc:  # a fact about the camera, not a problem
+            print(f"  exposure: not adjustable from LineCal ({exc})")
         calibration = hw.config.cameras[slot - 1].calibration
         if calibration is not None:
             cal = calibration.calibration()
@@ -238,6 +242,7 @@ def _check_camera(hw: LoadedHardware, slot: int, detect, findings: Findings) -> 
             return
         print(f"  cross: u {cross.u:.2f} px, v {cross.v:.2f} px, angle {cross.angle_deg:.3f} deg "
               f"(sigma {cross.sigma_u:.3f} / {cross.sigma_v:.3f} px, {cross.sigma_angle_deg:.4f} deg, "
-              f"SNR {cross.peak_snr:.0f})")
+              f"SNR {cross.peak_snr:.0f})" + (f", cores clipped on {100 * cross.saturated_fraction:.0f} % of the "
+                                             "cross-sections" if getattr(cross, "saturated", False) else ""))
     finally:
         camera.close()
