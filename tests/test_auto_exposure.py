@@ -15,7 +15,9 @@ from drivers.sim.pybullet_cell import PyBulletCell
 from linecal_env import load_robot
 from linecal_env.auto_exposure import AutoExposure, AutoExposureSettings, next_exposure
 from linecal_env.backend import ExposureControl, capability
+from linecal_env.robot_config import ConfigError
 from linecal_env.vision import ExposureReading, detect_cross, meter_exposure
+from scheduler.run_config import load_run_config
 from scheduler.store import CampaignStore
 
 SMALL = {"cameras": {"width": 320, "height": 240}}
@@ -214,3 +216,28 @@ def test_frames_that_fade_mid_night_are_re_exposed_and_the_point_retried(tmp_pat
         assert lengthened and all("dim" in e["message"] for e in lengthened), kinds
         assert ("suspend", 1) not in kinds  # no pause: the exposure was the cure
         assert summary.sets_done == 1 and sorted(p["point"] for p in store.poses()) == [0, 1, 2]
+
+
+@pytest.mark.parametrize("section, says", [
+    ({"target": [0.9, 0.7]}, "target must be [low, high]"),
+    ({"target": [0.7, 1.0]}, "high < 0.98"),
+    ({"range_s": [0.5, -1.0]}, "range_s must be [shortest, longest]"),
+    ({"range_s": [0.0, 0.1]}, "0 < shortest"),
+    ({"max_step": 1.0}, "greater than 1"),
+    ({"max_frames": 0}, "greater than or equal to 1"),
+])
+def test_a_bad_exposure_section_is_one_line_naming_it(tmp_path, section, says):
+    path = write_config(tmp_path, exposure=section)
+    with pytest.raises(ConfigError) as info:
+        load_run_config(path)
+    message = str(info.value)
+    assert "\n" not in message and "run.yaml" in message and "exposure" in message and says in message, message
+
+
+def test_the_default_exposure_section_keeps_a_campaigns_digest(tmp_path):
+    """Campaigns begun before the section existed resume: the default one is not in the digest."""
+    (tmp_path / "a").mkdir(), (tmp_path / "b").mkdir(), (tmp_path / "c").mkdir()
+    plain, base = load_run_config(write_config(tmp_path / "a"))
+    explicit, _ = load_run_config(write_config(tmp_path / "b", exposure={"auto": True, "target": [0.7, 0.9]}))
+    other, _ = load_run_config(write_config(tmp_path / "c", exposure={"target": [0.5, 0.8]}))
+    assert plain.digest(base) == explicit.digest(base) != other.digest(base)
