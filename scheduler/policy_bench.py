@@ -59,8 +59,9 @@ import math
 import os
 import platform
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -69,8 +70,9 @@ import numpy as np
 
 from linecal_env.env import EnvSettings, LineCalEnv
 from linecal_env.failures import Failure
-from linecal_env.policies import POLICY_NAMES, make_policy
+from linecal_env.policies import POLICY_NAMES, PolicySpecError, available_policies, check_policy_spec, make_policy
 from linecal_env.policies.base import AdjustmentPolicy, PolicyContext
+from linecal_env.policies.external import installed_policies, is_import_path
 from linecal_env.start_states import OffsetSpec, StartState, begin_episode, sample_start_states
 
 SCHEMA = "linecal.policy_bench/1"
@@ -196,20 +198,44 @@ class BenchResult:
 
 # -- policies -------------------------------------------------------------------------------
 def parse_policies(text: str | Sequence[str]) -> list[str]:
-    """``"thesis,jacobian"`` → ``["thesis", "jacobian"]``; unknown or repeated names raise."""
+    """``"thesis,jacobian,mypkg.mod:MyPolicy"`` → a list of policy specs (built-in names,
+    ``linecal.policies`` entry-point names, import paths ``module:Class``; see
+    :func:`linecal_env.policies.make_policy`). Empty lists, repeated specs and unknown plain
+    names raise :class:`PolicySpecError`; import paths are checked by :func:`check_policies`."""
     names = [n.strip() for n in text.split(",")] if isinstance(text, str) else [str(n).strip() for n in text]
     names = [n for n in names if n]
     if not names:
-        raise ValueError(f"give at least one policy of {', '.join(POLICY_NAMES)}")
-    unknown = [n for n in names if n not in POLICY_NAMES]
+        raise PolicySpecError(f"give at least one policy: {available_policies()}")
+    installed = installed_policies()
+    unknown = [n for n in names if n not in POLICY_NAMES and n not in installed and not is_import_path(n)]
     if unknown:
-        raise ValueError(f"unknown policies {unknown}; choose from {', '.join(POLICY_NAMES)}")
+        raise PolicySpecError(f"unknown policies {unknown}; choose from {available_policies()}")
     if len(set(names)) != len(names):
-        raise ValueError(f"policy listed twice in {names}")
+        raise PolicySpecError(f"policy listed twice in {names}")
     return names
 
 
+def check_policies(names: Sequence[str], model_path: str | Path | None = None) -> None:
+    """Build each policy once in this process, so a bad import path, a constructor that fails or
+    a missing model is reported before the sweep, not by a worker."""
+    for name in names:
+        check_policy_spec(name)
+    if "learned" in names:
+        from linecal_env.policies.learned import DEFAULT_MODEL, load_learned_model
+
+        load_learned_model(model_path or DEFAULT_MODEL)
+
+
 # -- one episode ----------------------------------------------------------------------------
+_POLICY_STREAM = 0x706F6C  # keeps the policy's random stream apart from the cell's, which also start from start.seed
+
+
+def policy_seed(start: StartState) -> int:
+    """The seed a policy gets for ``start`` (:attr:`PolicyContext.seed`): fixed by the start
+    state alone, and independent of the cell's own streams of that start."""
+    return int(np.random.SeedSequence([start.seed, _POLICY_STREAM]).generate_state(1)[0])
+
+
 def _centre_error_px(env: LineCalEnv, obs: np.ndarray) -> float:
     """Larger of the two cameras' centre distances from the nominal reading (px)."""
     mm_per_px = env.threshold_mm / env.settings.threshold_px
@@ -230,7 +256,7 @@ def run_episode(env: LineCalEnv, policy: AdjustmentPolicy, start: StartState, po
     reason = f"start: {begun.failure.value}" if begun.failure else None
     wall0 = time.perf_counter()
     if not begun.done:
-        policy.start_episode(PolicyContext.from_env(env), begun.obs)
+        policy.start_episode(PolicyContext.from_env(env, seed=policy_seed(start)), begun.obs)
         while True:
             obs_next, _, terminated, truncated, info = env.step(policy.act(obs))
             if info["read_failure"]:
@@ -269,7 +295,10 @@ def run_episode(env: LineCalEnv, policy: AdjustmentPolicy, start: StartState, po
 
 
 # -- workers --------------------------------------------------------------------------------
-_WORKER_ENVS: dict[str, LineCalEnv] = {}  # one env per config in each worker process
+Task = tuple[str, StartState]  # (policy spec, start state)
+Job = tuple[BenchConfig, list[Task]]  # tasks of one config, run in one worker call
+_WORKER_ENVS: OrderedDict[str, LineCalEnv] = OrderedDict()  # the envs of the last configs in this process
+_WORKER_ENVS_KEPT = 2  # a suite sends a worker many configs; an env is cheap to rebuild (the seeded reset redoes the nominal)
 
 
 def _worker_env(config: BenchConfig) -> LineCalEnv:
@@ -277,11 +306,14 @@ def _worker_env(config: BenchConfig) -> LineCalEnv:
     env = _WORKER_ENVS.get(key)
     if env is None:
         env = _WORKER_ENVS[key] = config.make_env()
+        while len(_WORKER_ENVS) > _WORKER_ENVS_KEPT:
+            _WORKER_ENVS.popitem(last=False)[1].close()
+    _WORKER_ENVS.move_to_end(key)
     return env
 
 
-def run_tasks(config: BenchConfig, tasks: list[tuple[str, StartState]]) -> list[EpisodeResult]:
-    """Run (policy name, start state) tasks in this process, on this process's env."""
+def run_tasks(config: BenchConfig, tasks: list[Task]) -> list[EpisodeResult]:
+    """Run (policy spec, start state) tasks in this process, on this process's env of ``config``."""
     env = _worker_env(config)
     return [run_episode(env, make_policy(name, config.model_path), start, name) for name, start in tasks]
 
@@ -291,25 +323,41 @@ def _chunks(tasks: list, n_chunks: int) -> list[list]:
     return [tasks[i::n_chunks] for i in range(n_chunks)]
 
 
-def _run_local(config: BenchConfig, tasks: list, workers: int, progress: Callable[[int, int], None] | None) -> list[EpisodeResult]:
-    results: list[EpisodeResult] = []
+def make_jobs(config: BenchConfig, tasks: list[Task], workers: int) -> list[Job]:
+    """``tasks`` of one config cut into worker calls: one task each in this process (progress
+    per episode), about four calls per worker otherwise (balance without per-task overhead)."""
     if workers == 1:
-        for k, task in enumerate(tasks, start=1):
-            results.extend(run_tasks(config, [task]))
+        return [(config, [task]) for task in tasks]
+    return [(config, chunk) for chunk in _chunks(tasks, 4 * workers)]
+
+
+Progress = Callable[[int, int], None]
+
+
+def _run_local(jobs: list[Job], workers: int, progress: Progress | None) -> list[list[EpisodeResult]]:
+    total = sum(len(tasks) for _, tasks in jobs)
+    results: list[list[EpisodeResult]] = [[] for _ in jobs]
+    done = 0
+    if workers == 1:
+        for k, (config, tasks) in enumerate(jobs):
+            results[k] = run_tasks(config, tasks)
+            done += len(tasks)
             if progress:
-                progress(k, len(tasks))
+                progress(done, total)
         return results
     # spawn, not fork: a forked PyBullet client or torch thread pool is not safe to share.
-    chunks = _chunks(tasks, 4 * workers)
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        for part in pool.map(run_tasks, [config] * len(chunks), chunks):
-            results.extend(part)
+        futures = {pool.submit(run_tasks, config, tasks): k for k, (config, tasks) in enumerate(jobs)}
+        for future in as_completed(futures):
+            k = futures[future]
+            results[k] = future.result()
+            done += len(jobs[k][1])
             if progress:
-                progress(len(results), len(tasks))
+                progress(done, total)
     return results
 
 
-def _run_ray(config: BenchConfig, tasks: list, workers: int, progress: Callable[[int, int], None] | None) -> list[EpisodeResult]:
+def _run_ray(jobs: list[Job], workers: int, progress: Progress | None) -> list[list[EpisodeResult]]:
     try:
         import ray
     except ImportError:
@@ -318,16 +366,49 @@ def _run_ray(config: BenchConfig, tasks: list, workers: int, progress: Callable[
         # RAY_ADDRESS (if set) joins an existing cluster; otherwise a local one is started.
         ray.init(address=os.environ.get("RAY_ADDRESS"), include_dashboard=False, log_to_driver=False)
     remote = ray.remote(run_tasks)
-    refs = [remote.remote(config, chunk) for chunk in _chunks(tasks, 4 * workers)]
-    results: list[EpisodeResult] = []
-    for part in ray.get(refs):
-        results.extend(part)
+    refs = [remote.remote(config, tasks) for config, tasks in jobs]
+    total = sum(len(tasks) for _, tasks in jobs)
+    results: list[list[EpisodeResult]] = []
+    for ref in refs:
+        results.append(ray.get(ref))
         if progress:
-            progress(len(results), len(tasks))
+            progress(sum(len(r) for r in results), total)
     return results
 
 
+def run_jobs(jobs: list[Job], workers: int = 1, engine: str = "local",
+             progress: Progress | None = None) -> list[list[EpisodeResult]]:
+    """Run every job (one config's tasks) locally or on Ray; results in the order of ``jobs``,
+    whatever the order they finished in. ``progress(done, total)`` counts episodes."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    runner = _run_local if engine == "local" else _run_ray
+    return runner(jobs, workers, progress)
+
+
 # -- the sweep ------------------------------------------------------------------------------
+def prepare(config: BenchConfig, policies: Sequence[str]) -> list[str]:
+    """The parsed policy list, after checking in this process what a worker would fail on
+    later: the cell config, each policy (import path, constructor) and the learned model."""
+    names = parse_policies(policies)
+    from drivers.sim.cell_config import load_cell_config
+
+    load_cell_config(config.cell, config.cell_overrides)
+    check_policies(names, config.model_path)
+    return names
+
+
+def summarise_bench(config: BenchConfig, names: list[str], starts: list[StartState], results: list[EpisodeResult],
+                    seed: int, workers: int, engine: str, wall_s: float) -> BenchResult:
+    """The :class:`BenchResult` of one config's episodes (any order)."""
+    order = {name: k for k, name in enumerate(names)}
+    results = sorted(results, key=lambda r: (order[r.policy], r.index))
+    summary = {name: summarise([r for r in results if r.policy == name]) for name in names}
+    return BenchResult(config, names, seed, workers, engine, wall_s, starts, results, summary, compare(summary))
+
+
 def run_bench(
     config: BenchConfig,
     policies: Sequence[str],
@@ -335,35 +416,19 @@ def run_bench(
     seed: int = 0,
     workers: int = 1,
     engine: str = "local",
-    progress: Callable[[int, int], None] | None = None,
+    progress: Progress | None = None,
 ) -> BenchResult:
     """Every policy from the same ``episodes`` start states of ``seed``; summarised.
 
     ``workers`` processes (local) or Ray tasks in flight (ray); results do not depend on it.
     """
-    names = parse_policies(policies)
-    if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if workers < 1:
-        raise ValueError(f"workers must be at least 1, got {workers}")
-    # Fail before the sweep, in the parent, with the loaders' own messages.
-    from drivers.sim.cell_config import load_cell_config
-
-    load_cell_config(config.cell, config.cell_overrides)
-    if "learned" in names:
-        from linecal_env.policies.learned import DEFAULT_MODEL, load_learned_model
-
-        load_learned_model(config.model_path or DEFAULT_MODEL)
+    names = prepare(config, policies)
     starts = sample_start_states(seed, episodes, config.points, config.rolls_deg, config.offset)
     tasks = [(name, start) for name in names for start in starts]
     wall0 = time.perf_counter()
-    runner = _run_local if engine == "local" else _run_ray
-    results = runner(config, tasks, workers, progress)
+    parts = run_jobs(make_jobs(config, tasks, workers), workers, engine, progress)
     wall = time.perf_counter() - wall0
-    order = {name: k for k, name in enumerate(names)}
-    results.sort(key=lambda r: (order[r.policy], r.index))
-    summary = {name: summarise([r for r in results if r.policy == name]) for name in names}
-    return BenchResult(config, names, seed, workers, engine, wall, starts, results, summary, compare(summary))
+    return summarise_bench(config, names, starts, [r for part in parts for r in part], seed, workers, engine, wall)
 
 
 def _stat(values: list[float], fn: Callable[[np.ndarray], float]) -> float:
@@ -428,13 +493,13 @@ def compare(summary: dict[str, PolicySummary]) -> dict[str, dict[str, float]]:
 
 
 # -- output ---------------------------------------------------------------------------------
-def _finite_or_none(value):
+def finite_or_none(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _finite_or_none(v) for k, v in value.items()}
+        return {k: finite_or_none(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_finite_or_none(v) for v in value]
+        return [finite_or_none(v) for v in value]
     return value
 
 
@@ -453,7 +518,7 @@ def machine_description() -> str:
 
 def to_json_dict(result: BenchResult) -> dict:
     """The JSON document described in the module docstring (NaN → null)."""
-    return _finite_or_none({
+    return finite_or_none({
         "schema": SCHEMA,
         "config": result.config.to_dict(),
         "run": {

@@ -181,7 +181,6 @@ def test_cli_bench_writes_table_json_and_plot(bench_cli, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--policies", "thesis,nope"], "unknown policies"),
     (["--episodes", "0"], "--episodes"),
     (["--cell", "no_such_cell"], "unknown cell"),
     (["--cell", "missing.yaml"], "does not exist"),
@@ -191,6 +190,19 @@ def test_cli_bench_writes_table_json_and_plot(bench_cli, tmp_path, capsys):
 ])
 def test_cli_bench_bad_input_is_one_line_and_exit_1(bench_cli, capsys, argv, message):
     assert bench_cli(["bench", *argv, "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--policies", "thesis,nope"], "unknown policies"),
+    (["--policies", "thesis,thesis"], "twice"),
+    (["--suite", "standard", "--cell", "default"], "--suite standard fixes --cell"),
+    (["--suite", "standard", "--plot", "x.png"], "--plot"),
+    (["--markdown", "x.md"], "with --suite"),
+])
+def test_cli_bench_bad_policy_or_suite_options_exit_2(bench_cli, capsys, argv, message):
+    assert bench_cli(["bench", *argv, "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and err.count("\n") == 1
 

@@ -22,6 +22,9 @@ class PolicyContext:
     relative to the screens' x/z); ``screen_distance_mm``: nominal distance from the tool
     origin to screen 1 and the unfolded screen 2 along the beam *at the episode's point*
     (the box's distances plus the point's travel along the line), when the backend knows it.
+    ``seed``: the episode's seed for a policy that draws random numbers
+    (``np.random.default_rng(context.seed)``): the bench derives it from the start state, so a
+    stochastic policy repeats exactly; None where nobody seeds the policy (a campaign).
     """
 
     jog_scale: np.ndarray
@@ -29,6 +32,7 @@ class PolicyContext:
     angle_threshold_deg: float
     roll_deg: float = 0.0
     screen_distance_mm: tuple[float, float] | None = None
+    seed: int | None = None
 
     @property
     def jog_limits(self) -> JogScale:
@@ -41,7 +45,8 @@ class PolicyContext:
         return Acceptance(tuple(self.threshold_mm), self.angle_threshold_deg).observation_scale()
 
     @classmethod
-    def from_env(cls, env) -> PolicyContext:
+    def from_env(cls, env, seed: int | None = None) -> PolicyContext:
+        """What ``env`` (bare or wrapped) tells a policy at the start of an episode."""
         base = getattr(env, "unwrapped", env)
         try:
             distances = base.backend.screen_distances_mm()
@@ -53,6 +58,7 @@ class PolicyContext:
             angle_threshold_deg=base.settings.angle_threshold_deg,
             roll_deg=base.roll_deg,
             screen_distance_mm=None if distances is None else _distances_at_point(base, distances),
+            seed=seed,
         )
 
 
