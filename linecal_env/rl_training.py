@@ -20,17 +20,19 @@ Stable-Baselines3 and torch are imported inside :func:`train` only.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from linecal_env.policies.base import PolicyContext
-from linecal_env.policies.learned import INSTALL_HINT, AgentInterface, ModelInfo, info_path
+from linecal_env.policies.learned import INSTALL_HINT, AgentInterface, ModelInfo, info_path, sb3_algorithms
 from linecal_env.session import Reward
 from linecal_env.start_states import OffsetSpec, begin_episode, sample_start_states
 
@@ -103,6 +105,7 @@ class AgentTrainingEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.action_space = spaces.Box(-1.0, 1.0, (self.interface.n_actions,), dtype=np.float32)
         self._episodes = episodes
         self._draw_starts(config.seed)
+        self._current = 0
         self._steps = 0
         self.outcomes: list[bool] = []  # accepted or not, per finished episode
 
@@ -111,12 +114,27 @@ class AgentTrainingEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._starts = sample_start_states(seed, self._episodes, c.points, c.rolls_deg, c.offset)
         self._next = 0
 
+    @property
+    def current_start(self) -> int:
+        """Index of the start state of the episode under way (the sequence repeats after
+        ``episodes``); a checkpoint records it."""
+        return self._current
+
+    def restore(self, current_start: int, outcomes: list[bool]) -> None:
+        """Continue a checkpointed run: the next reset replays the start state of the episode
+        the checkpoint was taken in, from its beginning (each reset reseeds the cell with the
+        start's seed, so at an episode boundary this is exactly the episode the run was about
+        to play), and the outcomes so far are kept."""
+        self._next = int(current_start)
+        self.outcomes = [bool(o) for o in outcomes]
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """The next start state's episode; a ``seed`` restarts the sequence of start states
         from that seed (``train`` seeds with ``config.seed``, the sequence it started with)."""
         if seed is not None:
             self._draw_starts(seed)
         while True:
+            self._current = self._next
             start = self._starts[self._next % len(self._starts)]
             self._next += 1
             begun = begin_episode(self.env, start)
@@ -144,7 +162,8 @@ class AgentTrainingEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 @dataclass
 class TrainReport:
-    """What a training run did: where it saved the model, steps, episodes, wall time (s)."""
+    """What a training run did: where it saved the model, steps (in all, with the checkpoint's
+    when resumed), episodes, wall time of this run (s), the checkpoints it wrote."""
 
     model_path: str
     algorithm: str
@@ -153,53 +172,180 @@ class TrainReport:
     successes_last_100: int
     wall_s: float
     config: dict
+    resumed_from_step: int | None = None
+    checkpoints: list[str] = field(default_factory=list)
+    tensorboard_dir: str | None = None
 
 
-def train(config: TrainConfig, model_path: str | Path, progress: bool = False) -> TrainReport:
-    """Train an agent per ``config`` and save it to ``model_path`` (+ ``.json``)."""
+class TrainingInterrupted(Exception):
+    """Ctrl-C or SIGTERM during training; ``checkpoint`` is where the run was saved to resume."""
+
+    def __init__(self, steps_done: int, checkpoint: Path):
+        super().__init__(f"interrupted after {steps_done} steps; saved {checkpoint}")
+        self.steps_done = steps_done
+        self.checkpoint = checkpoint
+
+
+def config_from_dict(data: dict) -> TrainConfig:
+    """The :class:`TrainConfig` of :func:`config_dict` (a checkpoint's or a model's JSON)."""
+    values = dict(data)
+    values["offset"] = OffsetSpec(**values["offset"])
+    return TrainConfig(**values)
+
+
+def check_tensorboard() -> None:
+    """ImportError with the install command unless SB3 can write TensorBoard logs."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter  # noqa: F401 - what SB3 writes with
+    except ImportError:
+        raise ImportError('--tensorboard needs TensorBoard: pip install tensorboard (or pip install -e ".[rl]", '
+                          "which includes it)") from None
+
+
+def _numpy_state_to_json(state: tuple) -> list:
+    name, keys, pos, has_gauss, cached = state
+    return [name, [int(k) for k in keys], int(pos), int(has_gauss), float(cached)]
+
+
+def _numpy_state_from_json(state: list) -> tuple:
+    name, keys, pos, has_gauss, cached = state
+    return name, np.array(keys, dtype=np.uint32), pos, has_gauss, cached
+
+
+def train(
+    config: TrainConfig,
+    model_path: str | Path,
+    progress: bool = False,
+    tensorboard_dir: str | Path | None = None,
+    checkpoint_every: int | None = None,
+    resume: str | Path | None = None,
+) -> TrainReport:
+    """Train an agent per ``config`` and save it to ``model_path`` (+ ``.json``).
+
+    ``progress``: a tqdm bar on stderr. ``tensorboard_dir``: SB3's TensorBoard logs (losses,
+    episode reward and length, ``rollout/success_rate``); needs the tensorboard package.
+    ``checkpoint_every``: a checkpoint (:mod:`linecal_env.rl_checkpoints`) in
+    ``MODEL_checkpoints/`` after about every that many agent steps. ``resume``: a checkpoint
+    (``step_N.zip`` or its folder: the newest) to continue from; ``config`` must be its config
+    but for ``steps``, the total to reach. Ctrl-C saves a checkpoint and raises
+    :class:`TrainingInterrupted`.
+    """
     try:
         import stable_baselines3 as sb3
         import torch
         from stable_baselines3.common.monitor import Monitor
     except ImportError:
         raise ImportError(INSTALL_HINT) from None
-    torch.set_num_threads(1)  # a small MLP: more threads only contend with the simulator
-    torch.manual_seed(config.seed)
+    from linecal_env.rl_callbacks import PeriodicCheckpoint, ProgressBar
+    from linecal_env.rl_checkpoints import (
+        TrainingState,
+        checkpoint_dir,
+        decode_bytes,
+        encode_bytes,
+        find_checkpoint,
+        save_checkpoint,
+    )
+
+    if tensorboard_dir is not None:
+        check_tensorboard()
     model_path = Path(model_path)
     if model_path.suffix != ".zip":
         raise ValueError(f"the model path must end in .zip, got {model_path}")
-    env = Monitor(make_training_env(config))
-    env.reset(seed=config.seed)
-    env.action_space.seed(config.seed)
-    policy_kwargs = {"net_arch": list(config.net_arch)}
-    common = {"learning_rate": config.learning_rate, "gamma": config.gamma, "seed": config.seed,
-              "policy_kwargs": policy_kwargs, "device": "cpu", "verbose": 0}
-    if config.algorithm == "SAC":
-        model = sb3.SAC("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300, **common)
-    elif config.algorithm == "TD3":
-        model = sb3.TD3("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300, **common)
+    if checkpoint_every is not None and checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be at least 1 step, got {checkpoint_every}")
+    torch.set_num_threads(1)  # a small MLP: more threads only contend with the simulator
+    algorithms: dict[str, Any] = sb3_algorithms()
+    training_env = make_training_env(config)
+    env = Monitor(training_env)
+    tb_log = None if tensorboard_dir is None else str(tensorboard_dir)
+    history: list[dict] = []
+    if resume is not None:
+        checkpoint = find_checkpoint(resume)
+        state = checkpoint.state()
+        saved = config_from_dict(state.config)
+        if dataclasses.replace(saved, steps=config.steps) != config:
+            raise ValueError(f"checkpoint {checkpoint.model} was trained with another config; resume it with its own "
+                             f"(seed {saved.seed}, {saved.algorithm}, cell {saved.cell})")
+        if config.steps <= state.steps_done:
+            raise ValueError(f"checkpoint {checkpoint.model} has {state.steps_done} steps already; give more steps "
+                             f"than that to go on")
+        # Loaded without an env, then given one: loading with it would queue the seed for the
+        # next reset and restart the sequence of start states.
+        model: Any = algorithms[state.algorithm].load(checkpoint.model, env=None, device="cpu")
+        model.set_env(env, force_reset=True)
+        model.tensorboard_log = tb_log
+        if checkpoint.replay.is_file():
+            model.load_replay_buffer(checkpoint.replay)
+        training_env.restore(state.current_start, state.outcomes)
+        # _setup_model reseeded every generator with the config's seed: put back where they were.
+        torch.set_rng_state(torch.frombuffer(bytearray(decode_bytes(state.torch_rng)), dtype=torch.uint8))
+        np.random.set_state(_numpy_state_from_json(state.numpy_rng))
+        model.action_space.np_random.bit_generator.state = state.action_space_rng
+        history = [*state.resumed_from, {"checkpoint": str(checkpoint.model), "steps_done": state.steps_done}]
+        resumed_from_step: int | None = state.steps_done
     else:
-        model = sb3.PPO("MlpPolicy", env, n_steps=512, batch_size=128, **common)
+        torch.manual_seed(config.seed)
+        env.reset(seed=config.seed)
+        env.action_space.seed(config.seed)
+        policy_kwargs = {"net_arch": list(config.net_arch)}
+        common: dict[str, Any] = {"learning_rate": config.learning_rate, "gamma": config.gamma, "seed": config.seed,
+                  "policy_kwargs": policy_kwargs, "device": "cpu", "verbose": 0, "tensorboard_log": tb_log}
+        if config.algorithm == "SAC":
+            model = sb3.SAC("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300, **common)
+        elif config.algorithm == "TD3":
+            model = sb3.TD3("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300, **common)
+        else:
+            model = sb3.PPO("MlpPolicy", env, n_steps=512, batch_size=128, **common)
+        resumed_from_step = None
+    folder = checkpoint_dir(model_path)
+    written: list[str] = []
+
+    def save() -> Path:
+        state = TrainingState(
+            algorithm=config.algorithm, steps_done=int(model.num_timesteps), config=config_dict(config),
+            current_start=training_env.current_start, outcomes=list(training_env.outcomes),
+            torch_rng=encode_bytes(torch.get_rng_state().numpy().tobytes()),
+            numpy_rng=_numpy_state_to_json(cast(tuple, np.random.get_state(legacy=True))),
+            action_space_rng=model.action_space.np_random.bit_generator.state, resumed_from=history,
+        )
+        path = save_checkpoint(folder, model, state).model
+        written.append(str(path))
+        return path
+
+    callbacks: list[Any] = []
+    if progress:
+        callbacks.append(ProgressBar(config.steps, training_env))
+    if checkpoint_every is not None:
+        callbacks.append(PeriodicCheckpoint(checkpoint_every, save, off_policy=config.algorithm != "PPO"))
     wall0 = time.perf_counter()
     try:
-        model.learn(total_timesteps=config.steps, progress_bar=progress)
+        model.learn(total_timesteps=config.steps - model.num_timesteps, callback=callbacks or None,
+                    reset_num_timesteps=resume is None, tb_log_name=config.algorithm)
+    except KeyboardInterrupt:
+        for callback in callbacks:  # close the bar before the message
+            callback.on_training_end()
+        raise TrainingInterrupted(int(model.num_timesteps), save()) from None
     finally:
         wall = time.perf_counter() - wall0
-    outcomes = env.env.outcomes
+    outcomes = training_env.outcomes
     env.close()
     model_path.parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
-    report = TrainReport(str(model_path), config.algorithm, config.steps, len(outcomes),
-                         int(sum(outcomes[-100:])), wall, _config_dict(config))
+    report = TrainReport(str(model_path), config.algorithm, int(model.num_timesteps), len(outcomes),
+                         int(sum(outcomes[-100:])), wall, config_dict(config), resumed_from_step, written,
+                         tb_log)
     info = ModelInfo(config.algorithm, AgentInterface(), {
-        "steps": config.steps, "seed": config.seed, "episodes": len(outcomes), "wall_s": round(wall, 1),
+        "steps": report.steps, "seed": config.seed, "episodes": len(outcomes), "wall_s": round(wall, 1),
         "successes_last_100": report.successes_last_100, "config": report.config,
+        "resumed_from": history, "tensorboard_dir": tb_log, "checkpoints": written,
+        "versions": {"stable_baselines3": sb3.__version__, "torch": torch.__version__},
     })
     info_path(model_path).write_text(json.dumps(info.to_dict(), indent=1))
     return report
 
 
-def _config_dict(config: TrainConfig) -> dict:
+def config_dict(config: TrainConfig) -> dict:
+    """``config`` as JSON-ready values (what the model's and a checkpoint's JSON record)."""
     d = asdict(config)
     d["rolls_deg"] = list(config.rolls_deg)
     d["net_arch"] = list(config.net_arch)

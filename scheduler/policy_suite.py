@@ -14,7 +14,8 @@ pose) × analytic / rendered readings (the cell's full 2560×1920 frames and cro
 × 3 px / 5 px thresholds (thesis: "high precision" / "average") × disturbances on (the cell's
 backlash, stop-to-stop repeatability, ringing after stops, vibration bursts) / off (all four
 zero; the readings keep their noise) — 16 cases, seed 0, 200 start states per analytic case
-and 20 per rendered case (rendered episodes cost seconds each: cross detection on every frame).
+and 10 per rendered case (a rendered episode costs seconds: cross detection on every 2560×1920 frame;
+the whole suite with three policies takes about 15 min on an idle 2-core machine).
 
 JSON (schema ``linecal.policy_bench_suite/1``)::
 
@@ -99,7 +100,7 @@ class Suite:
     readings: tuple[str, ...] = ("analytic", "rendered")
     thresholds_px: tuple[float, ...] = (3.0, 5.0)
     disturbances: tuple[bool, ...] = (True, False)
-    episodes: dict[str, int] = field(default_factory=lambda: {"analytic": 200, "rendered": 20})
+    episodes: dict[str, int] = field(default_factory=lambda: {"analytic": 200, "rendered": 10})
     seed: int = 0
 
     def cases(self, episodes: int | None = None) -> list[SuiteCase]:

@@ -26,6 +26,7 @@ import importlib
 import inspect
 from collections.abc import Callable
 from importlib.metadata import EntryPoint, entry_points
+from typing import cast
 
 from linecal_env.policies.base import AdjustmentPolicy
 
@@ -93,7 +94,7 @@ def policy_factory(obj: object, where: str) -> Callable[[], AdjustmentPolicy]:
             raise PolicySpecError(f"{where}: {obj.__qualname__} does not implement {missing} ({DOCS_HINT})")
         return obj
     if callable(obj):
-        return obj  # type: ignore[return-value]
+        return cast(Callable[[], AdjustmentPolicy], obj)
     raise PolicySpecError(
         f"{where}: {type(obj).__name__} object is not an adjustment policy; point at an AdjustmentPolicy subclass "
         f"or a function returning one ({DOCS_HINT})"

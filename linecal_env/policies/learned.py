@@ -114,7 +114,7 @@ def info_path(model_path: str | Path) -> Path:
     return Path(model_path).with_suffix(".json")
 
 
-def _sb3_algorithms() -> dict:
+def sb3_algorithms() -> dict:
     try:
         import stable_baselines3 as sb3
     except ImportError:
@@ -128,7 +128,7 @@ def _load(path: str) -> tuple[Predictor, ModelInfo]:
     if not info_file.is_file():
         raise FileNotFoundError(f"{info_file} is missing: a LineCal model is NAME.zip with NAME.json beside it")
     info = ModelInfo.from_dict(json.loads(info_file.read_text()))
-    algorithms = _sb3_algorithms()
+    algorithms = sb3_algorithms()
     if info.algorithm not in algorithms:
         raise ValueError(f"{info_file}: unknown algorithm {info.algorithm!r}; known: {', '.join(algorithms)}")
     import torch

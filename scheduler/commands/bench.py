@@ -79,7 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="run the fixed suite (standard: both shipped robots x analytic/rendered x 3/5 px x "
                         "disturbances on/off, seed 0) instead of one configuration")
     parser.add_argument("--episodes", type=int, help="start states (points) per policy (default 50; with --suite: "
-                        "per case, default the suite's: 200 analytic, 20 rendered)")
+                        "per case, default the suite's: 200 analytic, 10 rendered)")
     parser.add_argument("--seed", type=int, help="master seed of the start states (default 0)")
     parser.add_argument("--cell", help="shipped cell name or cell YAML path (default: default)")
     parser.add_argument("--threshold", type=float, help="acceptance threshold in px (thesis: 3 or 5; default 3)")

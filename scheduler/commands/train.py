@@ -1,23 +1,43 @@
 """``linecal train``: train a Stable-Baselines3 agent for the learned adjustment policy.
 
-    linecal train --out models/sac_linecal.zip --steps 12000 --seed 1
+    linecal train --out models/sac_linecal.zip --steps 12000 --seed 1 --checkpoint-every 2000 --tensorboard tb
+    linecal train --out models/sac_linecal.zip --resume models/sac_linecal_checkpoints   # go on after a stop
 
 Trains on the simulated cell with analytic readings from seeded start states (see
 :mod:`linecal_env.rl_training`) and saves ``OUT`` (SB3 zip) and ``OUT`` with ``.json``
-(interface and how it was trained). Use it with ``linecal bench --policies learned --model
-OUT`` or ``policy: learned`` + ``policy_model: OUT`` in a run config. Needs the "rl"
-extra (``pip install -e ".[rl]"``); without it the command says so and exits with 1.
+(interface, seed, config, versions, the checkpoints it continued). Prints the seed and config
+before it starts and shows a progress bar on stderr (``--no-progress``: none).
+``--tensorboard DIR`` writes SB3's TensorBoard logs (needs the tensorboard package);
+``--checkpoint-every N`` a checkpoint into ``OUT_checkpoints/`` about every N steps (SAC/TD3:
+at the next episode boundary, so a resume goes on exactly; :mod:`linecal_env.rl_checkpoints`);
+Ctrl-C saves one too and exits with 3. ``--resume CKPT`` (a ``step_N.zip`` or the folder: its
+newest) continues a run with the checkpoint's own config up to ``--steps`` in all.
+
+Use the model with ``linecal bench --policies learned --model OUT`` or ``policy: learned`` +
+``policy_model: OUT`` in a run config. Needs the "rl" extra (``pip install -e ".[rl]"``);
+without it the command says so and exits with 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+from dataclasses import replace
 from pathlib import Path
 
-from linecal_env.rl_training import ALGORITHMS, TrainConfig, train
+from linecal_env.rl_checkpoints import find_checkpoint
+from linecal_env.rl_training import ALGORITHMS, TrainConfig, TrainingInterrupted, config_dict, config_from_dict, train
 from linecal_env.start_states import OffsetSpec
+from scheduler import exit_codes
 from scheduler.commands.options import MAX_SEED, check_count, check_number
 from scheduler.errors import CliError
+
+MAX_STEPS = 100_000_000
+
+#: Options that define what is trained (dest → default); with --resume the checkpoint's apply.
+CONFIG_OPTIONS = {"algorithm": "SAC", "seed": 1, "cell": "default", "threshold": 3.0, "max_steps": 8,
+                  "offset_mm": OffsetSpec.sigma_mm, "offset_deg": OffsetSpec.sigma_deg}
+DEFAULT_STEPS = 12000
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,17 +48,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "on the simulated cell with analytic readings, and save it for `linecal bench --policies learned`.",
     )
     parser.add_argument("--out", required=True, metavar="MODEL.zip", help="where to save the model (.zip; a .json is written beside it)")
-    parser.add_argument("--algorithm", choices=ALGORITHMS, default="SAC", help="SB3 algorithm (default SAC)")
-    parser.add_argument("--steps", type=int, default=12000, help="agent steps (jogs) to train for (default 12000)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of the training start states and the agent (default 1)")
-    parser.add_argument("--cell", default="default", help="shipped cell name or cell YAML path (default: default)")
-    parser.add_argument("--threshold", type=float, default=3.0, help="acceptance threshold in px (default 3)")
-    parser.add_argument("--max-steps", type=int, default=8, help="jogs per training episode (default 8)")
-    parser.add_argument("--offset-mm", type=float, default=OffsetSpec.sigma_mm, help="1-sigma start offset, mm")
-    parser.add_argument("--offset-deg", type=float, default=OffsetSpec.sigma_deg, help="1-sigma start offset, deg")
-    parser.add_argument("--progress", action="store_true", help="show SB3's progress bar (needs rich/tqdm)")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, help="SB3 algorithm (default SAC)")
+    parser.add_argument("--steps", type=int, help=f"agent steps (jogs) to train for, in all (default {DEFAULT_STEPS}; "
+                        "with --resume: the checkpoint's)")
+    parser.add_argument("--seed", type=int, help="seed of the training start states and the agent (default 1)")
+    parser.add_argument("--cell", help="shipped cell name or cell YAML path (default: default)")
+    parser.add_argument("--threshold", type=float, help="acceptance threshold in px (default 3)")
+    parser.add_argument("--max-steps", type=int, help="jogs per training episode (default 8)")
+    parser.add_argument("--offset-mm", type=float, help=f"1-sigma start offset, mm (default {OffsetSpec.sigma_mm:g})")
+    parser.add_argument("--offset-deg", type=float, help=f"1-sigma start offset, deg (default {OffsetSpec.sigma_deg:g})")
+    parser.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard logs to DIR (needs tensorboard)")
+    parser.add_argument("--checkpoint-every", type=int, metavar="N",
+                        help="save a checkpoint into OUT_checkpoints/ about every N steps")
+    parser.add_argument("--resume", metavar="CKPT", help="continue from a checkpoint: step_N.zip or its folder (newest)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--force", action="store_true", help="overwrite an existing model")
     parser.set_defaults(func=run)
+
+
+def _config(args: argparse.Namespace) -> tuple[TrainConfig, int | None]:
+    """The config to train with and, resuming, the checkpoint's step count."""
+    if args.resume is None:
+        values = {k: (v if (v := getattr(args, k)) is not None else default) for k, default in CONFIG_OPTIONS.items()}
+        steps = args.steps if args.steps is not None else DEFAULT_STEPS
+        return TrainConfig(
+            cell=values["cell"], threshold_px=values["threshold"], algorithm=values["algorithm"], steps=steps,
+            seed=values["seed"], max_steps=values["max_steps"],
+            offset=OffsetSpec(sigma_mm=values["offset_mm"], sigma_deg=values["offset_deg"]),
+        ), None
+    given = [k for k in CONFIG_OPTIONS if getattr(args, k) is not None]
+    if given:
+        options = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise CliError(f"--resume goes on with the checkpoint's own config; drop {options}", exit_codes.BAD_INPUT)
+    try:
+        state = find_checkpoint(args.resume).state()
+    except (FileNotFoundError, ValueError) as exc:
+        raise CliError(f"--resume: {exc}", exit_codes.BAD_INPUT) from None
+    saved = config_from_dict(state.config)
+    return replace(saved, steps=args.steps if args.steps is not None else saved.steps), state.steps_done
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,23 +94,42 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--out must end in .zip (SB3's format), got {out}")
     if out.exists() and not args.force:
         raise CliError(f"{out} exists; pass --force to overwrite it")
-    if Path(args.cell).suffix in (".yaml", ".yml") and not Path(args.cell).is_file():
+    if args.cell is not None and Path(args.cell).suffix in (".yaml", ".yml") and not Path(args.cell).is_file():
         raise CliError(f"cell config {args.cell} does not exist")
     check_count(args.seed, "--seed", 0, MAX_SEED)
     check_count(args.max_steps, "--max-steps", 1, 10_000)
+    check_count(args.steps, "--steps", 1, MAX_STEPS)
+    check_count(args.checkpoint_every, "--checkpoint-every", 1, MAX_STEPS)
     check_number(args.threshold, "--threshold", 0, 1000, low_open=True, unit="px")
     check_number(args.offset_mm, "--offset-mm", 0, 100, unit="mm")
     check_number(args.offset_deg, "--offset-deg", 0, 10, unit="deg")
     try:
-        config = TrainConfig(
-            cell=args.cell, threshold_px=args.threshold, algorithm=args.algorithm, steps=args.steps,
-            seed=args.seed, max_steps=args.max_steps,
-            offset=OffsetSpec(sigma_mm=args.offset_mm, sigma_deg=args.offset_deg),
-        )
-        report = train(config, out, progress=args.progress)
+        config, done = _config(args)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    if done is not None and config.steps <= done:
+        raise CliError(f"--resume: the checkpoint has {done} steps already; give --steps above that",
+                       exit_codes.BAD_INPUT)
+    where = f" from step {done} of {args.resume}" if done is not None else ""
+    print(f"training {config.algorithm} for {config.steps} steps{where}, seed {config.seed}, cell {config.cell}, "
+          f"threshold {config.threshold_px:g} px", flush=True)
+    print(f"config: {json.dumps(config_dict(config), sort_keys=True)}", flush=True)
+    try:
+        report = train(config, out, progress=not args.no_progress, tensorboard_dir=args.tensorboard,
+                       checkpoint_every=args.checkpoint_every, resume=args.resume)
     except ImportError as exc:
         raise CliError(str(exc)) from None
-    print(f"trained {report.algorithm} for {report.steps} steps ({report.episodes} episodes) in {report.wall_s:.0f} s; "
-          f"accepted in {report.successes_last_100} of the last {min(100, report.episodes)} training episodes")
+    except TrainingInterrupted as exc:
+        raise CliError(f"interrupted after {exc.steps_done} steps; checkpoint {exc.checkpoint}; go on with: "
+                       f"linecal train --out {out} --resume {exc.checkpoint.parent}", exit_codes.INTERRUPTED) from None
+    resumed = f" (resumed at step {report.resumed_from_step})" if report.resumed_from_step is not None else ""
+    print(f"trained {report.algorithm} for {report.steps} steps{resumed} ({report.episodes} episodes) in "
+          f"{report.wall_s:.0f} s; accepted in {report.successes_last_100} of the last {min(100, report.episodes)} "
+          f"training episodes; seed {config.seed}")
+    if report.checkpoints:
+        print(f"checkpoints: {Path(report.checkpoints[-1]).parent} ({len(report.checkpoints)} written, newest "
+              f"{Path(report.checkpoints[-1]).name})")
+    if report.tensorboard_dir:
+        print(f"tensorboard: tensorboard --logdir {report.tensorboard_dir}")
     print(f"model: {report.model_path}")
     return 0
