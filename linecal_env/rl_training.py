@@ -14,8 +14,12 @@ with ``e`` the reading error in units of the acceptance thresholds (the env's de
 shape clips |e| at 10 thresholds, where the start offsets of a few mm give no gradient).
 Episodes end on acceptance, on a failed read (``-failure_penalty``) or after ``max_steps``.
 
-:func:`train` runs SAC (or PPO/TD3) and saves ``NAME.zip`` + ``NAME.json``.
-Stable-Baselines3 and torch are imported inside :func:`train` only.
+:func:`train` runs SAC (or PPO/TD3) and saves ``NAME.zip`` + ``NAME.json`` (the seed, the
+config, the checkpoints written and resumed from). It can show a progress bar and write
+TensorBoard logs, saves checkpoints every N steps and on Ctrl-C, and resumes from one
+(:mod:`linecal_env.rl_checkpoints`: at an episode boundary, exactly as the uninterrupted run).
+Stable-Baselines3 and torch are imported inside :func:`train` only (and
+:mod:`linecal_env.rl_callbacks`, which it imports).
 """
 
 from __future__ import annotations

@@ -8,6 +8,11 @@ thin shell around :func:`run_bench`, :func:`format_table`, :func:`write_json` an
     result = run_bench(config, ["thesis", "jacobian"], episodes=200, seed=0, workers=2)
     print(format_table(result))
 
+Policies are named by spec (:func:`linecal_env.policies.make_policy`): a built-in name, an
+installed ``linecal.policies`` entry point or an import path ``module:Class``; each is built
+once in the calling process before the sweep (:func:`check_policies`), so a bad one fails
+fast with its own message, then per episode in the workers. docs/policies.md is the interface.
+
 Pairing: the start states (:mod:`linecal_env.start_states`) are drawn once from the master
 seed, and every policy runs every one of them. Each episode resets the env with its own
 night seed, so an episode's result depends on (config, policy, start state) only — not on

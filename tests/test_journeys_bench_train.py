@@ -11,8 +11,10 @@ import importlib.util
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -74,3 +76,36 @@ def test_j5_train_then_bench_the_trained_policy(tmp_path):
     episodes = json.loads((tmp_path / "bench.json").read_text())["episodes"]
     assert {e["policy"] for e in episodes} == {"learned", "jacobian"}
     assert all(e["moves"] >= 1 for e in episodes if e["policy"] == "learned")  # the model really acted
+
+
+@pytest.mark.skipif(not HAS_SB3, reason="needs the rl extra: pip install -e '.[rl]'")
+def test_j5_train_shows_progress_states_its_seed_and_resumes_after_ctrl_c(tmp_path):
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    argv = [LINECAL, "train", "--out", "model.zip", "--steps", "400", "--seed", "4", "--checkpoint-every", "100"]
+    first = subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    folder = tmp_path / "model_checkpoints"
+    deadline = time.monotonic() + 300
+    while not (folder.is_dir() and any(folder.glob("step_*.json"))) and first.poll() is None:
+        assert time.monotonic() < deadline, "no checkpoint within 300 s"
+        time.sleep(0.2)
+    first.send_signal(signal.SIGINT)  # Ctrl-C
+    out, err = first.communicate(timeout=120)
+    assert first.returncode == 3, err
+    assert "seed 4" in out and '"seed": 4' in out  # seed and config, before training starts
+    assert "training" in err and "/400" in err  # the progress bar
+    last = err.strip().splitlines()[-1]
+    assert "Traceback" not in err and "interrupted after" in last and "--resume" in last, err
+    interrupted_at = int(last.split("interrupted after ")[1].split()[0])
+    assert 100 <= interrupted_at < 400 and not (tmp_path / "model.zip").exists()
+    saved = json.loads((folder / f"step_{interrupted_at:09d}.json").read_text())
+    assert saved["steps_done"] == interrupted_at and saved["config"]["seed"] == 4
+
+    second = linecal(tmp_path, "train", "--out", "model.zip", "--resume", "model_checkpoints", "--no-progress",
+                     timeout=600)
+    assert second.returncode == 0, second.stderr
+    assert f"from step {interrupted_at}" in second.stdout and "seed 4" in second.stdout
+    assert second.stderr.count("/400") == 0  # --no-progress
+    info = json.loads((tmp_path / "model.json").read_text())["training"]
+    assert info["steps"] == 400 and info["seed"] == 4 and info["config"]["seed"] == 4
+    assert info["resumed_from"][-1]["steps_done"] == interrupted_at
+    assert info["episodes"] > len(saved["outcomes"]) > 0  # counted on from the checkpoint's episodes

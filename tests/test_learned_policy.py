@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import pickle
+import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -145,3 +149,86 @@ def _context():
     return PolicyContext(jog_scale=np.array([5.0, 5.0, 5.0, *np.radians([0.5] * 3)]),
                          threshold_mm=np.array([0.0586, 0.0586]), angle_threshold_deg=0.05,
                          screen_distance_mm=(580.0, 730.0))
+
+
+# -- linecal train: checkpoints, resume, TensorBoard, progress ----------------------------------
+TINY = dict(seed=3, rolls_deg=(0.0,), points=3, max_steps=4)
+
+
+def _parameters(path):
+    from stable_baselines3 import SAC
+
+    return SAC.load(path, device="cpu").policy.state_dict()
+
+
+def test_resume_from_a_checkpoint_goes_on_exactly_as_the_uninterrupted_run(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    from linecal_env.rl_checkpoints import Checkpoint
+    from linecal_env.rl_training import TrainConfig, train
+
+    config = TrainConfig(steps=420, **TINY)
+    full = train(config, tmp_path / "full.zip", checkpoint_every=160)
+    checkpoints = [Checkpoint(Path(p)) for p in full.checkpoints]
+    states = [c.state() for c in checkpoints]
+    assert [s.steps_done // 160 for s in states] == [1, 2] and all(s.steps_done % 160 < 4 for s in states)
+    late, state = checkpoints[1], states[1]  # after learning started (SAC: 300 random steps first)
+    assert state.steps_done > 300 and state.config["seed"] == 3 and late.replay.is_file()
+    with late.replay.open("rb") as f:
+        assert pickle.load(f).pos == state.steps_done  # every transition so far is in the buffer
+    resumed = train(config, tmp_path / "resumed.zip", resume=late.model.parent)  # the folder: its newest
+    assert resumed.resumed_from_step == state.steps_done and resumed.steps == full.steps == 420
+    assert resumed.episodes == full.episodes and resumed.successes_last_100 == full.successes_last_100
+    a, b = _parameters(tmp_path / "full.zip"), _parameters(tmp_path / "resumed.zip")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # continued, not restarted
+    info = json.loads(info_path(tmp_path / "resumed.zip").read_text())["training"]
+    assert info["resumed_from"] == [{"checkpoint": str(late.model), "steps_done": state.steps_done}]
+    assert info["seed"] == 3 and info["config"]["steps"] == 420 and info["steps"] == 420
+    with pytest.raises(ValueError, match="another config"):
+        train(TrainConfig(steps=500, **{**TINY, "seed": 4}), tmp_path / "other.zip", resume=late.model)
+
+
+def test_train_writes_tensorboard_logs(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from linecal_env.rl_training import TrainConfig, train
+
+    report = train(TrainConfig(steps=120, **TINY), tmp_path / "m.zip", tensorboard_dir=tmp_path / "tb")
+    runs = sorted((tmp_path / "tb").iterdir())
+    assert [r.name for r in runs] == ["SAC_1"] and report.tensorboard_dir == str(tmp_path / "tb")
+    events = EventAccumulator(str(runs[0]))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"rollout/ep_rew_mean", "rollout/success_rate", "time/fps"} <= tags, tags
+    assert max(e.step for e in events.Scalars("rollout/ep_rew_mean")) <= 120
+
+
+def test_cli_train_says_how_to_install_tensorboard(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from test_journeys_bench_train import LINECAL
+
+    shadow = tmp_path / "shadow" / "tensorboard"  # a tensorboard that is not installed
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("raise ImportError('No module named tensorboard')\n")
+    env = {**os.environ, "PYTHONPATH": str(shadow.parent)}
+    done = subprocess.run([LINECAL, "train", "--out", "m.zip", "--steps", "200", "--tensorboard", "tb"], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert "--tensorboard needs TensorBoard: pip install tensorboard" in done.stderr
+    assert not (tmp_path / "m.zip").exists() and not (tmp_path / "tb").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--resume", "nowhere"], "checkpoint nowhere does not exist"),
+    (["--resume", "."], "no checkpoint (step_N.zip)"),
+    (["--resume", ".", "--seed", "3"], "drop --seed"),
+    (["--checkpoint-every", "0"], "--checkpoint-every"),
+])
+def test_cli_train_bad_resume_options(train_cli, capsys, tmp_path, monkeypatch, argv, message):
+    monkeypatch.chdir(tmp_path)
+    assert train_cli(["train", "--out", "m.zip", *argv]) != 0
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
