@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -223,6 +224,7 @@ def train(
     tensorboard_dir: str | Path | None = None,
     checkpoint_every: int | None = None,
     resume: str | Path | None = None,
+    announce: Callable[[str], None] | None = None,
 ) -> TrainReport:
     """Train an agent per ``config`` and save it to ``model_path`` (+ ``.json``).
 
@@ -232,7 +234,9 @@ def train(
     ``MODEL_checkpoints/`` after about every that many agent steps. ``resume``: a checkpoint
     (``step_N.zip`` or its folder: the newest) to continue from; ``config`` must be its config
     but for ``steps``, the total to reach. Ctrl-C saves a checkpoint and raises
-    :class:`TrainingInterrupted`.
+    :class:`TrainingInterrupted`. ``announce``: called with two lines, the run's algorithm,
+    steps, seed (and checkpoint) and its config as JSON, once everything is loaded and
+    training is about to start.
     """
     try:
         import stable_baselines3 as sb3
@@ -301,6 +305,11 @@ def train(
         else:
             model = sb3.PPO("MlpPolicy", env, n_steps=512, batch_size=128, **common)
         resumed_from_step = None
+    if announce is not None:
+        where = f" from step {resumed_from_step} of {history[-1]['checkpoint']}" if history else ""
+        announce(f"training {config.algorithm} for {config.steps} steps{where}, seed {config.seed}, cell {config.cell}, "
+                 f"threshold {config.threshold_px:g} px")
+        announce(f"config: {json.dumps(config_dict(config), sort_keys=True)}")
     folder = checkpoint_dir(model_path)
     written: list[str] = []
 

@@ -21,12 +21,12 @@ without it the command says so and exits with 1.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from linecal_env.rl_checkpoints import find_checkpoint
-from linecal_env.rl_training import ALGORITHMS, TrainConfig, TrainingInterrupted, config_dict, config_from_dict, train
+from linecal_env.rl_training import ALGORITHMS, TrainConfig, TrainingInterrupted, config_from_dict, train
 from linecal_env.start_states import OffsetSpec
 from scheduler import exit_codes
 from scheduler.commands.options import MAX_SEED, check_count, check_number
@@ -35,7 +35,7 @@ from scheduler.errors import CliError
 MAX_STEPS = 100_000_000
 
 #: Options that define what is trained (dest → default); with --resume the checkpoint's apply.
-CONFIG_OPTIONS = {"algorithm": "SAC", "seed": 1, "cell": "default", "threshold": 3.0, "max_steps": 8,
+CONFIG_OPTIONS: dict[str, Any] = {"algorithm": "SAC", "seed": 1, "cell": "default", "threshold": 3.0, "max_steps": 8,
                   "offset_mm": OffsetSpec.sigma_mm, "offset_deg": OffsetSpec.sigma_deg}
 DEFAULT_STEPS = 12000
 
@@ -110,13 +110,10 @@ def run(args: argparse.Namespace) -> int:
     if done is not None and config.steps <= done:
         raise CliError(f"--resume: the checkpoint has {done} steps already; give --steps above that",
                        exit_codes.BAD_INPUT)
-    where = f" from step {done} of {args.resume}" if done is not None else ""
-    print(f"training {config.algorithm} for {config.steps} steps{where}, seed {config.seed}, cell {config.cell}, "
-          f"threshold {config.threshold_px:g} px", flush=True)
-    print(f"config: {json.dumps(config_dict(config), sort_keys=True)}", flush=True)
     try:
         report = train(config, out, progress=not args.no_progress, tensorboard_dir=args.tensorboard,
-                       checkpoint_every=args.checkpoint_every, resume=args.resume)
+                       checkpoint_every=args.checkpoint_every, resume=args.resume,
+                       announce=lambda line: print(line, flush=True))
     except ImportError as exc:
         raise CliError(str(exc)) from None
     except TrainingInterrupted as exc:
