@@ -7,7 +7,7 @@ Example (``configs/runs/demo-sim.yaml``)::
     lines:
       - {points: 10, spacing_mm: -40, rolls: [0, 90, 180, 270]}
     sets: 3                        # or "until_window_closes"
-    policy: jacobian               # thesis | jacobian | learned
+    policy: jacobian               # thesis | jacobian | learned | an entry point | module:Class
     threshold_px: 3
     readings: rendered             # or analytic
     fusion: {min_frames: 3, max_frames: 8, gate_probability: 0.999}
@@ -41,7 +41,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from linecal_env.auto_exposure import AutoExposureSettings
 from linecal_env.config_base import StrictModel
 from linecal_env.identification import EstimatorName
-from linecal_env.policies import PolicyName
+from linecal_env.policies import PolicySpecError, check_policy_spec
 from linecal_env.robot_config import ConfigError, format_validation_error, read_yaml
 from linecal_env.shipped import shipped_configs
 from scheduler.time_window import TimeWindow, parse_hhmm
@@ -191,7 +191,7 @@ class RunConfig(StrictModel):
     backend: BackendSpec
     lines: list[LineSpec] = Field(min_length=1)
     sets: int | Literal["until_window_closes"] = 3
-    policy: PolicyName = "jacobian"
+    policy: str = "jacobian"  # built-in name, linecal.policies entry point or module:Class
     policy_model: str | None = None  # learned policy: path of the saved model
     threshold_px: float = Field(3.0, gt=0, le=1000)
     angle_threshold_deg: float = Field(0.05, gt=0, le=45)
@@ -215,6 +215,15 @@ class RunConfig(StrictModel):
         if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_SETS:
             raise ValueError(f"give a number of sets 1..{MAX_SETS} or 'until_window_closes', got {v!r}")
         return v
+
+    @field_validator("policy")
+    @classmethod
+    def _policy(cls, v: str) -> str:
+        try:  # imports and builds an outside policy once, so a bad one fails before the night
+            check_policy_spec(v)
+        except PolicySpecError as exc:
+            raise ValueError(str(exc)) from None
+        return v.strip()
 
     @field_validator("start_time")
     @classmethod

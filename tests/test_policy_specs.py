@@ -227,3 +227,45 @@ def test_cli_suite_quick_run_writes_one_json_and_markdown_table(tmp_path, capsys
     assert len(rows) == 32 and "Not the published configuration" in table
     assert all("%" in row and " s |" in row for row in rows)
     assert table.strip() in capsys.readouterr().out
+
+
+# -- through `linecal run`: a night adjusted by someone else's policy ----------------------------
+def _night_config(tmp_path: Path, policy: str) -> Path:
+    import yaml
+
+    from linecal_env.shipped import shipped_config
+
+    config = {
+        "name": "outside-policy", "policy": policy, "readings": "analytic", "clock": "simulated", "sets": 1,
+        "backend": {"kind": "sim", "cell": str(shipped_config("cells", "default"))},
+        "lines": [{"points": 3, "spacing_mm": -100, "rolls": [0]}],
+        "identification": {"method": "constraint", "params": ["dtheta2", "dtheta3"]},
+        "output": "out",
+    }
+    path = tmp_path / "night.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def test_a_night_runs_with_an_installed_entry_point_policy(tmp_path):
+    site = install_tiny_distribution(tmp_path / "site")
+    _night_config(tmp_path, "half-servo")
+    done = linecal(tmp_path, "run", "night.yaml", "--no-progress", pythonpath=site)
+    assert done.returncode == 0, done.stderr
+    text = (tmp_path / "out" / "poses.csv").read_text()
+    rows = [line for line in text.splitlines() if line and not line.startswith("#")]
+    assert "3 poses" in text and len(rows) == 1 + 3  # header + every point, accepted by the outside policy
+
+
+@pytest.mark.parametrize("policy, message", [
+    ("tinypolicies:Missing", "has no attribute"),
+    ("nosuchpackage.policies:Servo", "nosuchpackage"),
+    ("tinypolicies:Broken", "needs a licence file"),
+])
+def test_a_bad_policy_in_a_run_config_is_a_config_error_before_the_night(tmp_path, policy, message):
+    site = install_tiny_distribution(tmp_path / "site")
+    _night_config(tmp_path, policy)
+    done = linecal(tmp_path, "run", "night.yaml", "--no-progress", pythonpath=site)
+    assert done.returncode == 2, done.stderr
+    assert "night.yaml: policy:" in done.stderr and message in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "out").exists()
