@@ -9,6 +9,11 @@ Protocol (HTTP/1.1, one frame per request, any HTTP client reads it — ``curl``
                            (only when the server was given a ``target_frame``: the emulator's
                            stand-in for laying the target on the screen, to rehearse
                            ``linecal cameras calibrate``)
+    GET /faults            -> 200, text/plain: the injected faults, active and pending
+    POST /faults           -> body: one fault SPEC (:mod:`drivers.sim.fault_schedule`), e.g.
+                           ``block-laser,for=20``; 200 with what was scheduled, 400 with why
+                           not (both only when the server was given a ``faults`` schedule:
+                           ``linecal emulate``; 404 otherwise)
     GET /                  -> 200, text/plain: what is served
 
 Bodies are PNG: 8-bit or 16-bit mono exactly as the camera delivered it (PNG is lossless, so
@@ -29,16 +34,21 @@ import re
 import threading
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from linecal_env.backend import Backend, BackendError, CameraTimeoutError
 
+if TYPE_CHECKING:
+    from drivers.sim.fault_schedule import FaultSchedule
+
 log = logging.getLogger("linecal.emulate.frames")
 
 _PATH = re.compile(r"^/camera/([12])\.png$")
 _TARGET_PATH = re.compile(r"^/camera/([12])/chessboard\.png$")
+_MAX_SPEC_BYTES = 1000
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -52,12 +62,16 @@ def encode_png(image: np.ndarray) -> bytes:
 
 
 class FrameServer:
-    """``FrameServer(backend, port=0).start()``; ``url(camera)`` is what a client GETs."""
+    """``FrameServer(backend, port=0).start()``; ``url(camera)`` is what a client GETs.
+
+    ``faults``: the emulated cell's fault schedule, told of every frame before it is exposed
+    (and taking new faults by ``POST /faults``)."""
 
     def __init__(self, backend: Backend, *, host: str = "127.0.0.1", port: int = 0,
-                 target_frame: Callable[[int], np.ndarray] | None = None):
+                 target_frame: Callable[[int], np.ndarray] | None = None, faults: FaultSchedule | None = None):
         self.backend = backend
         self.target_frame = target_frame
+        self.faults = faults
         self.host = host
         self.requested_port = port
         self.frames_served = 0
@@ -108,6 +122,8 @@ class FrameServer:
     def frame(self, camera: int) -> tuple[bytes, dict[str, str]]:
         """One new exposure of ``camera`` as (PNG bytes, headers); backend errors propagate."""
         with self._lock:  # one exposure at a time, as one camera link does
+            if self.faults is not None:
+                self.faults.before_frame(self.frames_served + 1)
             frame = self.backend.capture(camera)
             if frame.image is None:
                 raise BackendError("the backend delivers readings, not images (run the cell with readings: rendered)")
@@ -127,6 +143,9 @@ def _handler(server: FrameServer) -> type[BaseHTTPRequestHandler]:
             if self.path == "/":
                 self._send(200, b"LineCal frame server: GET /camera/1.png or /camera/2.png (lossless PNG)\n",
                            "text/plain")
+                return
+            if self.path == "/faults" and server.faults is not None:
+                self._send(200, f"{server.faults.describe()}\n".encode(), "text/plain")
                 return
             target = _TARGET_PATH.match(self.path)
             if target is not None and server.target_frame is not None:
@@ -153,6 +172,22 @@ def _handler(server: FrameServer) -> type[BaseHTTPRequestHandler]:
                 self._send(500, f"{exc}\n".encode(), "text/plain")
                 return
             self._send(200, body, "image/png", headers)
+
+        def do_POST(self) -> None:  # noqa: N802 (http.server's name)
+            from drivers.sim.fault_schedule import FaultSpec
+
+            length = int(self.headers.get("Content-Length") or 0)
+            body = self.rfile.read(min(length, _MAX_SPEC_BYTES)).decode(errors="replace")
+            if self.path != "/faults" or server.faults is None:
+                self._send(404, f"nothing to post to at {self.path}\n".encode(), "text/plain")
+                return
+            try:
+                spec = FaultSpec.parse(body)
+            except ValueError as exc:
+                self._send(400, f"{exc}\n".encode(), "text/plain")
+                return
+            server.faults.add(spec)
+            self._send(200, f"scheduled: {spec.describe()}\n".encode(), "text/plain")
 
         def _send(self, status: int, body: bytes, content_type: str, headers: dict | None = None) -> None:
             try:

@@ -157,6 +157,11 @@ class RealBackend(Backend):
     def joint_repeatability_rad(self) -> float:
         return self._joint_repeatability
 
+    def joint_resolution_rad(self) -> np.ndarray:
+        """(6,) rad: the driver's quantization step of the joint angles it reads
+        (:class:`~linecal_env.backend.JointResolution`)."""
+        return np.asarray(self.driver.joint_resolution_rad(), dtype=float)
+
     @property
     def time(self) -> float:
         return time.time()

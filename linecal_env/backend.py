@@ -10,7 +10,9 @@ What only some backends can do is a small runtime-checkable protocol, tested wit
 ``isinstance``: :class:`Resettable` (restart a simulated night from a seed),
 :class:`Reseedable` (a simulated night replayed point by point, for resuming it exactly),
 :class:`Renderable` (an RGB picture of the cell), :class:`SpeedOverride` (the controller's
-speed override), :class:`JogLimited` (a jog-size limit the env must clip to) and :class:`SimulatorTruth` (the true robot, for tests and benchmarks).
+speed override), :class:`JogLimited` (a jog-size limit the env must clip to),
+:class:`JointResolution` (the step of the joint angles the controller reports) and
+:class:`SimulatorTruth` (the true robot, for tests and benchmarks).
 """
 
 from __future__ import annotations
@@ -252,6 +254,17 @@ class JogLimited(Protocol):
 
     def jog_limits(self) -> tuple[float, float]:
         """Largest tool translation (mm) and rotation (rad) of one jog."""
+        ...
+
+
+@runtime_checkable
+class JointResolution(Protocol):
+    """A controller that reports its joint angles with a finite resolution (RMI: float32
+    decimals; HSES: whole encoder pulses); the identification's noise model adds the rounding
+    (:meth:`~linecal_env.identification.noise_model.NoiseModel.with_joint_quantization`)."""
+
+    def joint_resolution_rad(self) -> np.ndarray:
+        """(6,) rad: the quantization step of each reported joint angle (0 where unknown)."""
         ...
 
 

@@ -9,7 +9,10 @@ averaged in. Frames are taken until the fused standard deviation is below a targ
 frame limit is reached.
 
 The filter starts from the component-wise median of the first ``min_frames`` frames, so a
-single shaken frame at the start cannot capture it.
+single shaken frame at the start cannot capture it. When the gate rejects more than
+``max_rejection`` of the frames, the floor is shaking: the few frames that passed agree with
+each other by chance, not with the robot at rest, so the fusion fails (``vibration``) rather
+than report them.
 """
 
 from __future__ import annotations
@@ -36,10 +39,13 @@ class FusionConfig:
     gate_probability: float = 0.999
     target_std_ratio: float = 0.5  # stop when every fused std ≤ ratio × per-frame sigma
     max_failed_reads: int = 3
+    max_rejection: float = 1.0  # share of gated frames rejected beyond which the reading fails (1: never)
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_frames <= self.max_frames:
             raise ValueError("fusion needs 1 <= min_frames <= max_frames")
+        if not 0.0 < self.max_rejection <= 1.0:
+            raise ValueError("max_rejection must lie in (0, 1]")
         if not 0.5 < self.gate_probability < 1.0:
             raise ValueError("gate_probability must lie in (0.5, 1)")
         if min(self.repeatability) <= 0:
@@ -146,7 +152,7 @@ class ReadingFuser:
             else:
                 kf.update(z)
                 used += 1
-        if used < max(1, cfg.min_frames // 2 + 1):
+        if used < max(1, cfg.min_frames // 2 + 1) or rejected > cfg.max_rejection * (used + rejected):
             raise FusionError(
                 f"only {used} of {used + rejected} frames passed the vibration gate",
                 Failure.VIBRATION,

@@ -250,15 +250,16 @@ class Campaign:
             raise CampaignStopped(f"line {line_id}: give nominal_joints_deg (the backend knows no nominal pose)")
         plan = self._line_plan(line_id, q0)
         f = cfg.fusion
+        shaking = cfg.suspenders.max_gate_rejection  # more frames rejected: a vibration failure, pause
         fusion = FusionConfig(
             repeatability=backend.reading_repeatability(),
             min_frames=f.min_frames, max_frames=f.max_frames,
-            gate_probability=f.gate_probability, target_std_ratio=f.target_std_ratio,
+            gate_probability=f.gate_probability, target_std_ratio=f.target_std_ratio, max_rejection=shaking,
         )
         nominal_fusion = FusionConfig(
             repeatability=fusion.repeatability, min_frames=max(f.min_frames, 5),
             max_frames=f.nominal_max_frames, gate_probability=f.gate_probability,
-            target_std_ratio=f.target_std_ratio / 2,
+            target_std_ratio=f.target_std_ratio / 2, max_rejection=shaking,
         )
         settings = EnvSettings(
             readings=cfg.readings, threshold_px=cfg.threshold_px, angle_threshold_deg=cfg.angle_threshold_deg,
@@ -506,11 +507,6 @@ class Campaign:
                     raise CampaignStopped(f"line {line_id} roll {roll:g}: {exc}; change the run config") from None
                 self._recover(exc.reason, str(exc), set_id, None)
                 self.event("nominal_retry", f"roll {roll:g}: {exc.reason}: {exc}", set_id)
-                self._sleep(cfg.suspenders.pause_s)
-                continue
-            rejection = max((q.rejection_rate for q in env.nominal_quality), default=0.0)
-            if rejection > cfg.suspenders.max_gate_rejection:
-                self.event("suspend", f"vibration during the nominal image (gate rejected {rejection:.0%}); retaking", set_id)
                 self._sleep(cfg.suspenders.pause_s)
                 continue
             return reading

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal_env.backend import Backend
+from linecal_env.backend import Backend, JointResolution, capability
 from linecal_env.collection import box_spec
 from linecal_env.identification import BoxSpec, DataSet, IdentificationResult, NoiseModel, estimate
 from linecal_env.identification.constraint_method import require_enough_data
@@ -71,10 +71,18 @@ def campaign_noise(config: RunConfig, backend: Backend) -> NoiseModel:
 
     The stored readings are fused (their std is the fusion's ``target_std_ratio`` times the
     backend's per-frame figure, the worse camera's); where the arm really stops scatters by
-    the backend's joint repeatability, which the joints it reports don't show.
+    the backend's joint repeatability, which the joints it reports don't show. A controller
+    that reports its joints with a finite resolution (:class:`JointResolution`: RMI's float32
+    decimals, HSES's encoder pulses) adds each joint's rounding, step²/12, to its variance, so
+    the sigmas are then per joint.
     """
-    return NoiseModel.for_fused_readings(backend.reading_repeatability(), config.fusion.target_std_ratio,
-                                         backend.joint_repeatability_rad())
+    ratio, repeatability = config.fusion.target_std_ratio, backend.joint_repeatability_rad()
+    resolution = capability(backend, JointResolution)
+    steps = np.zeros(6) if resolution is None else np.asarray(resolution.joint_resolution_rad(), dtype=float)
+    if not np.any(steps > 0):
+        return NoiseModel.for_fused_readings(backend.reading_repeatability(), ratio, repeatability)
+    per_joint = tuple(np.broadcast_to(np.asarray(repeatability, dtype=float), (6,)))  # each joint its own step
+    return NoiseModel.for_fused_readings(backend.reading_repeatability(), ratio, per_joint).with_joint_quantization(steps)
 
 
 def fit(config: RunConfig, robot: RobotModel, data: DataSet, noise: NoiseModel) -> IdentificationResult:

@@ -207,9 +207,14 @@ _FlowRows.add_representer(dict, lambda d, v: d.represent_mapping(
 
 
 def noise_text(noise: NoiseModel) -> str:
-    """The ``--noise`` argument of `linecal identify` for ``noise`` (exact: ``repr`` floats)."""
+    """The ``--noise`` argument of `linecal identify` for ``noise`` (exact: ``repr`` floats;
+    per-joint sigmas as ``joint_deg=a/b/c/d/e/f``)."""
     c = noise.to_config()
-    return ",".join(f"{k}={c[k]!r}" for k in ("screen_mm", "cross_angle_deg", "joint_deg"))
+
+    def text(value: float | list[float]) -> str:
+        return "/".join(repr(v) for v in value) if isinstance(value, list) else repr(value)
+
+    return ",".join(f"{k}={text(c[k])}" for k in ("screen_mm", "cross_angle_deg", "joint_deg"))
 
 
 def identify_command(config: RunConfig, noise_arg: str) -> str:

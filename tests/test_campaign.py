@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from linecal_env.shipped import shipped_config
@@ -197,9 +198,20 @@ def test_sigterm_stops_at_a_safe_point_and_the_campaign_resumes(tmp_path):
         assert store.count_sets("done") == 3 and len(store.poses()) == 3 * len(ROLLS) * POINTS
 
 
-def test_rendered_night_pauses_while_the_laser_is_blocked_and_resumes(tmp_path):
-    """Rendered frames (PyBullet DIRECT + the real detector): a beam blocked before point 1 is
-    a ``no-cross`` failure, which suspends the night; once it clears the point is accepted."""
+# Each fault of the cell, how it clears, and the failure token the night's suspend event names.
+CELL_FAULTS = {
+    "blocked-laser": (lambda cell: cell.block_laser(True), lambda cell: cell.block_laser(False), "no-cross"),
+    "dimmed-laser": (lambda cell: cell.dim_laser(0.03), lambda cell: cell.dim_laser(1.0), "low-contrast"),
+    "shaking-floor": (lambda cell: cell.shake(True, 0.5, 0.5), lambda cell: cell.shake(False), "vibration"),
+}
+
+
+@pytest.mark.parametrize("fault", list(CELL_FAULTS))
+def test_rendered_night_pauses_while_a_fault_lasts_and_resumes(tmp_path, fault):
+    """Rendered frames (PyBullet DIRECT + the real detector): a beam blocked, a cross faded or
+    the floor shaking before point 1 is a ``no-cross``, ``low-contrast`` or ``vibration``
+    failure, which suspends the night; once it clears the point is accepted."""
+    start, clear, token = CELL_FAULTS[fault]
     path = write_config(tmp_path, sets=1, readings="rendered", lines=[{"points": 3, "spacing_mm": -60, "rolls": [0.0]}],
                         identification={"method": "constraint", "params": ["dtheta2", "dtheta3"]})
     with CampaignStore(tmp_path / "c.sqlite") as store:
@@ -209,21 +221,21 @@ def test_rendered_night_pauses_while_the_laser_is_blocked_and_resumes(tmp_path):
 
         def block_then_run(env, policy, set_id, point, roll):
             if point == 1 and state["blocked_at"] is None:
-                run.backend.block_laser(True)  # something walks into the beam ...
+                start(run.backend)  # something walks into the beam ...
                 state["blocked_at"] = run.backend.time
             return run_point(env, policy, set_id, point, roll)
 
         def event(kind, message, set_id=None, point=None):
             record_event(kind, message, set_id, point)
             if kind == "suspend" and state["cleared_at"] is None:
-                run.backend.block_laser(False)  # ... and walks away while the night waits
+                clear(run.backend)  # ... and walks away while the night waits
                 state["cleared_at"] = run.backend.time
 
         run._point_with_suspenders, run.event = block_then_run, event
         summary = run.run()
         events = store.events()
         suspends = [e for e in events if e["kind"] == "suspend"]
-        assert suspends and "no-cross" in suspends[0]["message"], [(e["kind"], e["message"]) for e in events]
+        assert suspends and token in suspends[0]["message"], [(e["kind"], e["message"]) for e in events]
         assert suspends[0]["point"] == 1, suspends
         kinds = [e["kind"] for e in events]
         assert kinds.index("resume", kinds.index("suspend")) > kinds.index("suspend")

@@ -316,6 +316,20 @@ def test_faint_cross_is_low_contrast(params):
         detect_cross(image, params)
 
 
+@pytest.mark.parametrize("size", [(2560, 1920), (1280, 960), (640, 480)])
+def test_an_empty_8_bit_frame_with_an_ambient_gradient_is_no_cross(size):
+    """The laser blocked: ambient light with a gradient and sub-DN noise, 8-bit. Quantized into
+    steps that block averaging does not divide, its residue once passed for two cross-like
+    shapes (Ambiguous: a retry) at 1280 px and up, where the night must pause (NoCross)."""
+    w, h = size
+    spec = CrossImageSpec(width=w, height=h, centre_u=-10.0 * w, centre_v=-10.0 * h, peak_fraction=0.0,
+                          speckle_contrast=0.0, ambient_fraction=0.02, ambient_gradient_fraction=0.01)
+    image, _ = render_cross(spec, 0)
+    assert image.dtype == np.uint8
+    with pytest.raises(NoCross):
+        detect_cross(image)
+
+
 @pytest.mark.parametrize("bad", [np.zeros(100), np.zeros((4, 4)), np.full((50, 60), np.nan), np.zeros((50, 60), bool), "image"])
 def test_unusable_arrays_are_unreadable(bad):
     with pytest.raises(UnreadableImage):

@@ -83,3 +83,20 @@ def test_missing_frames_are_tolerated_up_to_a_limit():
     rng = np.random.default_rng(4)
     fused = ReadingFuser(FusionConfig(repeatability=tuple(SIGMA))).fuse(frames(rng, np.zeros(3), dropped={1, 3}))
     assert fused.frames_failed == 2 and fused.frames_used >= 3
+
+
+def test_a_reading_most_of_whose_frames_the_gate_rejects_is_a_vibration_failure():
+    """Two frames that agree by chance among ten shaken ones are no reading of the arm at rest."""
+    rng = np.random.default_rng(5)
+    shaken = set(range(2, 10))
+    config = FusionConfig(repeatability=tuple(SIGMA), max_frames=10, target_std_ratio=0.1)
+    fused = ReadingFuser(config).fuse(frames(rng, np.zeros(3), shaken=shaken))
+    assert fused.frames_used == 2 and fused.rejection_rate == 0.8  # the default takes it (1: never fail)
+    strict = FusionConfig(repeatability=tuple(SIGMA), max_frames=10, target_std_ratio=0.1, max_rejection=0.5)
+    with pytest.raises(FusionError) as info:
+        ReadingFuser(strict).fuse(frames(rng, np.zeros(3), shaken=shaken))
+    assert info.value.reason is Failure.VIBRATION and info.value.frames_rejected == 8
+    half = ReadingFuser(strict).fuse(frames(rng, np.zeros(3), shaken={2, 3, 4, 5, 6}))  # 5 of 10: not more than half
+    assert half.rejection_rate == 0.5
+    with pytest.raises(ValueError, match="max_rejection"):
+        FusionConfig(max_rejection=0.0)

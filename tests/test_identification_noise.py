@@ -49,6 +49,12 @@ def test_per_joint_sigmas_survive_config_text_and_fit_inputs(cell):
     assert ConstraintFitter.from_json(fitter.to_json()).noise.joint_sigmas() == pytest.approx(PER_JOINT)
     # A scalar stays a scalar (the JSON of old results reads as before).
     assert NoiseModel.from_config(NoiseModel(joint_rad=1e-5).to_config()).joint_rad == pytest.approx(1e-5)
+    # The night's `linecal identify --noise` text keeps per-joint sigmas exactly (a quantized controller's).
+    from scheduler.night_result import noise_text
+
+    for noise in (per, NoiseModel(joint_rad=1e-5), per.with_joint_quantization(np.radians(1 / 568.9))):
+        assert NoiseModel.from_text(noise_text(noise)).joint_sigmas() == pytest.approx(noise.joint_sigmas(), rel=1e-14)
+        assert isinstance(NoiseModel.from_text(noise_text(noise)).joint_rad, type(noise.joint_rad))
 
 
 def test_quantization_adds_per_joint_when_the_sigmas_are_per_joint():

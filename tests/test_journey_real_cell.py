@@ -29,6 +29,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from scheduler.store import CampaignStore
+
 ROOT = Path(__file__).resolve().parent.parent
 TRUE_ERRORS = {  # deg, as in the cell config
     "dtheta2": 0.035, "dtheta3": -0.05, "dtheta4": 0.04, "dtheta5": -0.03,
@@ -59,8 +61,8 @@ def linecal(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 class Emulator:
     """``linecal emulate`` as a child process; its log lines are collected as they come."""
 
-    def __init__(self, vendor: str, cell: Path, ports: list[str]):
-        move_s = "0.1" if vendor == "fanuc-rmi" else "0.02"  # the FANUC night is killed mid-move
+    def __init__(self, vendor: str, cell: Path, ports: list[str], move_s: str | None = None):
+        move_s = move_s or ("0.1" if vendor == "fanuc-rmi" else "0.02")  # the FANUC night is killed mid-move
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "scheduler.cli", "emulate", vendor, "--cell", str(cell), *ports,
              "--move-duration", move_s],
@@ -140,7 +142,7 @@ def calibrate(tmp: Path, hw: Path, emu: Emulator) -> None:
         assert (H[0][0] < 0) == (slot == 2)  # camera 2 mirrored
 
 
-def run_config(tmp: Path, hw: Path, driver: str) -> Path:
+def run_config(tmp: Path, hw: Path, driver: str, **changes) -> Path:
     config = {
         "name": f"journey-{driver}", "backend": {"kind": driver, "hardware": str(hw)},
         "lines": [{"points": 3, "spacing_mm": -150, "rolls": [0, 90, 180, 270]}],
@@ -151,6 +153,7 @@ def run_config(tmp: Path, hw: Path, driver: str) -> Path:
         "suspenders": {"pause_s": 0.5},
         "identification": {"method": "constraint"},
         "output": str(tmp / "night"),
+        **changes,
     }
     path = tmp / "run.yaml"
     path.write_text(yaml.safe_dump(config))
@@ -225,3 +228,53 @@ def test_emulate_stops_cleanly_and_refuses_a_busy_port(tmp_path):
     finally:
         assert emu.stop() == 0
     assert any("emulator stopped" in line for line in emu.log)
+
+
+# Faults injected by the emulator (``linecal emulate --fault``), the token each must reach the
+# night's events with: the detector and the fusion classify the HTTP frames, not a generic error.
+FAULT_TOKENS = {"block-laser": "no-cross", "dim-laser": "low-contrast", "vibration": "vibration"}
+
+
+# All three on HSES, one on RMI. The failures come from the detector and the fusion reading the
+# frames the frame server sends, the same HTTP PNG path behind either controller, so one
+# protocol carries each kind's classification and pause; what depends on the protocol is that
+# its link outlives the pause (RMI's TCP session idles, HSES is stateless UDP) and the night
+# moves on with the next instruction, which one fault per protocol shows.
+@pytest.mark.parametrize("vendor, kinds", [("motoman-hses", ("block-laser", "dim-laser", "vibration")),
+                                           ("fanuc-rmi", ("vibration",))], ids=["hses-all-three", "rmi-vibration"])
+def test_a_fault_pauses_the_night_through_the_wire_and_it_resumes(vendor, kinds, tmp_path):
+    cell_name, hw_name, driver, robot_file = VENDORS[vendor]
+    t0 = time.monotonic()
+    faults = []
+    for k, kind in enumerate(kinds):  # ~20 frames a pose, ~125 a night: each fault meets its own points
+        faults += ["--fault", f"{kind},at={15 + 35 * k},for=1.5"]
+    emu = Emulator(vendor, small_cell(tmp_path, cell_name), ["--port", "0", *faults], move_s="0.02")
+    try:
+        hw = hardware_copy(tmp_path, hw_name, robot_file, emu)
+        calibrate(tmp_path, hw, emu)
+        night = linecal("run", str(run_config(tmp_path, hw, driver, lines=[{"points": 3, "spacing_mm": -150,
+                                                                            "rolls": [0, 180]}],
+                                              identification={"method": "constraint", "params": ["laser"]})),
+                        "--no-progress", timeout=180)
+        assert night.returncode == 0, night.stdout + night.stderr
+        assert "1 sets done, 0 aborted, 6 poses stored (done)" in night.stdout, night.stdout
+        with CampaignStore(tmp_path / "night" / "campaign.sqlite") as store:
+            events = store.events()
+        log = "".join(emu.log)
+        described = [(e["kind"], e["message"]) for e in events]
+        for kind in kinds:
+            assert f"fault {kind} on at frame" in log and f"fault {kind} off after" in log, log[-3000:]
+            token = FAULT_TOKENS[kind]
+            waits = [i for i, e in enumerate(events) if e["kind"] in ("suspend", "nominal_retry") and token in e["message"]]
+            assert waits, (kind, described)
+            after = [e["kind"] for e in events[waits[-1] + 1:]]
+            # it waited the config's pause, then went on: a point retried ("resume") or the nominal image retaken
+            assert "resume" in after or "nominal_retry" in [e["kind"] for e in events[waits[0]:]], (kind, described)
+        kinds_seen = {e["kind"] for e in events}
+        assert "rejected" not in kinds_seen and "abort" not in kinds_seen, described
+        # no failure of the night came out as a generic one
+        assert not any(e["kind"] in ("suspend", "retry", "nominal_retry") and
+                       ("backend:" in e["message"] or "detection-failed" in e["message"]) for e in events), described
+    finally:
+        assert emu.stop() == 0
+    print(f"{vendor} faults {kinds}: {time.monotonic() - t0:.1f} s")

@@ -128,3 +128,30 @@ def test_nothing_refused_reaches_the_controller(fanuc, frames):
         safe.jog_tool(np.array([1.0, 0, 0, 0, 0, 0]))
         assert [p["Instruction"] for p in emu.received if "Instruction" in p] == ["FRC_LinearRelative"]
         safe.close()
+
+
+def test_the_controllers_joint_resolution_weights_the_campaigns_fit(fanuc, frames):
+    """JointResolution: RealBackend forwards its driver's step, found through the safety
+    envelope; the campaign's noise model adds step²/12 per joint. A driver that cannot tell
+    (the RobotDriver default: zeros) keeps the one figure."""
+    from linecal_env.backend import JointResolution, capability
+    from scheduler.factories import campaign_noise
+    from scheduler.run_config import RunConfig
+
+    config = RunConfig.model_validate({"name": "q", "backend": {"kind": "fanuc_rmi", "hardware": "x.yaml"},
+                                       "lines": [{"points": 3}], "clock": "wall", "output": "out"})
+    repeatability = 1e-5
+    with RmiEmulator(KinematicBackend(fanuc, Q0)) as emu:
+        real = real_backend(fanuc, emu, frames)
+        real._joint_repeatability = repeatability
+        safe = SafeBackend(real, SafetyEnvelope(allow_motion=True))
+        assert capability(safe, JointResolution) is real
+        steps = real.joint_resolution_rad()
+        np.testing.assert_allclose(steps, real.driver.joint_resolution_rad())
+        assert np.all(steps > 0) and np.degrees(steps.max()) == pytest.approx(1e-4)  # limits of 100-999 deg
+        noise = campaign_noise(config, safe)
+        np.testing.assert_allclose(noise.joint_sigmas(), np.hypot(repeatability, steps / np.sqrt(12.0)))
+        real.driver.joint_resolution_rad = lambda: np.zeros(6)
+        assert campaign_noise(config, safe).joint_rad == repeatability
+        safe.close()
+    assert capability(KinematicBackend(fanuc, Q0), JointResolution) is None

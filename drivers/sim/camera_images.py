@@ -36,7 +36,8 @@ DUST_SIZE_MM = 0.04
 @dataclass(frozen=True)
 class CrossView:
     """What one exposure shows: displayed centre (u, v px) and angle (deg), optical path
-    (mm) and smear (RMS displacement on the screen, mm). ``visible`` False: no cross."""
+    (mm), smear (RMS displacement on the screen, mm) and the share of the laser's light that
+    reaches the screen (``transmission``, 1: a clear beam). ``visible`` False: no cross."""
 
     visible: bool
     u: float = 0.0
@@ -44,6 +45,7 @@ class CrossView:
     angle_deg: float = 0.0
     path_mm: float = 0.0
     smear_mm: float = 0.0
+    transmission: float = 1.0
 
 
 class CrossImager:
@@ -92,7 +94,7 @@ class CrossImager:
             line_sigma_px=sigma_mm / s,
             line_sigma_end_px=o.line_end_widening * sigma_mm / s,
             blur_sigma_px=blur_mm / s,
-            peak_fraction=o.peak_fraction[k],
+            peak_fraction=o.peak_fraction[k] * view.transmission,
             speckle_contrast=o.speckle_contrast,
             speckle_pitch_px=o.speckle_pitch_mm / s,
             speckle_dot_sigma_px=o.speckle_dot_mm / s,

@@ -13,14 +13,16 @@
   The bursts are a property of the night's clock, not of what the cell did: the bursts of
   each :data:`BURST_BLOCK_S` block of time are drawn from their own stream (derived from the
   night's seed and the block's index), so a resumed night whose clock is restored meets the
-  same bursts as the uninterrupted one, whatever ran before.
+  same bursts as the uninterrupted one, whatever ran before. A steady shake
+  (:meth:`Vibration.shake`, ended by :meth:`Vibration.calm`) is the fault-injection form: the
+  floor shakes at full size from the moment it starts until it is calmed.
 
 Angles in radians, lengths in mm, times in seconds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -67,8 +69,8 @@ class JointNoise:
 @dataclass(frozen=True)
 class Oscillation:
     """A shake: ``translation`` (3,) mm and ``rotation`` (3,) rad peak vectors at ``frequency``
-    Hz from ``start`` s, with envelope ``kind``: "burst" (sin² over ``duration`` s) or "ringing"
-    (exp(−t/``duration``))."""
+    Hz from ``start`` s, with envelope ``kind``: "burst" (sin² over ``duration`` s), "ringing"
+    (exp(−t/``duration``)) or "steady" (full size for ``duration`` s, which may be infinite)."""
 
     start: float
     duration: float
@@ -81,7 +83,7 @@ class Oscillation:
     @property
     def end(self) -> float:
         """Time after which the shake is negligible (s)."""
-        if self.kind == "burst":
+        if self.kind in ("burst", "steady"):
             return self.start + self.duration
         peak = max(np.abs(self.translation).max(), np.abs(self.rotation).max(), NEGLIGIBLE_SHAKE)
         return self.start + self.duration * np.log(peak / NEGLIGIBLE_SHAKE)
@@ -91,6 +93,8 @@ class Oscillation:
         if self.kind == "burst":
             inside = (s >= 0) & (s <= self.duration)
             return np.where(inside, np.sin(np.pi * np.clip(s, 0, self.duration) / self.duration) ** 2, 0.0)
+        if self.kind == "steady":
+            return ((s >= 0) & (s < self.duration)).astype(float)  # calmed at start + duration
         return np.where(s >= 0, np.exp(-np.maximum(s, 0.0) / self.duration), 0.0)
 
     def twist(self, t: np.ndarray) -> np.ndarray:
@@ -128,7 +132,7 @@ class Vibration:
         self._ringing: Oscillation | None = None
 
     def _burst(self, rng: np.random.Generator, start: float, duration: float, amplitude_mm: float,
-               amplitude_mrad: float) -> Oscillation:
+               amplitude_mrad: float, kind: str = "burst") -> Oscillation:
         lo, hi = self.bursts.frequency_hz
         return Oscillation(
             start=start,
@@ -137,7 +141,7 @@ class Vibration:
             rotation=1e-3 * amplitude_mrad * _random_direction(rng),
             frequency=float(rng.uniform(lo, hi)),
             phase=float(rng.uniform(0, 2 * np.pi)),
-            kind="burst",
+            kind=kind,
         )
 
     def _block(self, b: int) -> list[Oscillation]:
@@ -175,6 +179,21 @@ class Vibration:
         )
         self._forced.append(burst)
         return burst
+
+    def shake(self, start: float, amplitude_mm: float | None = None, amplitude_mrad: float | None = None) -> Oscillation:
+        """The floor shakes steadily from ``start`` s (the config's burst size unless given)
+        until :meth:`calm`; returns the shake."""
+        shake = self._burst(self.rng, start, np.inf,
+                            self.bursts.amplitude_mm if amplitude_mm is None else float(amplitude_mm),
+                            self.bursts.amplitude_mrad if amplitude_mrad is None else float(amplitude_mrad), "steady")
+        self._forced.append(shake)
+        return shake
+
+    def calm(self, t: float) -> None:
+        """Every steady shake still going at ``t`` s ends there."""
+        self._forced = [
+            replace(b, duration=max(t - b.start, 0.0)) if b.kind == "steady" and b.end > t else b for b in self._forced
+        ]
 
     def stopped(self, t: float, rng: np.random.Generator) -> None:
         """The arm came to rest at ``t``: start a decaying ringing in a random direction."""

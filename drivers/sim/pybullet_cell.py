@@ -16,7 +16,7 @@ The cell is the thesis's factory floor (chapters 3 and 5), not an ideal world:
 - a **simulated clock** (:mod:`drivers.sim.clock`) advances by move, settle, exposure and
   transfer times; vibration (ringing after stops, random bursts) shakes the exposures;
 - faults can be injected (:meth:`drop_camera`, :meth:`lose_connection`, :meth:`block_laser`,
-  :meth:`force_vibration`; random rates in the config).
+  :meth:`dim_laser`, :meth:`force_vibration`, :meth:`shake`; random rates in the config).
 
 All randomness comes from one seed (split into independent streams for the robot, the
 vibration schedule, each camera and the faults): the same seed and the same commands give
@@ -200,6 +200,7 @@ class PyBulletCell(Backend):
         self.faults = FaultInjector(self.config.faults, self._streams["faults"])
         self.bodies.remove_all_obstacles()
         self._laser_block: int | None = None
+        self._transmission = 1.0  # of the laser light that reaches the screens (dim_laser)
         self._q_true = self.controller.joints
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
@@ -322,7 +323,8 @@ class PyBulletCell(Backend):
             frame.reading = self._noisy_reading(camera, mean, visible, rng)
         else:
             u, v, angle = screen_camera.to_pixels(mean)[0] if visible else (0.0, 0.0, 0.0)
-            view = CrossView(visible, float(u), float(v), float(angle), float(np.nanmean(hits.path_mm)) if visible else 0.0, smear)
+            view = CrossView(visible, float(u), float(v), float(angle), float(np.nanmean(hits.path_mm)) if visible else 0.0, smear,
+                             self._transmission)
             frame.image, truth = self._imagers[camera - 1].render(view, rng)
             frame.info["image_truth"] = truth
         frame.info["in_view"] = bool(visible and screen_camera.in_view(mean)[0])
@@ -436,6 +438,25 @@ class PyBulletCell(Backend):
         elif not blocked and self._laser_block is not None:
             self.bodies.remove_obstacle(self._laser_block)
             self._laser_block = None
+
+    @_serialised
+    def dim_laser(self, transmission: float = 1.0) -> None:
+        """Let only ``transmission`` (0..1] of the laser's light reach the screens — a fogged
+        window, a translucent sheet in the beam — until called again with 1 (rendered frames:
+        the cross fades against the sensor noise; analytic readings don't model contrast)."""
+        if not 0.0 < float(transmission) <= 1.0:
+            raise ValueError(f"transmission must be in (0, 1], got {transmission!r}")
+        self._transmission = float(transmission)
+
+    @_serialised
+    def shake(self, on: bool = True, amplitude_mm: float | None = None, amplitude_mrad: float | None = None) -> None:
+        """Start (or end, ``on=False``) a steady floor vibration of the config's burst size
+        unless given; it lasts on the cell's clock until ended."""
+        self._check_open()
+        if on:
+            self.vibration.shake(self.clock.now, amplitude_mm, amplitude_mrad)
+        else:
+            self.vibration.calm(self.clock.now)
 
     @_serialised
     def add_obstacle(self, pose: np.ndarray, half_extents_mm: np.ndarray) -> int:

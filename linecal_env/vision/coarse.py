@@ -89,16 +89,22 @@ def background_map(coarse: np.ndarray, block: int = _BACKGROUND_BLOCK) -> np.nda
     return full[:h, :w]
 
 
-def _lit_mask(coarse: np.ndarray, stats: FrameStats, factor: int, params: DetectParams) -> tuple[np.ndarray, float]:
-    """Black-and-white frame (uint8 0/255) of the lit pixels, and the typical lit level."""
+def _lit_mask(coarse: np.ndarray, stats: FrameStats, factor: int, params: DetectParams,
+              quantum: float = 0.0) -> tuple[np.ndarray, float]:
+    """Black-and-white frame (uint8 0/255) of the lit pixels, and the typical lit level.
+
+    ``quantum``: the frame's value step (1 DN for integer frames, 0 for float ones)."""
     # A 3x3 box blur first: faint crosses still show (so they get LowContrast, not
     # NoCross) while the lines, >= 2 blocks wide, keep most of their peak.
     smoothed = cv2.blur(coarse, (3, 3), borderType=cv2.BORDER_REFLECT)
     excess = smoothed - background_map(smoothed)
     # Averaging n independent pixels divides the noise by sqrt(n): factor^2 * 9 of them.
     sigma_coarse = stats.noise_sigma / (3.0 * factor)
-    # The floor keeps smooth background residue out of noise-free (synthetic) frames.
-    floor = 0.05 * float(excess.max())
+    # The floor keeps smooth background residue out of noise-free (synthetic) frames, and out
+    # of integer frames with sub-DN noise: those quantize a smooth ambient gradient into steps
+    # that averaging does not divide, whose residue stays below one step (an empty 8-bit
+    # 2560x1920 frame of the simulated cell: 0.6 DN, 15 times the sigma assumed here).
+    floor = max(0.05 * float(excess.max()), quantum)
     lit = excess > max(params.detect_sigmas * sigma_coarse, floor)
     n_lit = int(np.count_nonzero(lit))
     if n_lit < 12:
@@ -202,7 +208,7 @@ def coarse_cross(image: np.ndarray, stats: FrameStats, params: DetectParams) -> 
         overexposed = float(np.count_nonzero(coarse >= 0.98 * stats.saturation)) / coarse.size
         if overexposed > params.max_overexposed_fraction:
             raise Saturated(f"{100 * overexposed:.0f} % of the frame is at full scale: exposure far too long")
-    mask, level = _lit_mask(coarse, stats, factor, params)
+    mask, level = _lit_mask(coarse, stats, factor, params, 1.0 if image.dtype.kind in "ui" else 0.0)
     mask = _keep_cross_shape(mask, factor, params)
     xs, ys = mask_points(mask)
     first, second = hough_pair(mask, xs, ys, params)

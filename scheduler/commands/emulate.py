@@ -18,6 +18,13 @@ The log (stderr) says what the controller received, one line per packet (status 
 ``-v`` only) and one per camera frame served. The frame server also shows the printed
 chessboard target lying on each screen at ``/camera/N/chessboard.png`` (for rehearsing
 ``linecal cameras calibrate``).
+
+Faults, to rehearse how the night pauses and resumes (:mod:`drivers.sim.fault_schedule`):
+``--fault block-laser,at=200,for=30`` (repeatable) puts an obstacle in the beam from the 200th
+camera frame served for 30 s; ``dim-laser`` fades the cross (low contrast), ``vibration``
+shakes the floor. While the emulator runs, more can be posted to the frame server::
+
+    curl -d 'vibration,for=20' http://127.0.0.1:16080/faults    # and GET /faults lists them
 """
 
 from __future__ import annotations
@@ -70,6 +77,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--move-duration", type=float, default=0.1, metavar="S",
                         help="wall-clock seconds every motion takes (default 0.1)")
     parser.add_argument("--seed", type=int, help="the cell's random seed (default: the cell config's)")
+    parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                        help="inject a fault: block-laser, dim-laser (low contrast) or vibration, e.g. "
+                        "'block-laser,at=200,for=30' (from the 200th camera frame, for 30 s on the wall clock; "
+                        "at=90s: 90 s after the start); repeatable; more by POST /faults to the frame server")
     parser.set_defaults(func=run)
 
 
@@ -99,6 +110,7 @@ def _busy(host: str, port: int, what: str, exc: OSError) -> CliError:
 
 def run(args: argparse.Namespace) -> int:
     from drivers.frame_server import FrameServer
+    from drivers.sim.fault_schedule import FaultSchedule, FaultSpec
     from drivers.sim.pybullet_cell import PyBulletCell
     from drivers.sim.screen_target import load_target, render_target
     from linecal_env.robot_config import ConfigError
@@ -113,6 +125,10 @@ def run(args: argparse.Namespace) -> int:
     # the real pair is 16001/16002; with another connect port the session port is free-chosen
     # (clients learn it from the FRC_Connect reply)
     session_port = _port(args.session_port, RMI_SESSION_PORT, port != DEFAULT_PORTS["fanuc-rmi"], "session-port")
+    try:
+        faults = [FaultSpec.parse(text) for text in args.fault]
+    except ValueError as exc:
+        raise CliError(f"--fault: {exc}", code=2) from None
     overrides = {"readings": {"mode": "rendered"}, **_camera_size(args.camera_size)}
     if args.seed is not None:
         overrides["seed"] = args.seed
@@ -139,7 +155,9 @@ def run(args: argparse.Namespace) -> int:
                 raise _busy(args.host, session_port, "RMI session", exc) from None
             raise _busy(args.host, port, "controller", exc) from None
         try:
-            frames = FrameServer(cell, host=args.host, port=camera_port, target_frame=chessboard).start()
+            schedule = FaultSchedule(cell, faults)
+            frames = FrameServer(cell, host=args.host, port=camera_port, target_frame=chessboard,
+                                 faults=schedule).start()
         except OSError as exc:
             raise _busy(args.host, camera_port, "camera", exc) from None
         ports = _ports_line(vendor, emulator, frames)
@@ -147,6 +165,8 @@ def run(args: argparse.Namespace) -> int:
         log.info("%s emulator on %s in front of cell %s (%s, %dx%d cameras); %s; frames at %s and %s; Ctrl-C stops",
                  vendor, args.host, cell.config.name, cell.robot.name, cell.config.cameras.width,
                  cell.config.cameras.height, ports, frames.url(1), frames.url(2))
+        for spec in faults:
+            log.info("fault scheduled: %s", spec.describe())
         _serve(vendor, emulator)
     except KeyboardInterrupt:
         pass
