@@ -153,6 +153,8 @@ class RetrySpec(StrictModel):
 
 
 class SuspenderSpec(StrictModel):
+    # a fused reading (a point's or a nominal one) whose gate rejected more of its frames than
+    # this is a vibration failure: the night pauses pause_s and retakes it
     max_gate_rejection: float = Field(0.5, gt=0, le=1)
     pause_s: float = Field(60.0, ge=0)
     max_pauses_per_point: int = Field(5, ge=0)

@@ -41,12 +41,18 @@ VENDORS = {
     "motoman-hses": ("default", "emulated_motoman.yaml", "motoman_hses", "robot_motoman_mh180_laser"),
 }
 SIGMAS = 4.0
-# A known bias through the wire, not yet explained (a finding, not a tolerance): one short
-# Motoman set (12 poses) read through the emulated controller and the 640x480 frame server gives
-# dalpha3 -0.085 +- 0.017 deg against the true 0 (5 sigma). Which parameters are off depends on
-# the line's IK branches: before the branches were planned for identifiability, the FANUC night
-# had dtheta4, dalpha2 and dalpha5 4-6 sigma off, the Motoman dtheta3 and dtheta5. The runs are
-# deterministic and the table must match exactly, so a fix (or a new bias) fails here.
+# A known bias, of the 640x480 frames and not of the wire (a finding, not a tolerance): the short
+# Motoman set (12 poses) gives dalpha3 -0.085 +- 0.017 deg against the true 0 (4.5 sigma). The
+# same night on the simulated backend (same cell and run config, no emulator, no HTTP) gives
+# -0.095 +- 0.020 (4.7 sigma; cell seeds 0, 1, 8: -0.088 to -0.100); with analytic readings
+# -0.014 +- 0.015, with 960x720 frames -0.014 +- 0.014. Cause: at 0.078 mm/px camera 1's side shapes (the fan passing
+# around the splitter, 1.2 mm beyond the arm ends = 15 px, 0.08 mm off the line) are bridged into
+# the horizontal arm now and then, and camera 1 reads z 14-22 um low at points 1 and 2 (< 1 um
+# with the side shapes off or at 960x720): a tilt of the beam between the screens that grows
+# along the line, seen as dalpha3 (docs/BENCHMARKS.md, "Through the wire"). The HSES pulses are
+# not it (the emulator's pulse moves are exact; with their rounding in the noise model, as now,
+# the z is -4.45 instead of -4.55). The runs are deterministic and the table must match exactly, so a fix of the
+# detector at coarse sampling (or a new bias) fails here.
 KNOWN_OUTLIERS: dict[str, set[str]] = {"motoman-hses": {"dalpha3"}}
 # a short line leaves most parameters weak; the reported std is scaled by the fit's variance
 # factor, which a dozen poses estimate poorly, so sigma is the larger of it and the noise
@@ -225,6 +231,9 @@ def test_emulate_stops_cleanly_and_refuses_a_busy_port(tmp_path):
         assert f"camera port {emu.cameras} on 127.0.0.1 is not available" in busy.stderr
         assert "Traceback" not in busy.stderr
         assert busy.stderr.strip().splitlines()[-1].startswith("linecal emulate: error:")
+        bad = linecal("emulate", "fanuc-rmi", "--port", "0", "--fault", "block-laser,at=soon", timeout=60)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr
+        assert "linecal emulate: error: --fault: fault 'block-laser,at=soon': 'at=soon'" in bad.stderr, bad.stderr
     finally:
         assert emu.stop() == 0
     assert any("emulator stopped" in line for line in emu.log)
