@@ -11,7 +11,9 @@ What only some backends can do is a small runtime-checkable protocol, tested wit
 :class:`Reseedable` (a simulated night replayed point by point, for resuming it exactly),
 :class:`Renderable` (an RGB picture of the cell), :class:`SpeedOverride` (the controller's
 speed override), :class:`JogLimited` (a jog-size limit the env must clip to),
-:class:`ExposureControl` (cameras whose exposure time can be set) and :class:`SimulatorTruth` (the true robot, for tests and benchmarks).
+:class:`ExposureControl` (cameras whose exposure time can be set), :class:`JointResolution` (the
+step of the joint angles the controller reports) and :class:`SimulatorTruth` (the true robot, for
+tests and benchmarks).
 """
 
 from __future__ import annotations
@@ -282,6 +284,17 @@ def check_exposure_s(seconds: float) -> float:
     if not np.isfinite(value) or value <= 0:
         raise ValueError(f"an exposure time must be positive and finite (s), got {seconds!r}")
     return value
+
+
+@runtime_checkable
+class JointResolution(Protocol):
+    """A controller that reports its joint angles with a finite resolution (RMI: float32
+    decimals; HSES: whole encoder pulses); the identification's noise model adds the rounding
+    (:meth:`~linecal_env.identification.noise_model.NoiseModel.with_joint_quantization`)."""
+
+    def joint_resolution_rad(self) -> np.ndarray:
+        """(6,) rad: the quantization step of each reported joint angle (0 where unknown)."""
+        ...
 
 
 @runtime_checkable

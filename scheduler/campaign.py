@@ -259,15 +259,16 @@ class Campaign:
             raise CampaignStopped(f"line {line_id}: give nominal_joints_deg (the backend knows no nominal pose)")
         plan = self._line_plan(line_id, q0)
         f = cfg.fusion
+        shaking = cfg.suspenders.max_gate_rejection  # more frames rejected: a vibration failure, pause
         fusion = FusionConfig(
             repeatability=backend.reading_repeatability(),
             min_frames=f.min_frames, max_frames=f.max_frames,
-            gate_probability=f.gate_probability, target_std_ratio=f.target_std_ratio,
+            gate_probability=f.gate_probability, target_std_ratio=f.target_std_ratio, max_rejection=shaking,
         )
         nominal_fusion = FusionConfig(
             repeatability=fusion.repeatability, min_frames=max(f.min_frames, 5),
             max_frames=f.nominal_max_frames, gate_probability=f.gate_probability,
-            target_std_ratio=f.target_std_ratio / 2,
+            target_std_ratio=f.target_std_ratio / 2, max_rejection=shaking,
         )
         settings = EnvSettings(
             readings=cfg.readings, threshold_px=cfg.threshold_px, angle_threshold_deg=cfg.angle_threshold_deg,
@@ -520,11 +521,6 @@ class Campaign:
                 self._sleep(cfg.suspenders.pause_s)
                 continue
             self._log_exposure(env, set_id, None)
-            rejection = max((q.rejection_rate for q in env.nominal_quality), default=0.0)
-            if rejection > cfg.suspenders.max_gate_rejection:
-                self.event("suspend", f"vibration during the nominal image (gate rejected {rejection:.0%}); retaking", set_id)
-                self._sleep(cfg.suspenders.pause_s)
-                continue
             return reading
         self.event("abort", f"no usable nominal reading at roll {roll:g} after {cfg.retries.nominal + 1} attempts", set_id)
         self.store.finish_set(set_id, "aborted", self._stamp(), f"nominal reading failed at roll {roll:g}")
