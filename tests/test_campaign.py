@@ -199,6 +199,8 @@ def test_sigterm_stops_at_a_safe_point_and_the_campaign_resumes(tmp_path):
 
 
 # Each fault of the cell, how it clears, and the failure token the night's suspend event names.
+# The dimmed laser's night has auto-exposure off: with it, a laser at 3 % is re-exposed and
+# needs no pause (tests/test_auto_exposure.py).
 CELL_FAULTS = {
     "blocked-laser": (lambda cell: cell.block_laser(True), lambda cell: cell.block_laser(False), "no-cross"),
     "dimmed-laser": (lambda cell: cell.dim_laser(0.03), lambda cell: cell.dim_laser(1.0), "low-contrast"),
@@ -213,7 +215,8 @@ def test_rendered_night_pauses_while_a_fault_lasts_and_resumes(tmp_path, fault):
     failure, which suspends the night; once it clears the point is accepted."""
     start, clear, token = CELL_FAULTS[fault]
     path = write_config(tmp_path, sets=1, readings="rendered", lines=[{"points": 3, "spacing_mm": -60, "rolls": [0.0]}],
-                        identification={"method": "constraint", "params": ["dtheta2", "dtheta3"]})
+                        identification={"method": "constraint", "params": ["dtheta2", "dtheta3"]},
+                        exposure={"auto": fault != "dimmed-laser"})
     with CampaignStore(tmp_path / "c.sqlite") as store:
         run = campaign(path, store)
         state = {"blocked_at": None, "cleared_at": None}

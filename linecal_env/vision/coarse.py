@@ -153,7 +153,7 @@ def _keep_cross_shape(mask: np.ndarray, factor: int, params: DetectParams) -> np
         if stats[other, cv2.CC_STAT_WIDTH] >= 0.3 * w_main and stats[other, cv2.CC_STAT_HEIGHT] >= 0.3 * h_main:
             raise Ambiguous(
                 "two cross-like shapes, near coarse px "
-                f"{tuple(np.round(centroids[main], 1))} and {tuple(np.round(centroids[other], 1))} "
+                f"({centroids[main][0]:.1f}, {centroids[main][1]:.1f}) and ({centroids[other][0]:.1f}, {centroids[other][1]:.1f}) "
                 "(double reflection or a second laser?)"
             )
     if not params.remove_side_shapes:
