@@ -29,7 +29,9 @@ def test_run_config_and_bench_use_the_policy_registry():
     from scheduler.policy_bench import parse_policies
     from scheduler.run_config import RunConfig
 
-    assert get_args(RunConfig.model_fields["policy"].annotation) == POLICY_NAMES
+    assert [RunConfig._policy(name) for name in POLICY_NAMES] == list(POLICY_NAMES)
+    with pytest.raises(ValueError, match="unknown policy 'psi'; choose from thesis, jacobian, learned"):
+        RunConfig._policy("psi")
     assert parse_policies(",".join(POLICY_NAMES)) == list(POLICY_NAMES)
 
 
