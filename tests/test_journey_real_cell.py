@@ -203,9 +203,16 @@ def test_a_night_on_the_real_path(vendor, tmp_path):
         exported = linecal("export", str(tmp_path / "result.json"), "--robot",
                            str(ROOT / "configs" / "hardware" / f"{robot_file}.yaml"), "--out", str(tmp_path / "export"))
         assert exported.returncode == 0, exported.stdout + exported.stderr
-        stem = robot_file.removeprefix("robot_")  # the robot's name
+        stem = robot_file.removeprefix("robot_").removesuffix("_laser")  # the arm's name
         for suffix in ("_calibrated.yaml", "_calibrated.urdf", "_joint_zero.csv"):
             assert (tmp_path / "export" / f"{stem}{suffix}").is_file()
+        # The rehearsal's result checked against the simulated cell behind the emulator.
+        validated = linecal("validate", "--cell", str(tmp_path / f"{cell_name}_640.yaml"), "--result",
+                            str(tmp_path / "night"), "--poses", "60", "--json", str(tmp_path / "validate.json"))
+        assert validated.returncode == 0, validated.stdout + validated.stderr
+        # (one 12-pose set is a rehearsal, not a calibration: the shipped emulated nights gain 48-68 %,
+        # docs/BENCHMARKS.md "Through the wire")
+        assert "relative_distance_mm" in json.loads((tmp_path / "validate.json").read_text())["reduction_rms"]
 
         estimates = result["estimates"]
         assert {"dtheta2", "dtheta5", "laser_rx", "laser_rz"} <= set(estimates)

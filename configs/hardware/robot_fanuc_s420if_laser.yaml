@@ -3,7 +3,7 @@
 # FANUC S-420iF. No public kinematic table exists for it: these are the numbers of the
 # closest public model, the S-430i (robotkinematicscatalogue). USERS: replace every number
 # with your controller's values before trusting a calibration.
-name: fanuc_s420if_laser
+name: fanuc_s420if   # the arm's name, as the cell's robot: results validate against the cell (linecal validate --cell)
 source: >-
   S-430i geometry from robotkinematicscatalogue (a1 305, J2 height 740, a2 1075, a3 250,
   d4 1275, d6 240 mm; limits and coupled J3 range of the S-430i) standing in for the

@@ -2,7 +2,7 @@
 # (a robot config, schema in README "Configs"; linecal emulate motoman-hses uses the same encoder scale).
 # Yaskawa Motoman MH180, nominal geometry. USERS: replace every number with your
 # controller's own values (robot parameters / ROS-I support package of your exact variant).
-name: motoman_mh180_laser
+name: motoman_mh180   # the arm's name, as the cell's robot: results validate against the cell (linecal validate --cell)
 source: >-
   ROS-Industrial motoman_gp180_support (gp180_120_macro.xacro, joint origins, axes, limits,
   speeds), matching robotkinematicscatalogue; base frame at J2 height (650 mm above the floor
