@@ -3,6 +3,9 @@
 All API quantities are mm and radians. Joint angles are *controller* angles (what the robot
 controller reports); the model applies the controller's J2/J3 coupling where it has one and
 the error offsets of :class:`~linecal_env.kinematic_errors.KinematicErrors`.
+
+FK and IK run compiled (:mod:`linecal_env.kinematics_jit`, numba) when numba is installed and
+on the numpy code of :mod:`linecal_env.kinematics` (the reference) otherwise.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from linecal_env import kinematics
+from linecal_env import kinematics, kinematics_jit
 from linecal_env.kinematic_errors import KinematicErrors
 from linecal_env.rotations import homogeneous, rot_x, rot_y, rot_z
 
@@ -19,6 +22,7 @@ COUPLINGS = ("none", "fanuc_j2j3")
 IK_POSITION_TOL = 1e-9  # mm
 IK_ROTATION_TOL = 1e-9  # rad
 IK_MAX_NEWTON = 20
+DUPLICATE_TOL = 1e-7  # rad: two branches closer than this in every joint are one solution
 
 
 def coupling_matrix(kind: str, signs: np.ndarray | None = None) -> np.ndarray:
@@ -93,6 +97,7 @@ class RobotModel:
         object.__setattr__(self, "_geometry", geometry)
         object.__setattr__(self, "_analytic_exact", exact)
         object.__setattr__(self, "_coupling_inv", np.linalg.inv(chain.coupling))
+        object.__setattr__(self, "_compiled", kinematics_jit.pack(chain, geometry, limits, exact))
 
     # -- derived models -------------------------------------------------------------------
     def with_errors(self, errors: KinematicErrors) -> RobotModel:
@@ -145,7 +150,10 @@ class RobotModel:
     def fk(self, q: np.ndarray) -> np.ndarray:
         """Base → tool transform(s) for controller angles ``q`` (6,) or (N, 6) rad."""
         q, single = _as_joint_batch(q)
-        T = kinematics.forward(self.chain, q)
+        if kinematics_jit.available():
+            T = kinematics_jit.fk(self._compiled, q)  # type: ignore[attr-defined]
+        else:
+            T = kinematics.forward(self.chain, q)
         return T[0] if single else T
 
     def laser_pose(self, q: np.ndarray) -> np.ndarray:
@@ -175,6 +183,8 @@ class RobotModel:
         T = _as_transform(T)
         if T.ndim != 2:
             raise ValueError("ik() takes one (4, 4) target; use ik_all() for a batch")
+        if kinematics_jit.available():
+            return kinematics_jit.ik(self._compiled, T, None if q_ref is None else np.asarray(q_ref, dtype=float))  # type: ignore[attr-defined]
         sols, valid = self.ik_all(T[None], q_ref=None if q_ref is None else np.asarray(q_ref)[None])
         out = sols[0][valid[0]]
         if q_ref is not None and len(out):
@@ -192,6 +202,8 @@ class RobotModel:
         T = _as_transform(T)
         if T.ndim != 3:
             raise ValueError("ik_all() takes targets of shape (N, 4, 4)")
+        if kinematics_jit.available():
+            return kinematics_jit.ik_all(self._compiled, T, None if q_ref is None else np.asarray(q_ref, dtype=float))  # type: ignore[attr-defined]
         n = T.shape[0]
         theta = kinematics.analytic_joint_variables(
             self._geometry,  # type: ignore[attr-defined]
@@ -256,7 +268,7 @@ def _wrap_into_limits(q: np.ndarray, limits: np.ndarray, ref: np.ndarray) -> np.
 _BIT_PAIRS = [(np.array([i for i in range(8) if i & b]), np.array([i ^ b for i in range(8) if i & b])) for b in (1, 2, 4)]
 
 
-def _duplicates(q: np.ndarray, candidate: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+def _duplicates(q: np.ndarray, candidate: np.ndarray, tol: float = DUPLICATE_TOL) -> np.ndarray:
     """Mask branches (N, 8) equal to a lower-numbered valid branch.
 
     Branches coincide only where one of the three ± choices degenerates (wrist, elbow or

@@ -1,10 +1,12 @@
-"""Writes ``tests/data/sim_reference.npz``: what the simulator did before the fast path.
+"""``tests/data/sim_reference.npz``: what the simulator did before the fast path; how it was made.
 
-Run once, on the code *before* the fast simulator (main at 25d323c), from the repository root::
+Run on the code *before* the fast simulator (main at 25d323c), e.g. from an export of it::
 
-    python tests/data/make_sim_reference.py
+    git archive 25d323c | tar -x -C /tmp/main
+    PYTHONPATH=/tmp/main python tests/sim_reference.py --source "main 25d323c"
 
-The file is the reference of tests/test_sim_reference.py; regenerating it with later code
+The file is the reference of tests/test_sim_reference.py, which also uses the samplers and
+the replay below on the code under test; regenerating it with later code
 would make those tests compare the code with itself, so don't (unless the physics is meant
 to change, and then say so in the commit). Contents, every array float64 unless said:
 
@@ -25,7 +27,7 @@ to change, and then say so in the commit). Contents, every array float64 unless 
 
 from __future__ import annotations
 
-import subprocess
+import argparse
 from pathlib import Path
 
 import gymnasium as gym
@@ -39,7 +41,7 @@ from linecal_env.policies import JacobianPolicy
 from linecal_env.policies.base import PolicyContext
 from linecal_env.thesis_scenario import table_4_2_errors
 
-OUT = Path(__file__).with_name("sim_reference.npz")
+OUT = Path(__file__).parent / "data" / "sim_reference.npz"
 
 QUIET = {
     "readings": {"noise_mm": [0.0, 0.0], "noise_gamma_deg": [0.0, 0.0]},
@@ -53,16 +55,17 @@ EPISODES = [(0, 0.0), (1, 0.0), (2, 0.0), (0, 90.0), (1, 90.0), (3, 0.0), (5, 90
             (3, 90.0), (1, 0.0), (4, 90.0), (2, 0.0), (3, 0.0)]
 PUSHES = (0.003, 0.05, 0.6)  # random push per action: converges / wanders / loses the beam
 FIELDS = ("action", "obs", "reward", "terminated", "truncated", "joints", "sim_time", "moves", "images", "steps",
-          "reading", "is_success", "failure", "episode", "reset")
+          "reading", "is_success", "failure", "episode", "reset", "point", "roll")
 
 
-def env_script(env, seed: int) -> dict[str, np.ndarray]:
-    """Episodes of EPISODES, each a Jacobian servo with random pushes (PUSHES in turn);
-    rows are resets (action NaN) and steps."""
-    rng = np.random.default_rng(seed)
-    rows: dict[str, list] = {k: [] for k in FIELDS}
+class Rows:
+    """The rows of an env script: one per reset (action NaN, reward NaN) and per step."""
 
-    def record(action, obs, reward, term, trunc, info, episode, reset):
+    def __init__(self) -> None:
+        self.rows: dict[str, list] = {k: [] for k in FIELDS}
+
+    def add(self, action, obs, reward, term, trunc, info, episode: int, reset: bool) -> None:
+        rows = self.rows
         rows["action"].append(np.full(6, np.nan) if action is None else np.asarray(action, dtype=float))
         rows["obs"].append(np.asarray(obs, dtype=float))
         rows["reward"].append(np.nan if reward is None else float(reward))
@@ -77,13 +80,21 @@ def env_script(env, seed: int) -> dict[str, np.ndarray]:
         rows["failure"].append("" if info["read_failure"] is None else str(info["read_failure"]))
         rows["episode"].append(episode)
         rows["reset"].append(reset)
+        rows["point"].append(EPISODES[episode][0])
+        rows["roll"].append(EPISODES[episode][1])
 
-    first = True
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in self.rows.items()}
+
+
+def env_script(env, seed: int) -> dict[str, np.ndarray]:
+    """Episodes of EPISODES, each a Jacobian servo with random pushes (PUSHES in turn)."""
+    rng = np.random.default_rng(seed)
+    rows = Rows()
     for episode, (point, roll) in enumerate(EPISODES):
         options = {"point": point, "roll": roll}
-        obs, info = env.reset(seed=seed, options=options) if first else env.reset(options=options)
-        first = False
-        record(None, obs, None, False, False, info, episode, True)
+        obs, info = env.reset(seed=seed, options=options) if episode == 0 else env.reset(options=options)
+        rows.add(None, obs, None, False, False, info, episode, True)
         if info["read_failure"] or (info["is_success"] and episode > 0):
             continue  # (episode 0 goes on stepping after a successful reset)
         policy = JacobianPolicy()
@@ -92,10 +103,25 @@ def env_script(env, seed: int) -> dict[str, np.ndarray]:
         for _ in range(env.unwrapped.settings.max_steps):
             action = np.clip(policy.act(obs) + push * rng.normal(size=6), -1.0, 1.0)
             obs, reward, term, trunc, info = env.step(action)
-            record(action, obs, reward, term, trunc, info, episode, False)
+            rows.add(action, obs, reward, term, trunc, info, episode, False)
             if term or trunc:
                 break
-    return {k: np.array(v) for k, v in rows.items()}
+    return rows.arrays()
+
+
+def replay(env, recorded: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
+    """The recorded script's resets and actions again, on ``env``: its rows."""
+    rows = Rows()
+    for i, action in enumerate(recorded["action"]):
+        episode = int(recorded["episode"][i])
+        if recorded["reset"][i]:
+            options = {"point": int(recorded["point"][i]), "roll": float(recorded["roll"][i])}
+            obs, info = env.reset(seed=seed, options=options) if i == 0 else env.reset(options=options)
+            rows.add(None, obs, None, False, False, info, episode, True)
+        else:
+            obs, reward, term, trunc, info = env.step(action)
+            rows.add(action, obs, reward, term, trunc, info, episode, False)
+    return rows.arrays()
 
 
 def frames_around_nominal(seed: int) -> dict[str, np.ndarray]:
@@ -130,7 +156,7 @@ def disturbance_samples(seed: int) -> dict[str, np.ndarray]:
         q0 = cell.nominal_joints
         back = np.radians(0.25)
         errors, lows, highs = [], [], []
-        for k in range(150):
+        for _ in range(150):
             cell.approach_joints(q0, back)  # from below
             for camera in (1, 2):
                 frame = cell.capture(camera)
@@ -184,6 +210,9 @@ def ik_cases(seed: int) -> dict[str, np.ndarray]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--source", required=True, help="which code this is (recorded in the file)")
+    args = parser.parse_args()
     data: dict[str, np.ndarray] = {}
     quiet = gym.make("LineCal-Sim-v0", cell_overrides=QUIET, fusion=QUIET_FUSION, **ENV_KWARGS)
     try:
@@ -198,10 +227,10 @@ def main() -> None:
     data.update({f"quiet_frame_{k}": v for k, v in frames_around_nominal(5).items()})
     data.update(disturbance_samples(6))
     data.update(ik_cases(7))
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False).stdout.strip()
-    data["generated_from"] = np.array(commit)
+    data["generated_from"] = np.array(f"{args.source} ({Path(linecal_env.__file__).parent.parent})")
+    data["seeds"] = np.array([3, 4])  # of the quiet and the noisy env script
     np.savez_compressed(OUT, **data)
-    print(f"wrote {OUT} ({OUT.stat().st_size / 1e3:.0f} kB) from {commit}")
+    print(f"wrote {OUT} ({OUT.stat().st_size / 1e3:.0f} kB) with the code in {data['generated_from']}")
 
 
 if __name__ == "__main__":
