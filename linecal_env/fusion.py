@@ -1,4 +1,4 @@
-"""Kalman fusion of repeated cross readings of one camera at one pose (filterpy).
+"""Kalman fusion of repeated cross readings of one camera at one pose.
 
 The robot stands still while a camera takes frames, so the state is static: the true reading
 (x mm, z mm, gamma rad) of that camera. Each frame is a measurement with the camera's
@@ -10,6 +10,11 @@ frame limit is reached.
 
 The filter starts from the component-wise median of the first ``min_frames`` frames, so a
 single shaken frame at the start cannot capture it.
+
+The filter is filterpy's ``KalmanFilter`` (F = H = I, Q = 0, Joseph-form update) with the
+matrices written out: R is diagonal and so is the prior, so P stays diagonal and the
+update is three scalar filters. filterpy's general update costs ~60 µs a frame, more than
+the simulated frame itself; tests/test_fusion.py checks the two against each other.
 """
 
 from __future__ import annotations
@@ -18,7 +23,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from linecal_env.failures import Failure
@@ -83,18 +87,40 @@ class FusionError(RuntimeError):
         self.frames_failed = frames_failed
 
 
+def _mahalanobis2(z: list[float], x: list[float], s: list[float]) -> float:
+    """yᵀ S⁻¹ y of the innovation y = z − x with a diagonal S (its diagonal ``s``)."""
+    y0, y1, y2 = z[0] - x[0], z[1] - x[1], z[2] - x[2]
+    return y0 * y0 / s[0] + y1 * y1 / s[1] + y2 * y2 / s[2]
+
+
+def _median(values: list[float]) -> float:
+    """np.median of a few floats."""
+    v = sorted(values)
+    mid = len(v) // 2
+    return v[mid] if len(v) % 2 else (v[mid - 1] + v[mid]) / 2.0
+
+
 class ReadingFuser:
     """Fuses frames from a ``take_frame()`` callable returning a reading (3,) or None."""
 
     def __init__(self, config: FusionConfig | None = None):
         self.config = config or FusionConfig()
-        self._R = np.diag(np.square(self.config.repeatability))
+        self._r = [float(v) ** 2 for v in self.config.repeatability]  # R's diagonal
+        self._target = [(self.config.target_std_ratio * float(v)) ** 2 for v in self.config.repeatability]
         self._gate = self.config.gate  # once: the chi-square quantile costs more than a frame's update
+
+    def _update(self, x: list[float], P: list[float], z: list[float]) -> None:
+        """One Kalman update of state x and variances P (in place) with frame z; H = I, R
+        diagonal, Joseph form (filterpy's KalmanFilter.update, component by component)."""
+        for i in range(DIM):
+            k = P[i] / (P[i] + self._r[i])
+            x[i] += k * (z[i] - x[i])
+            P[i] = (1.0 - k) ** 2 * P[i] + k * k * self._r[i]
 
     def fuse(self, take_frame: Callable[[], np.ndarray | None]) -> FusedReading:
         cfg = self.config
         failed = 0
-        first: list[np.ndarray] = []
+        first: list[list[float]] = []
         while len(first) < cfg.min_frames:
             reading = take_frame()
             if reading is None:
@@ -104,30 +130,29 @@ class ReadingFuser:
                         f"no cross in {failed} frames", Failure.NO_CROSS, frames_failed=failed
                     )
                 continue
-            first.append(np.asarray(reading, dtype=float))
+            first.append(np.asarray(reading, dtype=float).reshape(DIM).tolist())
         # Robust start: gate the first frames against their median (whose own variance is
         # about π/2 · σ²/n), then fuse the ones that pass from an uninformative prior.
-        start = np.median(first, axis=0)
-        kf = KalmanFilter(dim_x=DIM, dim_z=DIM)
-        kf.F, kf.H, kf.Q, kf.R = np.eye(DIM), np.eye(DIM), np.zeros((DIM, DIM)), self._R.copy()
-        kf.x = start.reshape(DIM, 1)
-        kf.P = self._R * 1e6
-        S_start = self._R * (1.0 + 0.5 * np.pi / len(first))
+        start = [_median([z[i] for z in first]) for i in range(DIM)]
+        r = self._r
+        x = list(start)
+        P = [1e6 * v for v in r]
+        widen = 1.0 + 0.5 * np.pi / len(first)
         used = rejected = 0
         innovations: list[float] = []
-        target = np.square(cfg.target_std_ratio * np.asarray(cfg.repeatability))
         frames_seen = len(first)
-        for z in first:
-            y = z - start
-            d2 = float(y @ np.linalg.solve(S_start, y))
+        s_start = [v * widen for v in r]
+        for zs in first:
+            d2 = _mahalanobis2(zs, start, s_start)
             innovations.append(d2)
             if d2 > self._gate:
                 rejected += 1
             else:
-                kf.update(z.reshape(DIM, 1))
+                self._update(x, P, zs)
                 used += 1
+        target = self._target
         while True:
-            converged = used >= cfg.min_frames and np.all(np.diag(kf.P) <= target)
+            converged = used >= cfg.min_frames and P[0] <= target[0] and P[1] <= target[1] and P[2] <= target[2]
             if converged or frames_seen >= cfg.max_frames:
                 break
             reading = take_frame()
@@ -137,14 +162,13 @@ class ReadingFuser:
                 if failed > cfg.max_failed_reads:
                     break
                 continue
-            z = np.asarray(reading, dtype=float).reshape(DIM, 1)
-            y = z - kf.x
-            d2 = float((y.T @ np.linalg.solve(kf.P + kf.R, y))[0, 0])
+            zs = np.asarray(reading, dtype=float).reshape(DIM).tolist()
+            d2 = _mahalanobis2(zs, x, [P[0] + r[0], P[1] + r[1], P[2] + r[2]])
             innovations.append(d2)
             if d2 > self._gate:
                 rejected += 1
             else:
-                kf.update(z)
+                self._update(x, P, zs)
                 used += 1
         if used < max(1, cfg.min_frames // 2 + 1):
             raise FusionError(
@@ -154,8 +178,8 @@ class ReadingFuser:
                 frames_failed=failed,
             )
         return FusedReading(
-            mean=kf.x.reshape(DIM).copy(),
-            cov=kf.P.copy(),
+            mean=np.array(x),
+            cov=np.diag(P),
             frames_used=used,
             frames_rejected=rejected,
             frames_failed=failed,

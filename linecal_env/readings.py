@@ -22,7 +22,7 @@ thresholds needs (reward scale, policy weights, nominal-reading tolerance).
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -67,7 +67,7 @@ class BoxReading:
     # -- to the other layouts -------------------------------------------------------------
     def as_array(self) -> np.ndarray:
         """``(x1, z1, γ1, x2, z2, γ2)`` float64, mm and rad."""
-        return np.array(astuple(self), dtype=float)
+        return np.array([self.x1_mm, self.z1_mm, self.gamma1_rad, self.x2_mm, self.z2_mm, self.gamma2_rad])
 
     def camera(self, camera: int) -> np.ndarray:
         """Camera 1's or 2's ``(x mm, z mm, gamma rad)``."""

@@ -6,6 +6,8 @@ thesis Eq. 2.4 misprints the last factor as Rz(W), Table 4.1 confirms Rx).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -139,4 +141,12 @@ def jog_transform(delta: np.ndarray) -> np.ndarray:
     delta = np.asarray(delta, dtype=float)
     if delta.shape != (6,) or not np.all(np.isfinite(delta)):
         raise ValueError(f"a jog is 6 finite numbers (dx, dy, dz, rx, ry, rz), got {delta}")
-    return homogeneous(wpr_to_matrix(delta[3], delta[4], delta[5]), delta[:3])
+    # Rz(rz) Ry(ry) Rx(rx) written out (wpr_to_matrix's product; scalars: one jog per step).
+    dx, dy, dz, w, p, r = delta.tolist()
+    cw, sw, cp, sp, cr, sr = math.cos(w), math.sin(w), math.cos(p), math.sin(p), math.cos(r), math.sin(r)
+    return np.array([
+        [cr * cp, cr * sp * sw - sr * cw, cr * sp * cw + sr * sw, dx],
+        [sr * cp, sr * sp * sw + cr * cw, sr * sp * cw - cr * sw, dy],
+        [-sp, cp * sw, cp * cw, dz],
+        [0.0, 0.0, 0.0, 1.0],
+    ])

@@ -83,3 +83,53 @@ def test_missing_frames_are_tolerated_up_to_a_limit():
     rng = np.random.default_rng(4)
     fused = ReadingFuser(FusionConfig(repeatability=tuple(SIGMA))).fuse(frames(rng, np.zeros(3), dropped={1, 3}))
     assert fused.frames_failed == 2 and fused.frames_used >= 3
+
+
+def _filterpy_fusion(config: FusionConfig, frames_in: list) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The same fusion on filterpy's KalmanFilter (the reference of the closed form):
+    median start, start gate, then gate-and-update until converged or out of frames."""
+    from filterpy.kalman import KalmanFilter
+
+    R = np.diag(np.square(config.repeatability))
+    take = iter(frames_in)
+    first = [np.asarray(next(take)) for _ in range(config.min_frames)]
+    start = np.median(first, axis=0)
+    kf = KalmanFilter(dim_x=3, dim_z=3)
+    kf.F, kf.H, kf.Q, kf.R = np.eye(3), np.eye(3), np.zeros((3, 3)), R.copy()
+    kf.x, kf.P = start.reshape(3, 1), R * 1e6
+    S_start = R * (1.0 + 0.5 * np.pi / len(first))
+    used = rejected = 0
+    for z in first:
+        if (z - start) @ np.linalg.solve(S_start, z - start) > config.gate:
+            rejected += 1
+        else:
+            kf.update(z.reshape(3, 1))
+            used += 1
+    seen = len(first)
+    target = np.square(config.target_std_ratio * np.asarray(config.repeatability))
+    while not (used >= config.min_frames and np.all(np.diag(kf.P) <= target)) and seen < config.max_frames:
+        z = np.asarray(next(take)).reshape(3, 1)
+        seen += 1
+        y = z - kf.x
+        if float((y.T @ np.linalg.solve(kf.P + kf.R, y))[0, 0]) > config.gate:
+            rejected += 1
+        else:
+            kf.update(z)
+            used += 1
+    return kf.x.reshape(3), kf.P, used, rejected
+
+
+@pytest.mark.parametrize("shaken", [(), (0,), (1, 4), (3, 5, 6)])
+def test_the_closed_form_is_filterpys_kalman_filter(shaken):
+    pytest.importorskip("filterpy")
+    rng = np.random.default_rng(7)
+    config = FusionConfig(repeatability=tuple(SIGMA * [1.0, 2.0, 0.5]), max_frames=10, target_std_ratio=0.4)
+    for _ in range(30):
+        take = frames(rng, np.array([0.3, -1.2, 0.02]), shaken=set(shaken), shake=0.05)
+        recorded = [take() for _ in range(config.max_frames)]
+        replay = iter(recorded)
+        fused = ReadingFuser(config).fuse(lambda replay=replay: next(replay))
+        x, P, used, rejected = _filterpy_fusion(config, recorded)
+        assert (fused.frames_used, fused.frames_rejected) == (used, rejected)
+        np.testing.assert_allclose(fused.mean, x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fused.cov, P, rtol=1e-12, atol=1e-30)

@@ -5,10 +5,14 @@ ray may meet has an exact triangle-mesh collision shape, so ray casts find the e
 the splitter plate (zero thickness) and the front faces of the screens exactly. Sliders are
 visual only. :attr:`BoxBodies.roles` maps body ids to what they are, for the laser tracer;
 obstacles added later (a hand, a cable, a cardboard box in the beam) get the role
-``"obstacle"``.
+``"obstacle"``. :attr:`BoxBodies.parts` lists the same collision geometry in the box frame
+(boxes and the splitter plate), for ray casts without PyBullet
+(:class:`~drivers.sim.ray_caster.BoxRayCaster`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -29,6 +33,19 @@ SLIDER_RGBA = (0.3, 0.3, 0.32, 1.0)
 OBSTACLE_RGBA = (0.6, 0.35, 0.15, 1.0)
 
 
+@dataclass(frozen=True)
+class CollisionPart:
+    """One body's collision geometry in the box frame (mm): ``pose`` (4, 4) box → body frame
+    and either ``boxes`` (centres, half extents (k, 3) in the body frame, as :func:`box_mesh`)
+    or ``quad`` (half sizes along the body's x and z, in its x-z plane, as :func:`quad_mesh`)."""
+
+    body: int
+    role: str
+    pose: np.ndarray
+    boxes: tuple[np.ndarray, np.ndarray] | None = None
+    quad: tuple[float, float] | None = None
+
+
 def _frame(x: np.ndarray, y: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """Right-handed pose (4, 4) with local axes x, y (unit, orthogonal) and z = x × y."""
     return homogeneous(np.column_stack([x, y, np.cross(x, y)]), origin)
@@ -42,6 +59,7 @@ class BoxBodies:
         self.layout = layout
         self.world_pose = np.asarray(world_pose, dtype=float)
         self.roles: dict[int, str] = {}
+        self.parts: list[CollisionPart] = []  # every part but the obstacles
         self.obstacles: list[int] = []
         # Which way is down in the box frame (the box may stand in any orientation).
         self._down_z = -1.0 if self.world_pose[2, 2] >= 0 else 1.0
@@ -51,12 +69,16 @@ class BoxBodies:
         for k, screen in enumerate(layout.screens, start=1):
             self._build_screen(k, screen)
         for k, camera in enumerate(layout.cameras, start=1):
-            pose = self.world_pose @ _frame(np.cross(camera.forward, camera.up), camera.forward, camera.position)
+            local = _frame(np.cross(camera.forward, camera.up), camera.forward, camera.position)
             # Body and lens (the lens points at the screen, along the local +y).
             boxes = (np.array([[0.0, -10.0, 0.0], [0.0, 0.7 * CAMERA_HALF_SIZE_MM[1], 0.0]]),
                      np.array([CAMERA_HALF_SIZE_MM * [0.8, 0.7, 0.8], [12.0, 12.0, 12.0]]))
-            body = client.static_body(pose, box_mesh(*boxes), boxes, CAMERA_RGBA)
-            self.roles[body] = f"camera{k}"
+            body = client.static_body(self.world_pose @ local, box_mesh(*boxes), boxes, CAMERA_RGBA)
+            self._add_part(body, f"camera{k}", local, boxes=boxes)
+
+    def _add_part(self, body: int, role: str, local: np.ndarray, boxes=None, quad=None) -> None:
+        self.roles[body] = role
+        self.parts.append(CollisionPart(body, role, np.asarray(local, dtype=float), boxes, quad))
 
     # -- parts ------------------------------------------------------------------------------
     def _build_enclosure(self) -> None:
@@ -71,7 +93,7 @@ class BoxBodies:
         body = self.client.static_body(
             self.world_pose, box_mesh(centres, halves), (centres[shown], halves[shown]), ENCLOSURE_RGBA
         )
-        self.roles[body] = "enclosure"
+        self._add_part(body, "enclosure", np.eye(4), boxes=(centres, halves))
 
     def _build_stand(self) -> None:
         """A column from the floor (world z = 0) up to the enclosure (visual only)."""
@@ -89,21 +111,22 @@ class BoxBodies:
         along, z = self.layout.splitter_axes
         half_u, half_v = self.layout.splitter_plate_half_size
         # Local x along the plate, local y = plate normal, local z = box z.
-        pose = self.world_pose @ _frame(along, -self.layout.splitter_normal, self.layout.splitter_centre)
-        if not np.allclose(pose[:3, 2], self.world_pose[:3, :3] @ z):  # pragma: no cover - layout invariant
+        local = _frame(along, -self.layout.splitter_normal, self.layout.splitter_centre)
+        if not np.allclose(local[:3, 2], z):  # pragma: no cover - layout invariant
             raise AssertionError("splitter frame is not upright")
         visual = (np.zeros((1, 3)), np.array([[half_u, 1.0, half_v]]))
-        body = self.client.static_body(pose, quad_mesh(half_u, half_v), visual, SPLITTER_RGBA)
-        self.roles[body] = "splitter"
+        body = self.client.static_body(self.world_pose @ local, quad_mesh(half_u, half_v), visual, SPLITTER_RGBA)
+        self._add_part(body, "splitter", local, quad=(float(half_u), float(half_v)))
 
     def _build_screen(self, k: int, screen: ScreenPlacement) -> None:
         behind = -screen.normal
         # Local y points away from the beam; the front face (local y = 0) is the screen plane.
-        pose = self.world_pose @ _frame(np.cross(behind, screen.z_axis), behind, screen.centre)
+        local = _frame(np.cross(behind, screen.z_axis), behind, screen.centre)
+        pose = self.world_pose @ local
         hx, hz = screen.half_size
         sheet = (np.array([[0.0, SCREEN_THICKNESS_MM / 2, 0.0]]), np.array([[hx, SCREEN_THICKNESS_MM / 2, hz]]))
         body = self.client.static_body(pose, box_mesh(*sheet), sheet, SCREEN_RGBA)
-        self.roles[body] = f"screen{k}"
+        self._add_part(body, f"screen{k}", local, boxes=sheet)
         # The slider: a rail under screen and camera along the beam (visual only).
         length = self.layout.screen_to_camera + 2 * CAMERA_HALF_SIZE_MM[1]
         rail = (np.array([[0.0, 0.5 * length - 20.0, self._down_z * (hz + SLIDER_HALF_SIZE_MM[1])]]),

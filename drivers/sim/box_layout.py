@@ -20,6 +20,7 @@ geometry rather than assuming it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -60,12 +61,12 @@ class CameraPlacement:
     up: np.ndarray
     screen: ScreenPlacement
 
-    @property
+    @cached_property
     def image_right(self) -> np.ndarray:
         """Box-frame direction that runs to the right in the displayed (left-right flipped) frame."""
         return -np.cross(self.forward, self.up)
 
-    @property
+    @cached_property
     def mirrored(self) -> bool:
         """True when the displayed image shows the unfolded x axis running to the left."""
         return bool(self.image_right @ self.screen.x_axis < 0)

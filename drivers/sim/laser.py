@@ -10,26 +10,35 @@ is traced in two ray batches:
 2. from the splitter hit: the transmitted ray goes on to screen 1 and the ray reflected
    across the splitter plane goes to screen 2.
 
-Hit points come from PyBullet's exact triangle-mesh ray casts (world frame) and are
-returned in the box frame, mm, with the beam direction and the cross's arm axes as they
+Hit points come from exact ray casts (world frame): PyBullet's triangle-mesh ray casts, or
+the same casts computed in numpy for the box's own parts (:mod:`drivers.sim.ray_caster`,
+when no obstacle is in the cell); they are returned in the box frame, mm, with the beam direction and the cross's arm axes as they
 arrive at each screen (reflected for screen 2), so that the cameras can work out the
 cross angle. Where a screen is not reached, ``blocked_by`` names what stopped the beam.
+
+Most beams take the *standard path* (:class:`StandardPath`): through the window, onto the
+splitter plate, on to both screens' sheets, nowhere near an edge. That path is decided and
+computed with four plane intersections per beam instead of two rounds of ray casts against
+every part; the other beams are ray-cast. Which parts could lie in the way of the standard
+path is checked once, from the layout; the result is the ray casts' to ~1e-12 mm.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from drivers.sim.box_bodies import BoxBodies
-from drivers.sim.box_layout import reflect_directions
-from drivers.sim.physics import PhysicsClient
+from drivers.sim.box_bodies import BoxBodies, CollisionPart
+from drivers.sim.box_layout import WALL_MM, BoxLayout, reflect_directions
+from drivers.sim.physics import RayHits
 from linecal_env.rotations import invert_transform
 
 MAX_RANGE_MM = 20_000.0  # further than any cell is long
 RESTART_MM = 1e-6  # continue a ray this far past a splitter hit so it does not hit it again
 NOTHING = "nothing"
+EDGE_MARGIN_MM = 1e-6  # a beam this close to an edge of the standard path is ray-cast instead
 
 
 @dataclass(frozen=True)
@@ -59,76 +68,230 @@ class BeamTrace:
     segments: list[tuple[np.ndarray, np.ndarray]]
 
 
-class LaserTracer:
-    """Traces laser poses (robot base frame) through the box's bodies."""
+def _box_bounds(part: CollisionPart) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned bounds (lo, hi) in the box frame of a part's boxes (or its plate)."""
+    R, t = part.pose[:3, :3], part.pose[:3, 3]
+    if part.boxes is not None:
+        centres, halves = (np.atleast_2d(np.asarray(a, dtype=float)) for a in part.boxes)
+        c, h = centres @ R.T + t, halves @ np.abs(R).T
+        return list(zip(c - h, c + h))
+    assert part.quad is not None
+    hu, hv = part.quad
+    h = np.abs(R[:, 0]) * hu + np.abs(R[:, 2]) * hv
+    return [(t - h, t + h)]
 
-    def __init__(self, client: PhysicsClient, bodies: BoxBodies, world_from_base: np.ndarray):
-        self.client = client
+
+@dataclass(frozen=True)
+class StandardPath:
+    """The beam's usual way through the box, in closed form (box frame, mm).
+
+    A beam takes it when it crosses the front wall inside the window, meets the splitter plate
+    inside the enclosure, and the transmitted and the reflected rays meet the front faces of
+    screen 1 and screen 2 — each at least :data:`EDGE_MARGIN_MM` inside. Walls cannot be in the
+    way (the path runs through the window and between points of the convex inner space);
+    :meth:`of` checks that no other part can be either (else None: ray-cast everything).
+    """
+
+    layout: BoxLayout
+    lo: np.ndarray  # inner bounds of the enclosure
+    hi: np.ndarray
+    screen2_x: float  # plane of screen 2's front face
+    screen2_y: float  # its centre along y
+
+    @classmethod
+    def of(cls, bodies: BoxBodies) -> StandardPath | None:
+        layout = bodies.layout
+        lo, hi = layout.inner_bounds
+        screen1, screen2 = layout.screens
+        hx, hz = layout.screen_half_size
+        wx, wz = layout.window_half_size
+        plate = [b for part in bodies.parts if part.role == "splitter" for b in _box_bounds(part)]
+        if len(plate) != 1:
+            return None
+        window = (np.array([-wx, layout.window_y, -wz]), np.array([wx, layout.window_y, wz]))
+        face1 = (np.array([-hx, 0.0, -hz]), np.array([hx, 0.0, hz]))
+        y2 = float(screen2.centre[1])
+        face2 = (np.array([screen2.centre[0], y2 - hx, -hz]), np.array([screen2.centre[0], y2 + hx, hz]))
+        legs = {"": (window, plate[0]), "screen1": (plate[0], face1), "screen2": (plate[0], face2)}
+        for target, (a, b) in legs.items():
+            span_lo, span_hi = np.minimum(a[0], b[0]), np.maximum(a[1], b[1])
+            if np.any(span_lo[[0, 2]] <= lo[[0, 2]]) or np.any(span_hi >= hi) or span_lo[1] < lo[1]:
+                return None  # a leg would leave the inner space
+            for part in bodies.parts:
+                if part.role in ("enclosure", "splitter", target):
+                    continue
+                for p_lo, p_hi in _box_bounds(part):
+                    if np.all(p_lo <= span_hi) and np.all(span_lo <= p_hi):
+                        return None  # the part could be in the way
+        return cls(layout, lo, hi, float(screen2.centre[0]), y2)
+
+    def trace(self, o: np.ndarray, d: np.ndarray):
+        """Beams from origins o along unit directions d (M, 3): a mask (M,) of those on the
+        path and, for all, the splitter point, both screen points (M, 3) and the reflected
+        direction (M, 3) (meaningless where the mask is False)."""
+        L, m = self.layout, EDGE_MARGIN_MM
+        wx, wz = L.window_half_size
+        hx, hz = L.screen_half_size
+        hu, hv = L.splitter_plate_half_size
+        n, u = L.splitter_normal, L.splitter_axes[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dy = d[:, 1]
+            ok = (dy > 0.0) & (o[:, 1] < L.window_y - WALL_MM)
+            for y in (L.window_y - WALL_MM, L.window_y):  # both faces of the front wall, in the window
+                s = (y - o[:, 1]) / dy
+                ok &= (np.abs(o[:, 0] + s * d[:, 0]) < wx - m) & (np.abs(o[:, 2] + s * d[:, 2]) < wz - m)
+            dn = d @ n
+            s = ((L.splitter_centre - o) @ n) / dn
+            ok &= (s > 0.0) & (s <= MAX_RANGE_MM)
+            split = o + s[:, None] * d
+            q = split - L.splitter_centre
+            ok &= (np.abs(q @ u) < hu - m) & (np.abs(q[:, 2]) < hv - m)
+            ok &= np.all((split > self.lo) & (split < self.hi), axis=1) & (split[:, 1] < 0.0)
+            at1 = split + (-split[:, 1] / dy)[:, None] * d  # transmitted, onto y = 0
+            ok &= (np.abs(at1[:, 0]) < hx - m) & (np.abs(at1[:, 2]) < hz - m)
+            r = d - 2.0 * dn[:, None] * n
+            at2 = split + ((self.screen2_x - split[:, 0]) / r[:, 0])[:, None] * r  # reflected, onto x = screen2_x
+            ok &= (r[:, 0] > 0.0) & (np.abs(at2[:, 1] - self.screen2_y) < hx - m) & (np.abs(at2[:, 2]) < hz - m)
+        return ok, split, at1, at2, r
+
+
+class RayCaster(Protocol):
+    def cast_rays(self, start_mm: np.ndarray, end_mm: np.ndarray) -> RayHits:
+        """First hit of each ray segment (N, 3) → (N, 3), world frame, mm."""
+        ...
+
+
+class LaserTracer:
+    """Traces laser poses (robot base frame) through the box's bodies, casting rays with
+    ``caster`` (the PyBullet client or a :class:`~drivers.sim.ray_caster.BoxRayCaster`)."""
+
+    def __init__(self, caster: RayCaster, bodies: BoxBodies, world_from_base: np.ndarray):
+        self.caster = caster
         self.bodies = bodies
         self.world_from_base = np.asarray(world_from_base, dtype=float)
         self._box_from_world = invert_transform(bodies.world_pose)
         self._splitter_normal = bodies.world_pose[:3, :3] @ bodies.layout.splitter_normal
+        self._box_from_base = self._box_from_world @ self.world_from_base
+        self.standard = StandardPath.of(bodies)
+        self._role_key: tuple = ()
+        self._role_names = np.array(["", NOTHING, "other"], dtype=object)
+        self._role_lut = np.array([1], dtype=np.int64)
+        self._role_index = {"": 0, NOTHING: 1, "other": 2}
 
-    def _roles(self, body_ids: np.ndarray) -> np.ndarray:
+    def _role_codes(self, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Role codes (N,) of hit bodies and the names (object array) they index: code 0 is
+        "" (visible), 1 "nothing" (no hit), 2 "other" (a body without a role)."""
         roles = self.bodies.roles
-        return np.array([roles.get(int(b), "other") if b >= 0 else NOTHING for b in body_ids], dtype=object)
+        key = tuple(roles.items())
+        if key != self._role_key:  # obstacles come and go
+            names = ["", NOTHING, "other"] + sorted(set(roles.values()))
+            lut = np.full(max(roles, default=0) + 2, 2, dtype=np.int64)
+            lut[0] = 1
+            for body, role in roles.items():
+                lut[body + 1] = names.index(role)
+            self._role_key, self._role_names, self._role_lut = key, np.array(names, dtype=object), lut
+            self._role_index = {name: k for k, name in enumerate(names)}
+        ids = np.asarray(body_ids, dtype=np.int64) + 1
+        codes = np.where(ids < len(self._role_lut), self._role_lut[np.minimum(ids, len(self._role_lut) - 1)], 2)
+        return codes, self._role_names
+
+    def _code(self, role: str) -> int:
+        return self._role_index.get(role, -1)
 
     def trace(self, laser_poses: np.ndarray) -> BeamTrace:
         """Trace laser frames (N, 4, 4) or (4, 4) given in the robot base frame (mm)."""
-        T = self.world_from_base @ np.asarray(laser_poses, dtype=float).reshape(-1, 4, 4)
+        poses = np.asarray(laser_poses, dtype=float).reshape(-1, 4, 4)
+        if self.standard is None or self.bodies.obstacles:
+            return self._cast(poses)
+        T = self._box_from_base @ poses
+        o, d = T[:, :3, 3], T[:, :3, 1]
+        on_path, split, at1, at2, reflected = self.standard.trace(o, d)
+        arm_x, arm_z = T[:, :3, 0], T[:, :3, 2]
+        n_box = self.bodies.layout.splitter_normal
+        to_split = np.linalg.norm(split - o, axis=1)
+        standard = [
+            (at1, d, arm_x, arm_z, to_split + np.linalg.norm(at1 - split, axis=1)),
+            (at2, reflected, reflect_directions(arm_x, n_box), reflect_directions(arm_z, n_box),
+             to_split + np.linalg.norm(at2 - split, axis=1)),
+        ]
+        if on_path.all():
+            screens = tuple(ScreenHits(np.ones(len(T), dtype=bool), p, dd, ax, az, path,
+                                       np.full(len(T), "", dtype=object)) for p, dd, ax, az, path in standard)
+        else:
+            cast = self._cast(poses[~on_path])
+            screens = tuple(self._merge(on_path, std, hits) for std, hits in zip(standard, cast.screens))
+        if on_path[0]:
+            W = self.bodies.world_pose
+            o_w, split_w = o[0] @ W[:3, :3].T + W[:3, 3], split[0] @ W[:3, :3].T + W[:3, 3]
+            segments = [(o_w, split_w), (split_w, at1[0] @ W[:3, :3].T + W[:3, 3]),
+                        (split_w, at2[0] @ W[:3, :3].T + W[:3, 3])]
+        else:
+            segments = cast.segments
+        return BeamTrace(screens, segments)  # type: ignore[arg-type]
+
+    @staticmethod
+    def _merge(on_path: np.ndarray, standard: tuple, cast: ScreenHits) -> ScreenHits:
+        """One screen's hits: the standard path's where ``on_path``, the ray casts' elsewhere."""
+        rows = []
+        for std, other in zip(standard, (cast.point, cast.direction, cast.arm_x, cast.arm_z, cast.path_mm)):
+            out = np.array(std, dtype=float)
+            out[~on_path] = other
+            rows.append(out)
+        blocked = np.full(len(on_path), "", dtype=object)
+        blocked[~on_path] = cast.blocked_by
+        visible = on_path.copy()
+        visible[~on_path] = cast.visible
+        return ScreenHits(visible, *rows, blocked_by=blocked)
+
+    def _cast(self, poses: np.ndarray) -> BeamTrace:
+        """Trace by ray casts (see the module docstring)."""
+        T = self.world_from_base @ poses
         origin, beam = T[:, :3, 3], T[:, :3, 1]
         arm_x, arm_z = T[:, :3, 0], T[:, :3, 2]
         n = len(T)
-        first = self.client.cast_rays(origin, origin + MAX_RANGE_MM * beam)
-        role1 = self._roles(first.body)
-        at_splitter = np.flatnonzero(role1 == "splitter")
+        first = self.caster.cast_rays(origin, origin + MAX_RANGE_MM * beam)
+        role1, names = self._role_codes(first.body)
+        at_splitter = np.flatnonzero(role1 == self._code("splitter"))
         split = first.position[at_splitter]
         reflected = reflect_directions(beam[at_splitter], self._splitter_normal)
         onward = beam[at_splitter]
         starts = np.concatenate([split + RESTART_MM * onward, split + RESTART_MM * reflected])
         ends = np.concatenate([split + MAX_RANGE_MM * onward, split + MAX_RANGE_MM * reflected])
-        second = self.client.cast_rays(starts, ends)
-        role2 = self._roles(second.body)
+        second = self.caster.cast_rays(starts, ends)
+        role2, _ = self._role_codes(second.body)
         m = len(at_splitter)
+        R, t = self._box_from_world[:3, :3], self._box_from_world[:3, 3]
+        first_box = first.position @ R.T + t  # hit points in the box frame
+        second_box = second.position @ R.T + t
+        split_path = np.linalg.norm(split - origin[at_splitter], axis=1)
+        beam_box, arm_x_box, arm_z_box = beam @ R.T, arm_x @ R.T, arm_z @ R.T
 
         screens = []
-        for k, (role_after, pos_after, d_after) in enumerate(
-            ((role2[:m], second.position[:m], onward), (role2[m:], second.position[m:], reflected)), start=1
-        ):
-            name = f"screen{k}"
+        for k, (role_after, pos_after, at) in enumerate(((role2[:m], second_box[:m], slice(0, m)),
+                                                          (role2[m:], second_box[m:], slice(m, 2 * m))), start=1):
+            code = self._code(f"screen{k}")
             point = np.full((n, 3), np.nan)
-            direction, ax, az = beam.copy(), arm_x.copy(), arm_z.copy()
             path = np.full(n, np.nan)
-            blocked = np.where(role1 == name, "", role1).astype(object)
+            blocked = role1.copy()
             # Beams that met the screen without the splitter (only screen 1 can be reached so).
-            direct = role1 == name
-            point[direct] = first.position[direct]
+            direct = role1 == code
+            blocked[direct] = 0
+            point[direct] = first_box[direct]
             path[direct] = np.linalg.norm(first.position[direct] - origin[direct], axis=1)
             # Beams continuing from the splitter (transmitted for 1, reflected for 2).
-            reached = role_after == name
+            reached = role_after == code
             idx = at_splitter[reached]
             point[idx] = pos_after[reached]
-            path[idx] = np.linalg.norm(split[reached] - origin[idx], axis=1) + np.linalg.norm(
-                pos_after[reached] - split[reached], axis=1
-            )
-            blocked[at_splitter] = np.where(reached, "", role_after)
-            if k == 2:  # the reflection mirrors the beam and the cross's arms
-                direction[at_splitter] = d_after
-                ax[at_splitter] = reflect_directions(arm_x[at_splitter], self._splitter_normal)
-                az[at_splitter] = reflect_directions(arm_z[at_splitter], self._splitter_normal)
-            visible = blocked == ""
-            R = self._box_from_world[:3, :3]
-            screens.append(
-                ScreenHits(
-                    visible=visible,
-                    point=point @ R.T + self._box_from_world[:3, 3],
-                    direction=direction @ R.T,
-                    arm_x=ax @ R.T,
-                    arm_z=az @ R.T,
-                    path_mm=path,
-                    blocked_by=blocked,
-                )
-            )
+            path[idx] = split_path[reached] + np.linalg.norm(second.position[at][reached] - split[reached], axis=1)
+            blocked[at_splitter] = np.where(reached, 0, role_after)
+            direction, ax, az = beam_box, arm_x_box, arm_z_box
+            if k == 2 and m:  # the reflection mirrors the beam and the cross's arms
+                direction, ax, az = beam_box.copy(), arm_x_box.copy(), arm_z_box.copy()
+                direction[at_splitter] = reflected @ R.T
+                ax[at_splitter] = reflect_directions(arm_x[at_splitter], self._splitter_normal) @ R.T
+                az[at_splitter] = reflect_directions(arm_z[at_splitter], self._splitter_normal) @ R.T
+            screens.append(ScreenHits(visible=blocked == 0, point=point, direction=direction, arm_x=ax, arm_z=az,
+                                      path_mm=path, blocked_by=names[blocked]))
         segments = self._segments(origin[0], beam[0], first, at_splitter, second, (onward, reflected))
         return BeamTrace(tuple(screens), segments)  # type: ignore[arg-type]
 

@@ -8,8 +8,10 @@ The cell is the thesis's factory floor (chapters 3 and 5), not an ideal world:
   jogs go through nominal FK and IK, and it reports its own joints and tool pose;
 - the arm then stands at controller angle + backlash (:mod:`drivers.sim.disturbances`) +
   repeatability noise, and its true pose comes from the true model's FK (never from PyBullet);
-- the **camera box** (:mod:`drivers.sim.box_bodies`) is made of bodies; the beam is traced by
-  PyBullet ray casts (:mod:`drivers.sim.laser`), so the enclosure and obstacles occlude it;
+- the **camera box** (:mod:`drivers.sim.box_bodies`) is made of bodies; the beam is traced
+  through them (:mod:`drivers.sim.laser`: in closed form or by ray casts of the box's parts in
+  numpy, by PyBullet ray casts while obstacles are in the cell), so the enclosure and
+  obstacles occlude it; the frames of a step are exposed together (:mod:`drivers.sim.exposure`);
 - each **camera** (:mod:`drivers.sim.cameras`, :mod:`drivers.sim.camera_images`) returns a
   rendered mono frame (``readings.mode: rendered``) or an exact-plus-noise reading
   (``analytic``), always with the exact reading as ``truth`` for tests;
@@ -44,23 +46,24 @@ import pybullet
 from drivers.sim.box_bodies import BoxBodies
 from drivers.sim.box_layout import BoxLayout
 from drivers.sim.camera_images import CrossImager, CrossView
-from drivers.sim.cameras import ScreenCamera, average_readings
+from drivers.sim.cameras import ScreenCamera
 from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, placement_value
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
-from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Backlash, JointNoise, Vibration
+from drivers.sim.disturbances import Backlash, JointNoise, Vibration
+from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, expose, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
+from drivers.sim.ray_caster import BoxRayCaster
 from drivers.sim.robot_body import RobotBody
 from linecal_env.backend import Backend, BackendError, CameraFrame, PointKey
 from linecal_env.optics.box_geometry import BoxGeometry
 from linecal_env.robot_config import ConfigError, load_robot
 from linecal_env.robot_model import RobotModel
-from linecal_env.rotations import homogeneous, pose_to_matrix, rotation_exp
+from linecal_env.rotations import homogeneous, pose_to_matrix
 from linecal_env.vision.camera_model import CameraCalibration
 
-EXPOSURE_SAMPLES = 16  # instants per exposure at which a shaken beam is traced
 FLOOR_RGBA = (0.78, 0.78, 0.76, 1.0)
 BEAM_RGB = (255, 30, 30)  # the beam drawn onto render() output
 STREAMS = ("robot", "vibration", "camera1", "camera2", "faults")
@@ -132,6 +135,8 @@ class PyBulletCell(Backend):
         self.timing = MotionTiming(self.robot.joint_speeds, np.radians(config.motion.acceleration_deg_s2),
                                    config.motion.move_overhead_s)
         self._imagers = tuple(CrossImager(cam, config.optics) for cam in self.cameras)
+        r = config.readings  # 1-sigma of an analytic reading (x, z mm, gamma rad) per camera
+        self._reading_sigma = tuple(np.array([r.noise_mm[c]] * 2 + [np.radians(r.noise_gamma_deg[c])]) for c in (0, 1))
         self._build_world()
         self.reset(seed=config.seed)
 
@@ -174,6 +179,9 @@ class PyBulletCell(Backend):
             self._robot_body = RobotBody(self._client, self.true_robot, self.world_from_base)
             self.bodies = BoxBodies(self._client, self.layout, self.world_from_base @ self.box.pose)
             self.tracer = LaserTracer(self._client, self.bodies, self.world_from_base)
+            # The same traces without PyBullet, while no obstacle is in the cell.
+            self.box_tracer = LaserTracer(BoxRayCaster(self.bodies.parts, self.bodies.world_pose), self.bodies,
+                                          self.world_from_base)
         except BaseException:
             self._client.close()
             raise
@@ -201,6 +209,7 @@ class PyBulletCell(Backend):
         self.bodies.remove_all_obstacles()
         self._laser_block: int | None = None
         self._q_true = self.controller.joints
+        self._exposures: ExposureBatch | None = None  # frames computed ahead (drivers.sim.exposure)
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
         self.moves = 0
@@ -249,6 +258,7 @@ class PyBulletCell(Backend):
         self.clock.restore(float(state["time_s"]))
         self.controller.commit(joints)
         self._q_true = np.asarray(state.get("true_joints", joints), dtype=float).copy()
+        self._exposures = None
         self.backlash.set_offset(np.asarray(state.get("backlash", np.zeros(6)), dtype=float))
         last = state.get("last_stop_s")
         self._last_stop = -np.inf if last is None else float(last)
@@ -289,6 +299,7 @@ class PyBulletCell(Backend):
         self.controller.commit(q_target)
         self._last_stop = self.clock.now
         self.vibration.stopped(self._last_stop, self._streams["robot"])
+        self._exposures = None
         self.moves += 1
 
     # -- Backend: cameras ---------------------------------------------------------------------
@@ -303,54 +314,46 @@ class PyBulletCell(Backend):
             raise camera_timeout(camera, cam_cfg.timeout_s)
         self.clock.wait_until(self._last_stop + self.config.motion.settle_time_s)
         t0 = self.clock.now
-        poses, shake = self._exposure_poses(t0, t0 + cam_cfg.exposure_s)
-        hits = self.tracer.trace(poses).screens[camera - 1]
-        screen_camera = self.cameras[camera - 1]
-        readings = screen_camera.readings(hits)
-        visible = bool(hits.visible.all())
-        exposed = readings[1:] if len(readings) > 1 else readings
-        mean = average_readings(exposed)
-        smear = float(np.sqrt(0.5 * np.mean(np.sum((exposed[:, :2] - mean[:2]) ** 2, axis=1)))) if visible else 0.0
+        batch, k = self._exposure(t0)
+        c = camera - 1
+        screen_camera = self.cameras[c]
+        mean, visible = batch.mean[k, c], bool(batch.visible[k, c])
+        smear = float(batch.smear_mm[k, c])
         self.clock.advance(cam_cfg.exposure_s)
         frame = CameraFrame(camera=camera, time=self.clock.now)
-        frame.truth = readings[0].copy() if hits.visible[0] else None
-        blocked = next((str(b) for b in hits.blocked_by if b), "")
-        frame.info = {"visible": visible, "blocked_by": blocked, "shake_peak": shake, "smear_mm": smear,
-                      "mode": self.config.readings.mode}
+        truth = batch.truth[k, c]
+        frame.truth = None if np.isnan(truth[0]) else truth.copy()
+        frame.info = {"visible": visible, "blocked_by": batch.blocked_by[k][c], "shake_peak": float(batch.shake_peak[k]),
+                      "smear_mm": smear, "mode": self.config.readings.mode}
         rng = self._streams[f"camera{camera}"]
         if self.config.readings.mode == "analytic":
-            frame.reading = self._noisy_reading(camera, mean, visible, rng)
+            noise = rng.normal(size=3) * self._reading_sigma[c]
+            frame.reading = mean + noise if batch.readable[k, c] else None
         else:
             u, v, angle = screen_camera.to_pixels(mean)[0] if visible else (0.0, 0.0, 0.0)
-            view = CrossView(visible, float(u), float(v), float(angle), float(np.nanmean(hits.path_mm)) if visible else 0.0, smear)
-            frame.image, truth = self._imagers[camera - 1].render(view, rng)
-            frame.info["image_truth"] = truth
-        frame.info["in_view"] = bool(visible and screen_camera.in_view(mean)[0])
+            view = CrossView(visible, float(u), float(v), float(angle), float(batch.path_mm[k, c]), smear)
+            frame.image, image_truth = self._imagers[c].render(view, rng)
+            frame.info["image_truth"] = image_truth
+        frame.info["in_view"] = bool(batch.in_view[k, c])
         self.clock.advance(cam_cfg.transfer_s)
         self.frames += 1
         return frame
 
-    def _exposure_poses(self, t0: float, t1: float) -> tuple[np.ndarray, float]:
-        """True laser poses (K, 4, 4): at rest first, then at the exposure's instants if shaken;
-        and the peak shake (mm or rad, whichever is larger)."""
-        rest = self.true_robot.laser_pose(self._q_true)
-        shakes = self.vibration.active(t0, t1)
-        if not shakes:
-            return rest[None], 0.0
-        times = np.linspace(t0, t1, EXPOSURE_SAMPLES)
-        twist = self.vibration.twist(times, shakes)
-        peak = float(np.abs(twist).max())
-        if peak < NEGLIGIBLE_SHAKE:
-            return rest[None], peak
-        shaken = rest @ homogeneous(rotation_exp(twist[:, 3:]), twist[:, :3])
-        return np.concatenate([rest[None], shaken]), peak
-
-    def _noisy_reading(self, camera: int, mean: np.ndarray, visible: bool, rng: np.random.Generator) -> np.ndarray | None:
-        r = self.config.readings
-        noise = rng.normal(size=3) * np.array([r.noise_mm[camera - 1]] * 2 + [np.radians(r.noise_gamma_deg[camera - 1])])
-        if not visible or not self.cameras[camera - 1].in_view(mean, r.edge_margin_fraction)[0]:
-            return None
-        return mean + noise
+    def _exposure(self, t0: float) -> tuple[ExposureBatch, int]:
+        """The exposure of the frame starting at ``t0`` and its index in the batch: from the
+        current batch if it has that start, else from a new batch of the frames from ``t0``."""
+        batch = self._exposures
+        k = None if batch is None else batch.index(t0)
+        if batch is None or k is None:
+            cam = self.config.cameras
+            # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
+            # are traced in numpy.
+            tracer = self.tracer if self.bodies.obstacles else self.box_tracer
+            batch = expose(frame_starts(t0, FRAME_BATCH, cam.exposure_s, cam.transfer_s), cam.exposure_s,
+                           self.true_robot.laser_pose(self._q_true), self.vibration, tracer, self.cameras,
+                           self.config.readings.edge_margin_fraction)
+            self._exposures, k = batch, 0
+        return batch, k
 
     @_serialised
     def camera_calibration(self, camera: int) -> CameraCalibration:
@@ -436,16 +439,19 @@ class PyBulletCell(Backend):
         elif not blocked and self._laser_block is not None:
             self.bodies.remove_obstacle(self._laser_block)
             self._laser_block = None
+        self._exposures = None
 
     @_serialised
     def add_obstacle(self, pose: np.ndarray, half_extents_mm: np.ndarray) -> int:
         """A box obstacle at ``pose`` (4, 4, robot base frame, mm); returns its id."""
         self._check_open()
+        self._exposures = None
         return self.bodies.add_obstacle(self.world_from_base @ np.asarray(pose, dtype=float), half_extents_mm)
 
     @_serialised
     def remove_obstacle(self, body: int) -> None:
         self._check_open()
+        self._exposures = None
         self.bodies.remove_obstacle(body)
 
     @_serialised
@@ -453,6 +459,7 @@ class PyBulletCell(Backend):
                         amplitude_mm: float | None = None, amplitude_mrad: float | None = None) -> None:
         """A vibration burst from ``start`` (default: now) with the config's size unless given."""
         self._check_open()
+        self._exposures = None
         self.vibration.force_burst(self.clock.now if start is None else start, duration_s, amplitude_mm, amplitude_mrad)
 
     # -- looking at it --------------------------------------------------------------------------
