@@ -15,6 +15,7 @@ Units: mm, rad, s; readings are each camera's unfolded (x, z, gamma), box frame.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,7 +75,7 @@ def expose(
     rest_pose: np.ndarray,
     vibration: Vibration,
     tracer: LaserTracer,
-    cameras: tuple[ScreenCamera, ScreenCamera],
+    cameras: Sequence[ScreenCamera],
     edge_margin_fraction: float,
 ) -> ExposureBatch:
     """The frames starting at ``starts`` with the laser at ``rest_pose`` (4, 4, base frame)."""

@@ -241,7 +241,8 @@ class LaserTracer:
         blocked[~on_path] = cast.blocked_by
         visible = on_path.copy()
         visible[~on_path] = cast.visible
-        return ScreenHits(visible, *rows, blocked_by=blocked)
+        point, direction, arm_x, arm_z, path = rows
+        return ScreenHits(visible, point, direction, arm_x, arm_z, path, blocked)
 
     def _cast(self, poses: np.ndarray) -> BeamTrace:
         """Trace by ray casts (see the module docstring)."""
