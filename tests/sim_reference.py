@@ -175,10 +175,10 @@ def disturbance_samples(seed: int) -> dict[str, np.ndarray]:
     try:
         q0 = cell.nominal_joints
         rows = []
+        cell.approach_joints(q0, np.radians(0.25))
         for k in range(400):
-            if k % 20 == 0:
-                cell.approach_joints(q0, np.radians(0.25))
-            cell.idle(0.7)
+            # Frames 30 s apart, longer than a burst lasts: (nearly) independent samples.
+            cell.idle(30.0)
             frame = cell.capture(1 + k % 2)
             reading = np.full(3, np.nan) if frame.reading is None else frame.reading
             rows.append(np.concatenate([[1 + k % 2, frame.info["shake_peak"], frame.info["smear_mm"]],

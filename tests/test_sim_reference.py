@@ -79,7 +79,9 @@ def test_disturbances_with_the_recorded_seed_are_the_recorded_ones(samples_same_
 
 
 def _ks(a: np.ndarray, b: np.ndarray, what: str) -> None:
-    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    # Rounded to 1e-12 (mm, rad): a smear of 1e-17 mm where the other code has 0.0 is rounding,
+    # not a different distribution (KS tests see every tie).
+    a, b = np.round(a[np.isfinite(a)], 12), np.round(b[np.isfinite(b)], 12)
     assert len(a) > 50 and len(b) > 50, what
     p = ks_2samp(a, b).pvalue
     assert p > KS_P_MIN, f"{what}: KS p = {p:.2g}, the distributions differ"

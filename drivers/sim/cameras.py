@@ -30,9 +30,11 @@ def average_readings(readings: np.ndarray) -> np.ndarray:
     """Mean (..., 3) of readings (..., K, 3) over an exposure: x and z plainly, the cross angle
     on the quarter-turn circle (a cross at +44.9° and one at −44.9° average to 45°, not 0°)."""
     r = np.asarray(readings, dtype=float)
+    n = r.shape[-2]
     four = 4.0 * r[..., 2]
-    gamma = 0.25 * np.arctan2(np.mean(np.sin(four), axis=-1), np.mean(np.cos(four), axis=-1))
-    return np.stack([r[..., 0].mean(axis=-1), r[..., 1].mean(axis=-1), fold_cross_angle(gamma)], axis=-1)
+    total = np.add.reduce  # np.mean is this sum over n, without its Python overhead
+    gamma = 0.25 * np.arctan2(total(np.sin(four), axis=-1) / n, total(np.cos(four), axis=-1) / n)
+    return np.stack([total(r[..., 0], axis=-1) / n, total(r[..., 1], axis=-1) / n, fold_cross_angle(gamma)], axis=-1)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,9 @@ Angles in radians, lengths in mm, times in seconds.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -78,7 +80,7 @@ class Oscillation:
     phase: float
     kind: str
 
-    @property
+    @cached_property
     def end(self) -> float:
         """Time after which the shake is negligible (s)."""
         if self.kind == "burst":
@@ -101,7 +103,7 @@ class Oscillation:
 
 def _random_direction(rng: np.random.Generator) -> np.ndarray:
     v = rng.normal(size=3)
-    return v / np.linalg.norm(v)
+    return v / math.sqrt(v.dot(v))  # np.linalg.norm's arithmetic, without its overhead
 
 
 class Vibration:

@@ -27,6 +27,7 @@ from linecal_env.rotations import homogeneous, rotation_exp
 
 EXPOSURE_SAMPLES = 16  # instants per exposure at which a shaken beam is traced
 FRAME_BATCH = 8  # frames computed at once: one step of the default fusion (4 per camera)
+_STEPS = np.arange(EXPOSURE_SAMPLES, dtype=float)
 
 
 def frame_starts(t0: float, count: int, exposure_s: float, transfer_s: float) -> list[float]:
@@ -82,7 +83,9 @@ def expose(
     f = len(starts)
     t0s = np.asarray(starts, dtype=float)
     t1s = t0s + exposure_s
-    times = np.linspace(t0s, t1s, EXPOSURE_SAMPLES, axis=1)  # (F, 16), as np.linspace per frame
+    # (F, 16): np.linspace(t0, t1, 16) of every frame, in its arithmetic (the same floats).
+    times = _STEPS * ((t1s - t0s) / (EXPOSURE_SAMPLES - 1))[:, None] + t0s[:, None]
+    times[:, -1] = t1s
     # The shakes of the whole batch, then which of them each frame's exposure meets (the
     # conditions of Vibration.active, frame by frame; summed in its order).
     twist = np.zeros((f, EXPOSURE_SAMPLES, 6))
@@ -101,45 +104,45 @@ def expose(
         tw = twist[shaken_frames].reshape(-1, 6)
         poses = np.concatenate([poses, rest_pose @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])])
     screens = tracer.trace(poses).screens
-    shape = (f, 2)
-    mean, truth = np.zeros(shape + (3,)), np.full(shape + (3,), np.nan)
-    smear, path = np.zeros(shape), np.zeros(shape)
-    visible, in_view, readable = np.zeros(shape, bool), np.zeros(shape, bool), np.zeros(shape, bool)
-    blocked = [["", ""] for _ in range(f)]
-    for c, (hits, camera) in enumerate(zip(screens, cameras)):
-        readings = camera.readings(hits)
-        if hits.visible[0]:
-            truth[:, c] = readings[0]
-        rest_blocked = str(hits.blocked_by[0])
-        # Frames at rest read the rest reading; shaken frames their instants' mean.
+    # Row k of `samples` lists the traced poses frame k read: 16 shaken instants, or the rest
+    # pose 16 times (a frame at rest then gets the rest reading and no smear, set below
+    # exactly: a sum of 16 equal numbers need not be 16 times the number).
+    samples = np.zeros((f, EXPOSURE_SAMPLES), dtype=np.intp)
+    samples[shaken_frames] = 1 + np.arange(len(shaken_frames) * EXPOSURE_SAMPLES).reshape(-1, EXPOSURE_SAMPLES)
+    # Both cameras at once: axis 0 is the camera.
+    readings = np.stack([camera.readings(hits) for hits, camera in zip(screens, cameras)])  # (2, M, 3)
+    visible = np.stack([hits.visible for hits in screens])  # (2, M)
+    rows = readings[:, samples]  # (2, F, 16, 3)
+    seen = visible[:, :1] & visible[:, samples].all(axis=-1)  # (2, F)
+    mean = average_readings(rows)  # (2, F, 3)
+    d = rows[..., :2] - mean[..., None, :2]
+    smear = np.where(seen, np.sqrt(0.5 * np.add.reduce(np.add.reduce(d * d, axis=-1), axis=-1) / EXPOSURE_SAMPLES),
+                     0.0)
+    optical = np.stack([hits.path_mm for hits in screens])
+    path = np.where(seen, (optical[:, :1] + np.add.reduce(optical[:, samples], axis=-1)) / (EXPOSURE_SAMPLES + 1), 0.0)
+    if len(shaken_frames) < f:
         at_rest = np.ones(f, bool)
         at_rest[shaken_frames] = False
-        mean[at_rest, c] = average_readings(readings[:1])
-        visible[at_rest, c] = bool(hits.visible[0])
-        path[at_rest, c] = hits.path_mm[0] if hits.visible[0] else 0.0
-        for k in np.flatnonzero(at_rest):
-            blocked[k][c] = rest_blocked
-        if len(shaken_frames):
-            rows = readings[1:].reshape(len(shaken_frames), EXPOSURE_SAMPLES, 3)
-            seen = hits.visible[1:].reshape(len(shaken_frames), EXPOSURE_SAMPLES)
-            all_seen = hits.visible[0] & seen.all(axis=1)
-            means = average_readings(rows)
-            spread = np.sqrt(0.5 * np.mean(np.sum((rows[..., :2] - means[:, None, :2]) ** 2, axis=-1), axis=-1))
-            mean[shaken_frames, c] = means
-            visible[shaken_frames, c] = all_seen
-            smear[shaken_frames, c] = np.where(all_seen, spread, 0.0)
-            with np.errstate(invalid="ignore"):
-                paths = (hits.path_mm[0] + hits.path_mm[1:].reshape(len(shaken_frames), -1).sum(axis=1)) / (
-                    EXPOSURE_SAMPLES + 1)
-            path[shaken_frames, c] = np.where(all_seen, paths, 0.0)
-            if not seen.all():
-                names = hits.blocked_by[1:].reshape(len(shaken_frames), EXPOSURE_SAMPLES)
-                for j, k in enumerate(shaken_frames):
-                    blocked[k][c] = rest_blocked or next((str(b) for b in names[j] if b), "")
-            elif rest_blocked:
-                for k in shaken_frames:
-                    blocked[k][c] = rest_blocked
-        in_view[:, c] = visible[:, c] & camera.in_view(mean[:, c])
-        readable[:, c] = visible[:, c] & camera.in_view(mean[:, c], edge_margin_fraction)
-    return ExposureBatch(list(starts), mean, smear, visible, truth, [tuple(b) for b in blocked],  # type: ignore[misc]
-                         path, in_view, readable, peaks)
+        mean[:, at_rest] = average_readings(readings[:, :1])[:, None]
+        smear[:, at_rest] = 0.0
+        path[:, at_rest] = np.where(seen[:, at_rest], optical[:, :1], 0.0)
+    half = np.array([camera.half_field_mm for camera in cameras])[:, None, :]  # (2, 1, 2)
+    centre = np.abs(mean[..., :2])
+    with np.errstate(invalid="ignore"):
+        in_view = seen & np.all(centre <= half, axis=-1)
+        readable = seen & np.all(centre <= half * (1.0 - 2.0 * edge_margin_fraction), axis=-1)
+    blocked = []
+    for hits in screens:
+        if hits.visible.all():
+            blocked.append([""] * f)
+        else:  # what stopped the beam: at rest, else at the first instant it was stopped
+            names = hits.blocked_by
+            blocked.append([str(names[0]) or next((str(b) for b in names[row] if b), "") for row in samples])
+    return ExposureBatch(list(starts), _by_frame(mean), _by_frame(smear), _by_frame(seen),
+                         _by_frame(np.broadcast_to(readings[:, :1], (2, f, 3))), list(zip(*blocked)),
+                         _by_frame(path), _by_frame(in_view), _by_frame(readable), peaks)
+
+
+def _by_frame(per_camera: np.ndarray) -> np.ndarray:
+    """(2, F, ...) → (F, 2, ...): the batch's layout, frame first."""
+    return np.swapaxes(per_camera, 0, 1)

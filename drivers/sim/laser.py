@@ -25,7 +25,7 @@ path is checked once, from the layout; the result is the ray casts' to ~1e-12 mm
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -97,6 +97,22 @@ class StandardPath:
     hi: np.ndarray
     screen2_x: float  # plane of screen 2's front face
     screen2_y: float  # its centre along y
+    # The layout's numbers, once (its properties build arrays on every access).
+    window: tuple[float, float, float, float] = field(init=False)  # outer, inner face y; half x, z
+    screen_half: tuple[float, float] = field(init=False)
+    plate_half: tuple[float, float] = field(init=False)
+    normal: np.ndarray = field(init=False)  # splitter normal, in-plane axis, centre
+    along: np.ndarray = field(init=False)
+    centre: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        L = self.layout
+        object.__setattr__(self, "window", (L.window_y - WALL_MM, L.window_y, *L.window_half_size))
+        object.__setattr__(self, "screen_half", L.screen_half_size)
+        object.__setattr__(self, "plate_half", L.splitter_plate_half_size)
+        object.__setattr__(self, "normal", L.splitter_normal)
+        object.__setattr__(self, "along", L.splitter_axes[0])
+        object.__setattr__(self, "centre", L.splitter_centre)
 
     @classmethod
     def of(cls, bodies: BoxBodies) -> StandardPath | None:
@@ -129,22 +145,22 @@ class StandardPath:
         """Beams from origins o along unit directions d (M, 3): a mask (M,) of those on the
         path and, for all, the splitter point, both screen points (M, 3) and the reflected
         direction (M, 3) (meaningless where the mask is False)."""
-        L, m = self.layout, EDGE_MARGIN_MM
-        wx, wz = L.window_half_size
-        hx, hz = L.screen_half_size
-        hu, hv = L.splitter_plate_half_size
-        n, u = L.splitter_normal, L.splitter_axes[0]
+        m = EDGE_MARGIN_MM
+        outer, inner, wx, wz = self.window
+        hx, hz = self.screen_half
+        hu, hv = self.plate_half
+        n, u, centre = self.normal, self.along, self.centre
         with np.errstate(divide="ignore", invalid="ignore"):
             dy = d[:, 1]
-            ok = (dy > 0.0) & (o[:, 1] < L.window_y - WALL_MM)
-            for y in (L.window_y - WALL_MM, L.window_y):  # both faces of the front wall, in the window
+            ok = (dy > 0.0) & (o[:, 1] < outer)
+            for y in (outer, inner):  # both faces of the front wall, in the window
                 s = (y - o[:, 1]) / dy
                 ok &= (np.abs(o[:, 0] + s * d[:, 0]) < wx - m) & (np.abs(o[:, 2] + s * d[:, 2]) < wz - m)
             dn = d @ n
-            s = ((L.splitter_centre - o) @ n) / dn
+            s = ((centre - o) @ n) / dn
             ok &= (s > 0.0) & (s <= MAX_RANGE_MM)
             split = o + s[:, None] * d
-            q = split - L.splitter_centre
+            q = split - centre
             ok &= (np.abs(q @ u) < hu - m) & (np.abs(q[:, 2]) < hv - m)
             ok &= np.all((split > self.lo) & (split < self.hi), axis=1) & (split[:, 1] < 0.0)
             at1 = split + (-split[:, 1] / dy)[:, None] * d  # transmitted, onto y = 0
