@@ -2,6 +2,9 @@
 
     env = gymnasium.make("LineCal-Sim-v0", cell="default", readings="analytic", rolls=(0, 90))
 
+``gymnasium.make_vec("LineCal-Sim-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+gives N of them stepped as one batch (:func:`make_sim_vector_env`).
+
 Keyword arguments: ``cell`` (shipped name or YAML path) / ``hardware`` (real robots: a
 hardware YAML), ``readings``, ``points``, ``spacing_mm``, ``rolls``, ``nominal_joints_deg``
 (default: the cell's box placement pose), ``cell_overrides`` (nested cell-config keys) and any
@@ -59,6 +62,36 @@ def make_sim_env(
     if "fusion" not in settings:  # R of the Kalman fusion: the cell's camera repeatability
         env_settings.fusion = dataclasses.replace(env_settings.fusion, repeatability=backend.reading_repeatability())
     return LineCalEnv(backend, _line(backend, points, spacing_mm, rolls, nominal_joints_deg), env_settings, render_mode)
+
+
+def make_sim_vector_env(
+    num_envs: int,
+    cell: str = "default",
+    readings: str = "analytic",
+    points: int = 10,
+    spacing_mm: float = -40.0,
+    rolls=(0.0,),
+    nominal_joints_deg=None,
+    cell_overrides: dict | None = None,
+    **settings,
+):
+    """``num_envs`` sub-envs of :func:`make_sim_env`'s env in one batch (analytic readings):
+    :class:`~linecal_env.vector_env.LineCalVectorEnv` over a :class:`~drivers.sim.batch_cell.BatchedCell`."""
+    from drivers.sim.batch_cell import BatchedCell
+    from linecal_env.vector_env import LineCalVectorEnv
+
+    env_settings = _settings({"readings": readings, **settings})
+    overrides = {"readings": {"mode": readings}}
+    for key, value in (cell_overrides or {}).items():
+        overrides[key] = {**overrides.get(key, {}), **value} if isinstance(value, dict) else value
+    backend = BatchedCell(num_envs, cell, overrides)
+    try:
+        if "fusion" not in settings:  # R of the Kalman fusion: the cell's camera repeatability
+            env_settings.fusion = dataclasses.replace(env_settings.fusion, repeatability=backend.reading_repeatability())
+        return LineCalVectorEnv(backend, _line(backend, points, spacing_mm, rolls, nominal_joints_deg), env_settings)
+    except BaseException:
+        backend.close()
+        raise
 
 
 def make_real_env(

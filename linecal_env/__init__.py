@@ -19,7 +19,10 @@ __all__ = [
     "load_robot",
 ]
 
-# Gymnasium ids: the env over the PyBullet cell and over a real robot (lazy entry points).
-for _id, _entry in (("LineCal-Sim-v0", "make_sim_env"), ("LineCal-Real-v0", "make_real_env")):
+# Gymnasium ids: the env over the PyBullet cell and over a real robot (lazy entry points); the
+# simulated one also batched (gymnasium.make_vec(..., vectorization_mode="vector_entry_point")).
+for _id, _entry, _vector in (("LineCal-Sim-v0", "make_sim_env", "make_sim_vector_env"),
+                             ("LineCal-Real-v0", "make_real_env", None)):
     if _id not in registry:
-        register(id=_id, entry_point=f"drivers.env_factory:{_entry}", max_episode_steps=None)
+        register(id=_id, entry_point=f"drivers.env_factory:{_entry}", max_episode_steps=None,
+                 vector_entry_point=f"drivers.env_factory:{_vector}" if _vector else None)

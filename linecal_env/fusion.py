@@ -76,6 +76,25 @@ class FusedReading:
         return self.frames_rejected / total if total else 0.0
 
 
+@dataclass
+class BatchFusion:
+    """The fused readings of one camera of N arms (:meth:`ReadingFuser.fuse_batch`): ``mean``
+    and ``var`` (N, 3) (NaN where ``failure`` is set), frame counts (N,) and ``failure`` (N,)
+    object: None, or the :class:`~linecal_env.failures.Failure` that :meth:`ReadingFuser.fuse`
+    would have raised."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    frames_used: np.ndarray
+    frames_rejected: np.ndarray
+    frames_failed: np.ndarray
+    failure: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        return np.array([f is None for f in self.failure], dtype=bool)
+
+
 class FusionError(RuntimeError):
     """Too few usable frames: the laser was not seen (``reason`` :attr:`Failure.NO_CROSS`)
     or vibration spoiled every frame (:attr:`Failure.VIBRATION`)."""
@@ -185,3 +204,86 @@ class ReadingFuser:
             frames_failed=failed,
             innovations=innovations,
         )
+
+    def fuse_batch(self, count: int, take_frames: Callable[[np.ndarray, int], np.ndarray]) -> BatchFusion:
+        """:meth:`fuse` for ``count`` arms at once.
+
+        ``take_frames(arms, k)`` returns the next ``k`` frames (len(arms), k, 3) of those arms
+        (indices into 0..count-1), NaN rows for frames without a reading. Every arm is asked
+        for exactly the frames :meth:`fuse` would take, in order (a batch only holds frames
+        the sequential loop takes whatever they show), and gets :meth:`fuse`'s result.
+        """
+        cfg = self.config
+        r = np.array(self._r)
+        target = np.array(self._target)
+        first = np.zeros((count, cfg.min_frames, DIM))
+        n_first = np.zeros(count, dtype=int)
+        failed = np.zeros(count, dtype=int)
+        failure = np.full(count, None, dtype=object)
+        # 1. The first min_frames readable frames (a few failures tolerated).
+        active = np.arange(count)
+        while len(active):
+            k = np.minimum(cfg.min_frames - n_first[active], cfg.max_failed_reads - failed[active] + 1)
+            for size in np.unique(k):  # arms asking for the same number of frames, together
+                arms = active[k == size]
+                frames = take_frames(arms, int(size))
+                for j in range(int(size)):
+                    z = frames[:, j]
+                    missing = np.isnan(z[:, 0])
+                    failed[arms[missing]] += 1
+                    got = arms[~missing]
+                    first[got, n_first[got]] = z[~missing]
+                    n_first[got] += 1
+            gave_up = active[failed[active] > cfg.max_failed_reads]
+            failure[gave_up] = Failure.NO_CROSS
+            active = active[(n_first[active] < cfg.min_frames) & (failed[active] <= cfg.max_failed_reads)]
+        going = np.flatnonzero(failure == None)  # noqa: E711  (object array of None / Failure)
+        # 2. Gate the first frames against their median, fuse those that pass.
+        start = np.median(first[going], axis=1)
+        x = np.full((count, DIM), np.nan)
+        P = np.full((count, DIM), np.nan)
+        x[going], P[going] = start, 1e6 * r
+        used = np.zeros(count, dtype=int)
+        rejected = np.zeros(count, dtype=int)
+        widen = 1.0 + 0.5 * np.pi / cfg.min_frames
+        for j in range(cfg.min_frames):
+            z = first[going, j]
+            passes = np.sum((z - start) ** 2 / (r * widen), axis=1) <= self._gate
+            rejected[going[~passes]] += 1
+            self._update_batch(x, P, going[passes], z[passes])
+            used[going[passes]] += 1
+        # 3. Frame by frame until converged, out of frames or out of failures.
+        seen = np.where(failure == None, cfg.min_frames, 0)  # noqa: E711
+        active = going
+        while len(active):
+            converged = (used[active] >= cfg.min_frames) & np.all(P[active] <= target, axis=1)
+            active = active[~converged & (seen[active] < cfg.max_frames)]
+            if not len(active):
+                break
+            z = take_frames(active, 1)[:, 0]
+            seen[active] += 1
+            missing = np.isnan(z[:, 0])
+            failed[active[missing]] += 1
+            gated = ~missing
+            arms, z = active[gated], z[gated]
+            passes = np.sum((z - x[arms]) ** 2 / (P[arms] + r), axis=1) <= self._gate
+            rejected[arms[~passes]] += 1
+            self._update_batch(x, P, arms[passes], z[passes])
+            used[arms[passes]] += 1
+            active = active[failed[active] <= cfg.max_failed_reads]
+        shaken = (failure == None) & (used < max(1, cfg.min_frames // 2 + 1))  # noqa: E711
+        failure[shaken] = Failure.VIBRATION
+        bad = failure != None  # noqa: E711
+        x[bad] = np.nan
+        P[bad] = np.nan
+        return BatchFusion(x, P, used, rejected, failed, failure)
+
+    def _update_batch(self, x: np.ndarray, P: np.ndarray, arms: np.ndarray, z: np.ndarray) -> None:
+        """:meth:`_update` of the rows ``arms`` of x, P (N, 3) with frames z (len(arms), 3)."""
+        if not len(arms):
+            return
+        r = np.array(self._r)
+        p = P[arms]
+        k = p / (p + r)
+        x[arms] += k * (z - x[arms])
+        P[arms] = (1.0 - k) ** 2 * p + k * k * r

@@ -150,3 +150,18 @@ def jog_transform(delta: np.ndarray) -> np.ndarray:
         [-sp, cp * sw, cp * cw, dz],
         [0.0, 0.0, 0.0, 1.0],
     ])
+
+
+def jog_transforms(deltas: np.ndarray) -> np.ndarray:
+    """:func:`jog_transform` of jogs (N, 6) → (N, 4, 4), the same formula elementwise."""
+    d = np.asarray(deltas, dtype=float)
+    if d.ndim != 2 or d.shape[1] != 6 or not np.all(np.isfinite(d)):
+        raise ValueError(f"jogs must be finite (N, 6) arrays (dx, dy, dz, rx, ry, rz), got shape {d.shape}")
+    cw, sw, cp, sp, cr, sr = np.cos(d[:, 3]), np.sin(d[:, 3]), np.cos(d[:, 4]), np.sin(d[:, 4]), np.cos(d[:, 5]), np.sin(d[:, 5])
+    T = np.zeros((len(d), 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = cr * cp, cr * sp * sw - sr * cw, cr * sp * cw + sr * sw
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = sr * cp, sr * sp * sw + cr * cw, sr * sp * cw - cr * sw
+    T[:, 2, 0], T[:, 2, 1], T[:, 2, 2] = -sp, cp * sw, cp * cw
+    T[:, :3, 3] = d[:, :3]
+    T[:, 3, 3] = 1.0
+    return T

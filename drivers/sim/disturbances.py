@@ -165,6 +165,24 @@ class Vibration:
             del self._blocks[old]
         return [burst for b in range(first, last + 1) for burst in self._block(b)]
 
+    def next_burst(self, t: float, horizon_s: float = 3600.0) -> tuple[float, float]:
+        """(start, end) s of the earliest-starting burst (drawn or forced) among those that
+        end at or after ``t``; (inf, inf) if none starts within ``horizon_s``. Until ``t``
+        passes that end, no burst other than ones starting at or after it can be active."""
+        longest = max(self.bursts.duration_s) if self.bursts.bursts_per_hour > 0 else 0.0
+        block = int(np.floor((t - longest) / BURST_BLOCK_S))
+        candidates = [b for b in self._forced if b.end >= t]
+        while block * BURST_BLOCK_S <= t + horizon_s:
+            found = [b for b in self._block(block) if b.end >= t]
+            if found:
+                candidates.append(found[0])
+                break
+            block += 1
+        if not candidates:
+            return np.inf, np.inf
+        first = min(candidates, key=lambda b: b.start)
+        return first.start, first.end
+
     def force_burst(self, start: float, duration: float | None = None, amplitude_mm: float | None = None,
                     amplitude_mrad: float | None = None) -> Oscillation:
         """Add a burst at ``start`` s (config duration/amplitudes unless given); returns it."""

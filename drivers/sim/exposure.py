@@ -10,6 +10,15 @@ the cell computes the frames of a whole step — the next :data:`FRAME_BATCH` st
 one trace, and each capture takes its frame from the batch (or starts a new batch when the
 clock is not where the batch expected it: a timeout, an idle wait, another move).
 
+A frame whose shake is tiny — the ringing a second after a stop, ~1e-7 rad — is not traced at
+its 16 instants: its readings are linear in the shake to far below 1e-9 mm (the neglected
+second-order terms are |ω|² times the beam's length and |ω|·|t|, < 5e-10 mm by
+:data:`LINEAR_MAX_RAD`, :data:`LINEAR_MAX_CROSS`), so the mean reading and the smear follow
+from the rest reading and its derivatives (central differences of :data:`PROBE` in each of
+the six shake directions, traced once per arm) — when every instant and probe provably
+stays on the beam's standard path (:meth:`StandardPath.slack`). Larger shakes (vibration
+bursts) are traced instant by instant.
+
 Units: mm, rad, s; readings are each camera's unfolded (x, z, gamma), box frame.
 """
 
@@ -23,11 +32,18 @@ import numpy as np
 from drivers.sim.cameras import ScreenCamera, average_readings
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
 from drivers.sim.laser import LaserTracer
+from linecal_env.optics.box_geometry import fold_cross_angle
 from linecal_env.rotations import homogeneous, rotation_exp
 
 EXPOSURE_SAMPLES = 16  # instants per exposure at which a shaken beam is traced
 FRAME_BATCH = 8  # frames computed at once: one step of the default fusion (4 per camera)
 _STEPS = np.arange(EXPOSURE_SAMPLES, dtype=float)
+LINEAR_MAX_RAD = 5e-7  # largest shake rotation (rad) treated as linear: |ω|² · 1 m = 2.5e-10 mm
+LINEAR_MAX_CROSS = 2e-10  # largest |ω|·|t| (rad · mm, the hit points' error) treated as linear
+PROBE = 1e-6  # step (mm, rad) of the central differences
+SLACK_FACTOR = 4.0  # the path's slack must exceed this many times a shake's bound
+_PROBES = np.concatenate([np.eye(6), -np.eye(6)]) * PROBE  # (12, 6): +h, then -h per direction
+_PROBE_POSES = homogeneous(rotation_exp(_PROBES[:, 3:]), _PROBES[:, :3])  # laser-frame motions of the probes
 
 
 def frame_starts(t0: float, count: int, exposure_s: float, transfer_s: float) -> list[float]:
@@ -40,109 +56,179 @@ def frame_starts(t0: float, count: int, exposure_s: float, transfer_s: float) ->
     return starts
 
 
+def exposure_times(starts: np.ndarray, exposure_s: float) -> np.ndarray:
+    """Instants (..., 16) of exposures starting at ``starts`` (...): ``np.linspace(t0, t0 +
+    exposure_s, 16)`` of each, in np.linspace's arithmetic (the same floats)."""
+    t0 = np.asarray(starts, dtype=float)
+    t1 = t0 + exposure_s
+    times = _STEPS * ((t1 - t0) / (EXPOSURE_SAMPLES - 1))[..., None] + t0[..., None]
+    times[..., -1] = t1
+    return times
+
+
+def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -> tuple[np.ndarray, np.ndarray]:
+    """The laser-frame shake (F, 16, 6) (mm, rad) at the instants of frames starting at
+    ``starts`` and whether each frame meets a shake at all (F,) bool: the shakes of
+    ``vibration`` that :meth:`Vibration.active` gives for each frame's exposure, summed in
+    its order."""
+    t0 = np.asarray(starts, dtype=float)
+    t1 = t0 + exposure_s
+    times = exposure_times(t0, exposure_s)
+    twist = np.zeros((len(t0), EXPOSURE_SAMPLES, 6))
+    meets_any = np.zeros(len(t0), bool)
+    for shake in vibration.active(float(t0[0]), float(t1[-1])):
+        meets = shake.end >= t0
+        if shake.kind != "ringing":
+            meets &= shake.start <= t1
+        if meets.any():
+            twist[meets] += shake.twist(times[meets].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
+            meets_any |= meets
+    return twist, meets_any
+
+
 @dataclass(frozen=True)
 class ExposureBatch:
-    """The frames starting at ``starts`` (F,), per camera c = 0, 1 (arrays (F, 2, ...)).
+    """Frames of N arms starting at ``starts`` (N, F), per camera c = 0, 1: arrays (N, F, 2, ...).
 
     ``mean`` reading and ``smear_mm`` of the exposure, ``visible`` (the beam reached the screen
     at every instant), ``truth`` (the rest reading, NaN where the rest beam is not seen),
-    ``blocked_by`` (what stopped the beam, "" if nothing), ``path_mm`` (mean optical path),
-    ``in_view`` (the mean inside the image) and ``readable`` (inside it by the analytic
-    readings' edge margin); ``shake_peak`` (F,) the largest shake (mm or rad).
+    ``blocked_by`` (per arm and frame, what stopped the beam per camera, "" if nothing),
+    ``path_mm`` (mean optical path), ``in_view`` (the mean inside the image) and ``readable``
+    (inside it by the analytic readings' edge margin); ``shake_peak`` (N, F) the largest shake
+    (mm or rad).
     """
 
-    starts: list[float]
+    starts: np.ndarray
     mean: np.ndarray
     smear_mm: np.ndarray
     visible: np.ndarray
     truth: np.ndarray
-    blocked_by: list[tuple[str, str]]
+    blocked_by: list[list[tuple[str, str]]]
     path_mm: np.ndarray
     in_view: np.ndarray
     readable: np.ndarray
     shake_peak: np.ndarray
 
-    def index(self, start: float) -> int | None:
-        """The frame starting at ``start`` exactly, if the batch has it."""
-        try:
-            return self.starts.index(start)
-        except ValueError:
-            return None
+    def index(self, start: float, arm: int = 0) -> int | None:
+        """The frame of ``arm`` starting at ``start`` exactly, if the batch has it."""
+        hits = np.flatnonzero(self.starts[arm] == start)
+        return int(hits[0]) if len(hits) else None
 
 
 def expose(
-    starts: list[float],
-    exposure_s: float,
-    rest_pose: np.ndarray,
-    vibration: Vibration,
+    starts: np.ndarray,
+    rest_poses: np.ndarray,
+    twist: np.ndarray,
+    meets: np.ndarray,
     tracer: LaserTracer,
     cameras: Sequence[ScreenCamera],
     edge_margin_fraction: float,
 ) -> ExposureBatch:
-    """The frames starting at ``starts`` with the laser at ``rest_pose`` (4, 4, base frame)."""
-    f = len(starts)
-    t0s = np.asarray(starts, dtype=float)
-    t1s = t0s + exposure_s
-    # (F, 16): np.linspace(t0, t1, 16) of every frame, in its arithmetic (the same floats).
-    times = _STEPS * ((t1s - t0s) / (EXPOSURE_SAMPLES - 1))[:, None] + t0s[:, None]
-    times[:, -1] = t1s
-    # The shakes of the whole batch, then which of them each frame's exposure meets (the
-    # conditions of Vibration.active, frame by frame; summed in its order).
-    twist = np.zeros((f, EXPOSURE_SAMPLES, 6))
-    shaken_at_all = np.zeros(f, bool)
-    for shake in vibration.active(float(t0s[0]), float(t1s[-1])):
-        meets = shake.end >= t0s
-        if shake.kind != "ringing":
-            meets &= shake.start <= t1s
-        if meets.any():
-            twist[meets] += shake.twist(times[meets].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
-            shaken_at_all |= meets
-    peaks = np.where(shaken_at_all, np.abs(twist).max(axis=(1, 2)), 0.0)
-    shaken_frames = np.flatnonzero(shaken_at_all & (peaks >= NEGLIGIBLE_SHAKE))
-    poses = rest_pose[None]
-    if len(shaken_frames):
-        tw = twist[shaken_frames].reshape(-1, 6)
-        poses = np.concatenate([poses, rest_pose @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])])
-    screens = tracer.trace(poses).screens
-    # Row k of `samples` lists the traced poses frame k read: 16 shaken instants, or the rest
-    # pose 16 times (a frame at rest then gets the rest reading and no smear, set below
-    # exactly: a sum of 16 equal numbers need not be 16 times the number).
-    samples = np.zeros((f, EXPOSURE_SAMPLES), dtype=np.intp)
-    samples[shaken_frames] = 1 + np.arange(len(shaken_frames) * EXPOSURE_SAMPLES).reshape(-1, EXPOSURE_SAMPLES)
-    # Both cameras at once: axis 0 is the camera.
-    readings = np.stack([camera.readings(hits) for hits, camera in zip(screens, cameras)])  # (2, M, 3)
-    visible = np.stack([hits.visible for hits in screens])  # (2, M)
-    rows = readings[:, samples]  # (2, F, 16, 3)
-    seen = visible[:, :1] & visible[:, samples].all(axis=-1)  # (2, F)
-    mean = average_readings(rows)  # (2, F, 3)
-    d = rows[..., :2] - mean[..., None, :2]
-    smear = np.where(seen, np.sqrt(0.5 * np.add.reduce(np.add.reduce(d * d, axis=-1), axis=-1) / EXPOSURE_SAMPLES),
-                     0.0)
-    optical = np.stack([hits.path_mm for hits in screens])
-    path = np.where(seen, (optical[:, :1] + np.add.reduce(optical[:, samples], axis=-1)) / (EXPOSURE_SAMPLES + 1), 0.0)
-    if len(shaken_frames) < f:
-        at_rest = np.ones(f, bool)
-        at_rest[shaken_frames] = False
-        mean[:, at_rest] = average_readings(readings[:, :1])[:, None]
-        smear[:, at_rest] = 0.0
-        path[:, at_rest] = np.where(seen[:, at_rest], optical[:, :1], 0.0)
-    half = np.array([camera.half_field_mm for camera in cameras])[:, None, :]  # (2, 1, 2)
+    """Frames starting at ``starts`` (N, F) of arms whose lasers rest at ``rest_poses`` (N, 4, 4,
+    base frame), shaken by ``twist`` (N, F, 16, 6) where ``meets`` (N, F) (:func:`frame_shakes`)."""
+    n, f = starts.shape
+    peaks = np.where(meets, np.abs(twist).max(axis=(2, 3)), 0.0)
+    shaken = meets & (peaks >= NEGLIGIBLE_SHAKE)
+    # 1. Every arm at rest, and the probes of the arms with small shakes.
+    probed = np.zeros(0, dtype=int)
+    small: np.ndarray = np.zeros(shaken.shape, dtype=bool)
+    rot: np.ndarray = np.zeros(shaken.shape)
+    move: np.ndarray = np.zeros(shaken.shape)
+    if tracer.standard is not None and not tracer.bodies.obstacles and shaken.any():
+        rot, move = _shake_sizes(twist)
+        small = shaken & (rot <= LINEAR_MAX_RAD) & (rot * move <= LINEAR_MAX_CROSS)
+        probed = np.flatnonzero(small.any(axis=1))
+    poses = rest_poses
+    if len(probed):
+        poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
+    traced = tracer.trace(poses, slack_rows=n)
+    readings, visible, optical = _read(traced.screens, cameras)  # (2, M, 3), (2, M), (2, M)
+    rest_mean = average_readings(readings[:, :n, None, :])  # (2, N, 3): a frame at rest reads this
+    mean = np.repeat(rest_mean[:, :, None, :], f, axis=2)  # (2, N, F, 3)
+    seen = np.repeat(visible[:, :n, None], f, axis=2)
+    smear = np.zeros((2, n, f))
+    path = np.where(seen, optical[:, :n, None], 0.0)
+    linear = np.zeros_like(shaken)
+    if len(probed):
+        # 2. Small shakes from the derivatives, where no instant or probe can leave the path.
+        probe = readings[:, n:].reshape(2, len(probed), 2, 6, 3)  # camera, arm, ±, direction, reading
+        probe_seen = np.all(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
+        assert traced.slack is not None and traced.reach is not None  # (slack_rows=n)
+        rot, move = rot[probed], move[probed]
+        bound = SLACK_FACTOR * (np.maximum(move, PROBE) + (traced.reach[probed, None] + 10.0) * np.maximum(rot, PROBE))
+        linear[probed] = small[probed] & (bound < traced.slack[probed, None]) & probe_seen[:, None]
+        la, lf = np.nonzero(linear)
+        if len(la):
+            delta = probe[:, :, 0] - probe[:, :, 1]
+            delta[..., 2] = fold_cross_angle(delta[..., 2])  # an angle difference across the ±45° fold
+            J = np.swapaxes(delta / (2.0 * PROBE), -1, -2)  # (2, P, 3, 6): d reading / d shake
+            rows_of = np.zeros(n, dtype=int)
+            rows_of[probed] = np.arange(len(probed))
+            Jl = J[:, rows_of[la]]  # (2, L, 3, 6)
+            tw = twist[la, lf]  # (L, 16, 6)
+            mean_tw = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
+            lin = readings[:, la] + (Jl @ mean_tw[None, :, :, None])[..., 0]
+            lin[..., 2] = fold_cross_angle(lin[..., 2])
+            dev = (tw - mean_tw[:, None])[None] @ np.swapaxes(Jl[:, :, :2], -1, -2)  # (2, L, 16, 2)
+            mean[:, la, lf] = lin
+            smear[:, la, lf] = np.sqrt(0.5 * np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
+                                       / EXPOSURE_SAMPLES)
+    # 3. The other shaken frames instant by instant.
+    arm, frame = np.nonzero(shaken & ~linear)
+    blocked_rows = None
+    if len(arm):
+        tw = twist[arm, frame].reshape(-1, 6)
+        moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
+        sampled = tracer.trace(moved)
+        r, v, p = _read(sampled.screens, cameras)
+        rows = r.reshape(2, len(arm), EXPOSURE_SAMPLES, 3)
+        all_seen = visible[:, arm] & v.reshape(2, len(arm), EXPOSURE_SAMPLES).all(axis=-1)  # rest and instants
+        means = average_readings(rows)
+        d = rows[..., :2] - means[..., None, :2]
+        mean[:, arm, frame] = means
+        seen[:, arm, frame] = all_seen
+        smear[:, arm, frame] = np.where(
+            all_seen, np.sqrt(0.5 * np.add.reduce(np.add.reduce(d * d, axis=-1), axis=-1) / EXPOSURE_SAMPLES), 0.0)
+        paths = (optical[:, arm] + np.add.reduce(p.reshape(2, len(arm), EXPOSURE_SAMPLES), axis=-1)) / (
+            EXPOSURE_SAMPLES + 1)
+        path[:, arm, frame] = np.where(all_seen, paths, 0.0)
+        blocked_rows = [hits.blocked_by.reshape(len(arm), EXPOSURE_SAMPLES) for hits in sampled.screens]
+    half = np.array([camera.half_field_mm for camera in cameras])[:, None, None, :]  # (2, 1, 1, 2)
     centre = np.abs(mean[..., :2])
     with np.errstate(invalid="ignore"):
         in_view = seen & np.all(centre <= half, axis=-1)
         readable = seen & np.all(centre <= half * (1.0 - 2.0 * edge_margin_fraction), axis=-1)
-    blocked = []
-    for hits in screens:
-        if hits.visible.all():
-            blocked.append([""] * f)
-        else:  # what stopped the beam: at rest, else at the first instant it was stopped
-            names = hits.blocked_by
-            blocked.append([str(names[0]) or next((str(b) for b in names[row] if b), "") for row in samples])
-    return ExposureBatch(list(starts), _by_frame(mean), _by_frame(smear), _by_frame(seen),
-                         _by_frame(np.broadcast_to(readings[:, :1], (2, f, 3))), list(zip(*blocked)),
-                         _by_frame(path), _by_frame(in_view), _by_frame(readable), peaks)
+    blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
+    truth = np.broadcast_to(readings[:, :n, None, :], (2, n, f, 3))
+    return ExposureBatch(np.asarray(starts, dtype=float), _by_frame(mean), _by_frame(smear), _by_frame(seen),
+                         _by_frame(truth), blocked, _by_frame(path), _by_frame(in_view), _by_frame(readable), peaks)
+
+
+def _read(screens, cameras: Sequence[ScreenCamera]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Both cameras' readings (2, M, 3), visibility (2, M) and optical paths (2, M) of traced poses."""
+    readings = np.stack([camera.readings(hits) for hits, camera in zip(screens, cameras)])
+    return readings, np.stack([hits.visible for hits in screens]), np.stack([hits.path_mm for hits in screens])
+
+
+def _blocked(traced, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:
+    """What stopped the beam per arm, frame and camera: at rest, else at the first instant."""
+    rest = [hits.blocked_by[:n] for hits in traced.screens]
+    out = [[(str(rest[0][a]), str(rest[1][a]))] * f for a in range(n)]
+    if blocked_rows is not None and not all(np.all(b == "") for b in blocked_rows):
+        for j, (a, k) in enumerate(zip(arm, frame)):
+            first = [str(rest[c][a]) or next((str(x) for x in blocked_rows[c][j] if x), "") for c in (0, 1)]
+            out[a][k] = (first[0], first[1])
+    return out
+
+
+def _shake_sizes(twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest rotation (rad) and translation (mm) of each frame's shake (..., 16, 6) → (...)."""
+    sq = twist * twist
+    rot = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
+    move = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
+    return rot, move
 
 
 def _by_frame(per_camera: np.ndarray) -> np.ndarray:
-    """(2, F, ...) → (F, 2, ...): the batch's layout, frame first."""
-    return np.swapaxes(per_camera, 0, 1)
+    """(2, N, F, ...) → (N, F, 2, ...): the batch's layout, camera third."""
+    return np.moveaxis(per_camera, 0, 2)

@@ -66,6 +66,9 @@ class BeamTrace:
 
     screens: tuple[ScreenHits, ScreenHits]
     segments: list[tuple[np.ndarray, np.ndarray]]
+    # For the poses asked for (LaserTracer.trace's slack_rows): StandardPath.slack's slack and reach (mm).
+    slack: np.ndarray | None = None
+    reach: np.ndarray | None = None
 
 
 def _box_bounds(part: CollisionPart) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -170,6 +173,35 @@ class StandardPath:
             ok &= (r[:, 0] > 0.0) & (np.abs(at2[:, 1] - self.screen2_y) < hx - m) & (np.abs(at2[:, 2]) < hz - m)
         return ok, split, at1, at2, r
 
+    def slack(self, o: np.ndarray, d: np.ndarray, traced: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """How far (mm) beams (M, 3) are inside every edge of the path — the smallest margin of
+        :meth:`trace`'s tests, −inf for beams off the path or nearly parallel to a part — and
+        how far they travel to the farther screen (mm). A beam moved by less than the slack
+        at every plane it crosses stays on the path. ``traced``: :meth:`trace`'s result for
+        these beams, if at hand."""
+        ok, split, at1, at2, r = self.trace(o, d) if traced is None else traced
+        outer, inner, wx, wz = self.window
+        hx, hz = self.screen_half
+        hu, hv = self.plate_half
+        m = EDGE_MARGIN_MM
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dy = d[:, 1]
+            slacks = [outer - o[:, 1]]
+            for y in (outer, inner):
+                s = (y - o[:, 1]) / dy
+                slacks += [wx - m - np.abs(o[:, 0] + s * d[:, 0]), wz - m - np.abs(o[:, 2] + s * d[:, 2])]
+            q = split - self.centre
+            slacks += [hu - m - np.abs(q @ self.along), hv - m - np.abs(q[:, 2]), -split[:, 1]]
+            slacks += list((split - self.lo).T) + list((self.hi - split).T)
+            slacks += [hx - m - np.abs(at1[:, 0]), hz - m - np.abs(at1[:, 2]),
+                       hx - m - np.abs(at2[:, 1] - self.screen2_y), hz - m - np.abs(at2[:, 2])]
+            out = np.min(np.stack(slacks), axis=0)
+        # Beams nearly along a plane (the wall faces, the plate, the screens) are left to the
+        # ray casts: their hit points move too much for a small change of direction.
+        steep = (dy > 0.1) & (np.abs(d @ self.normal) > 0.1) & (r[:, 0] > 0.1)
+        reach = np.linalg.norm(split - o, axis=1) + np.linalg.norm(at2 - split, axis=1)
+        return np.where(ok & steep, out, -np.inf), reach
+
 
 class RayCaster(Protocol):
     def cast_rays(self, start_mm: np.ndarray, end_mm: np.ndarray) -> RayHits:
@@ -194,6 +226,10 @@ class LaserTracer:
         self._role_lut = np.array([1], dtype=np.int64)
         self._role_index = {"": 0, NOTHING: 1, "other": 2}
 
+    def box_frame(self, laser_poses: np.ndarray) -> np.ndarray:
+        """Laser poses (N, 4, 4) from the robot base frame into the box frame."""
+        return self._box_from_base @ laser_poses
+
     def _role_codes(self, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Role codes (N,) of hit bodies and the names (object array) they index: code 0 is
         "" (visible), 1 "nothing" (no hit), 2 "other" (a body without a role)."""
@@ -214,14 +250,21 @@ class LaserTracer:
     def _code(self, role: str) -> int:
         return self._role_index.get(role, -1)
 
-    def trace(self, laser_poses: np.ndarray) -> BeamTrace:
-        """Trace laser frames (N, 4, 4) or (4, 4) given in the robot base frame (mm)."""
+    def trace(self, laser_poses: np.ndarray, slack_rows: int = 0) -> BeamTrace:
+        """Trace laser frames (N, 4, 4) or (4, 4) given in the robot base frame (mm); with the
+        standard path's slack of the first ``slack_rows`` poses (−inf without that path)."""
         poses = np.asarray(laser_poses, dtype=float).reshape(-1, 4, 4)
         if self.standard is None or self.bodies.obstacles:
-            return self._cast(poses)
+            cast = self._cast(poses)
+            return BeamTrace(cast.screens, cast.segments, np.full(slack_rows, -np.inf), np.zeros(slack_rows))
         T = self._box_from_base @ poses
         o, d = T[:, :3, 3], T[:, :3, 1]
-        on_path, split, at1, at2, reflected = self.standard.trace(o, d)
+        traced = self.standard.trace(o, d)
+        on_path, split, at1, at2, reflected = traced
+        slack = reach = None
+        if slack_rows:
+            k = slice(0, slack_rows)
+            slack, reach = self.standard.slack(o[k], d[k], tuple(a[k] for a in traced))
         arm_x, arm_z = T[:, :3, 0], T[:, :3, 2]
         n_box = self.bodies.layout.splitter_normal
         to_split = np.linalg.norm(split - o, axis=1)
@@ -243,7 +286,7 @@ class LaserTracer:
                         (split_w, at2[0] @ W[:3, :3].T + W[:3, 3])]
         else:
             segments = cast.segments
-        return BeamTrace(screens, segments)  # type: ignore[arg-type]
+        return BeamTrace(screens, segments, slack, reach)  # type: ignore[arg-type]
 
     @staticmethod
     def _merge(on_path: np.ndarray, standard: tuple, cast: ScreenHits) -> ScreenHits:

@@ -51,7 +51,7 @@ from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, pl
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
-from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, expose, frame_starts
+from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, expose, frame_shakes, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
@@ -317,24 +317,24 @@ class PyBulletCell(Backend):
         batch, k = self._exposure(t0)
         c = camera - 1
         screen_camera = self.cameras[c]
-        mean, visible = batch.mean[k, c], bool(batch.visible[k, c])
-        smear = float(batch.smear_mm[k, c])
+        mean, visible = batch.mean[0, k, c], bool(batch.visible[0, k, c])
+        smear = float(batch.smear_mm[0, k, c])
         self.clock.advance(cam_cfg.exposure_s)
         frame = CameraFrame(camera=camera, time=self.clock.now)
-        truth = batch.truth[k, c]
+        truth = batch.truth[0, k, c]
         frame.truth = None if np.isnan(truth[0]) else truth.copy()
-        frame.info = {"visible": visible, "blocked_by": batch.blocked_by[k][c], "shake_peak": float(batch.shake_peak[k]),
-                      "smear_mm": smear, "mode": self.config.readings.mode}
+        frame.info = {"visible": visible, "blocked_by": batch.blocked_by[0][k][c],
+                      "shake_peak": float(batch.shake_peak[0, k]), "smear_mm": smear, "mode": self.config.readings.mode}
         rng = self._streams[f"camera{camera}"]
         if self.config.readings.mode == "analytic":
             noise = rng.normal(size=3) * self._reading_sigma[c]
-            frame.reading = mean + noise if batch.readable[k, c] else None
+            frame.reading = mean + noise if batch.readable[0, k, c] else None
         else:
             u, v, angle = screen_camera.to_pixels(mean)[0] if visible else (0.0, 0.0, 0.0)
-            view = CrossView(visible, float(u), float(v), float(angle), float(batch.path_mm[k, c]), smear)
+            view = CrossView(visible, float(u), float(v), float(angle), float(batch.path_mm[0, k, c]), smear)
             frame.image, image_truth = self._imagers[c].render(view, rng)
             frame.info["image_truth"] = image_truth
-        frame.info["in_view"] = bool(batch.in_view[k, c])
+        frame.info["in_view"] = bool(batch.in_view[0, k, c])
         self.clock.advance(cam_cfg.transfer_s)
         self.frames += 1
         return frame
@@ -349,9 +349,10 @@ class PyBulletCell(Backend):
             # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
             # are traced in numpy.
             tracer = self.tracer if self.bodies.obstacles else self.box_tracer
-            batch = expose(frame_starts(t0, FRAME_BATCH, cam.exposure_s, cam.transfer_s), cam.exposure_s,
-                           self.true_robot.laser_pose(self._q_true), self.vibration, tracer, self.cameras,
-                           self.config.readings.edge_margin_fraction)
+            starts = frame_starts(t0, FRAME_BATCH, cam.exposure_s, cam.transfer_s)
+            twist, meets = frame_shakes(starts, cam.exposure_s, self.vibration)
+            batch = expose(np.array([starts]), self.true_robot.laser_pose(self._q_true)[None], twist[None], meets[None],
+                           tracer, self.cameras, self.config.readings.edge_margin_fraction)
             self._exposures, k = batch, 0
         return batch, k
 

@@ -1,0 +1,283 @@
+"""`BatchedCell`: N arms in copies of one simulated cell, moved and read together in numpy.
+
+Each arm is what a :class:`~drivers.sim.pybullet_cell.PyBulletCell` of the same config would
+be after ``reset(seed)`` and the same commands, with analytic readings: the same random
+streams (one set per arm, split from its seed as the cell splits them), drawn in the same
+order; the same emulated controller (nominal FK/IK, joint limits), backlash, repeatability,
+ringing after every stop, vibration bursts on the arm's clock, move durations and frame
+timing; the same beam through the same box (the cell's closed-form standard path and numpy
+ray casts, :mod:`drivers.sim.laser`) and the same exposures (:mod:`drivers.sim.exposure`).
+Only the arithmetic is batched, so results agree with the single cell to rounding (tested in
+tests/test_vector_env.py). What needs PyBullet — rendered frames, obstacles — and random
+faults are the single cell's: a config asking for them is refused.
+
+Arms are addressed by index arrays ``arms`` into 0..n-1; units mm, rad, s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from drivers.sim.cell_config import CellConfig
+from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
+from drivers.sim.exposure import EXPOSURE_SAMPLES, FRAME_BATCH, ExposureBatch, expose, exposure_times, frame_shakes
+from drivers.sim.pybullet_cell import STREAMS, PyBulletCell
+from linecal_env.backend import UnreachableError
+from linecal_env.rotations import jog_transforms
+
+
+class BatchedCell:
+    """``n`` arms in copies of the cell ``config`` (shipped name, YAML path or CellConfig)."""
+
+    def __init__(self, n: int, config: CellConfig | str | Path = "default", overrides: dict | None = None):
+        if n < 1:
+            raise ValueError(f"a batched cell needs at least one arm, got num_envs={n}")
+        # One real cell holds the models, the box and the tracer every arm shares.
+        self.cell = PyBulletCell(config, overrides)
+        cfg = self.config = self.cell.config
+        where = cfg.source_path or "cell config"
+        if cfg.readings.mode != "analytic":
+            self.close()
+            raise ValueError(f"{where}: readings.mode is {cfg.readings.mode!r}: the batched (vector) env reads "
+                             "analytically only; use the single env (gymnasium.make) for rendered frames")
+        if cfg.faults.camera_timeout_probability > 0 or cfg.faults.connection_loss_probability > 0:
+            self.close()
+            raise ValueError(f"{where}: faults: random faults are simulated by the single env only; set their "
+                             "probabilities to 0 for the vector env")
+        self.n = int(n)
+        self.robot = self.cell.robot
+        self.true_robot = self.cell.true_robot
+        self.cameras = self.cell.cameras
+        motion = cfg.motion
+        self._half_play = 0.5 * np.radians(motion.backlash_deg)
+        self._joint_sigma = np.radians(motion.repeatability_deg)
+        self._rings = motion.ringing_mm > 0 or motion.ringing_mrad > 0
+        self._sigma = np.stack(self.cell._reading_sigma)  # (2, 3): per camera, x z gamma
+        self._limits = self.robot.joint_limits
+        shape6 = (self.n, 6)
+        self.q, self.q_true, self.offset = np.zeros(shape6), np.zeros(shape6), np.zeros(shape6)
+        self.now, self.last_stop = np.zeros(self.n), np.full(self.n, -np.inf)
+        self.ring_start, self.ring_end = np.zeros(self.n), np.full(self.n, -np.inf)
+        self.ring_twist = np.zeros(shape6)  # peak translation (mm) and rotation (rad) of the ringing
+        self.moves, self.frames = np.zeros(self.n, dtype=int), np.zeros(self.n, dtype=int)
+        self._streams: list[dict[str, np.random.Generator]] = [{} for _ in range(self.n)]
+        self._vibration: list[Vibration] = [None] * self.n  # type: ignore[list-item]
+        self._burst_start, self._burst_end = np.full(self.n, np.inf), np.full(self.n, -np.inf)
+        self._batch_starts = np.full((self.n, FRAME_BATCH), np.nan)
+        self._batch_mean = np.zeros((self.n, FRAME_BATCH, 2, 3))
+        self._batch_readable = np.zeros((self.n, FRAME_BATCH, 2), dtype=bool)
+        self.reset(np.arange(self.n), [cfg.seed] * self.n)
+
+    # -- state --------------------------------------------------------------------------------
+    def reset(self, arms: np.ndarray, seeds: list[int | None]) -> None:
+        """:meth:`PyBulletCell.reset` of each arm: clock 0, home joints, no backlash taken up;
+        a seed restarts the arm's random streams (None: they run on)."""
+        motion = self.config.motion
+        for arm, seed in zip(np.asarray(arms, dtype=int), seeds):
+            if seed is not None or not self._streams[arm]:
+                root = np.random.default_rng(int(seed if seed is not None else self.config.seed))
+                self._streams[arm] = dict(zip(STREAMS, root.spawn(len(STREAMS))))
+            self._vibration[arm] = Vibration(self.config.vibration, motion, self._streams[arm]["vibration"])
+        arms = np.asarray(arms, dtype=int)
+        home = self.cell.home_joints
+        self.q[arms] = home
+        self.q_true[arms] = home
+        self.offset[arms] = 0.0
+        self.now[arms] = 0.0
+        self.last_stop[arms] = -np.inf
+        self.ring_end[arms] = -np.inf
+        self.moves[arms] = 0
+        self.frames[arms] = 0
+        self._burst_start[arms], self._burst_end[arms] = np.inf, -np.inf  # (stale: looked up on use)
+        self._batch_starts[arms] = np.nan
+
+    def joints(self, arms: np.ndarray) -> np.ndarray:
+        """Controller angles (k, 6) rad."""
+        return self.q[arms].copy()
+
+    def tool_pose(self, arms: np.ndarray) -> np.ndarray:
+        """The controller's tool poses (k, 4, 4): nominal FK of its joints."""
+        return self.robot.fk(self.q[arms])
+
+    # -- motion -------------------------------------------------------------------------------
+    def _limit_error(self, q: np.ndarray, what: str) -> str | None:
+        """The controller's refusal of ``q`` (its message), or None if it is inside the limits."""
+        try:
+            self.cell.controller.check_joints(q, what)
+        except UnreachableError as exc:
+            return str(exc)
+        return None
+
+    def approach(self, arms: np.ndarray, q: np.ndarray, back_rad: float) -> list[str | None]:
+        """:meth:`Backend.approach_joints` per arm: joint moves to ``q - back_rad`` (if > 0) and
+        to ``q`` (k, 6). Returns per arm None, or why it stopped (then the moves before stayed)."""
+        arms = np.asarray(arms, dtype=int)
+        targets = [q - back_rad, q] if back_rad > 0 else [q]
+        lo, hi = self._limits[:, 0] - 1e-12, self._limits[:, 1] + 1e-12
+        inside = [np.all(np.isfinite(t) & (t >= lo) & (t <= hi), axis=1) for t in targets]
+        done = np.cumprod(np.stack(inside), axis=0).astype(bool)  # (moves, k): move m happens
+        draws = 6 + (6 if self._rings else 0)  # repeatability, then the ringing's two directions
+        counts = done.sum(axis=0)
+        normals = np.zeros((len(targets), len(arms), draws))
+        for row, arm in enumerate(arms):  # the arm's robot stream, as the cell draws it move by move
+            if counts[row]:
+                normals[: counts[row], row] = self._streams[arm]["robot"].normal(size=counts[row] * draws).reshape(-1, draws)
+        for m, target in enumerate(targets):
+            go = done[m]
+            self._execute(arms[go], target[go], normals[m, go])
+        errors: list[str | None] = [None] * len(arms)
+        for j in np.flatnonzero(~done[-1]):
+            failing = int(np.argmin(done[:, j]))
+            errors[j] = self._limit_error(targets[failing][j], "joint target")
+        return errors
+
+    def jog_tool(self, arms: np.ndarray, jogs: np.ndarray) -> list[str | None]:
+        """:meth:`PyBulletCell.jog_tool` per arm: tool-frame jogs (k, 6) mm/rad through the
+        controller's IK, refused (with the controller's message) as the cell refuses them."""
+        arms = np.asarray(arms, dtype=int)
+        target = self.robot.fk(self.q[arms]) @ jog_transforms(jogs)
+        q, ok, errors = self.nearest_ik(target, self.q[arms])
+        step = np.abs(q - self.q[arms]).max(axis=1)
+        controller = self.cell.controller
+        for j in np.flatnonzero(ok & (step > controller.max_jog_joint_step)):
+            ok[j] = False
+            errors[j] = "the jog would need a jump to another IK branch near a singularity; nothing moved"
+        for j in np.flatnonzero(~ok):
+            if errors[j] is None:
+                p = target[j, :3, 3]
+                errors[j] = (f"jog leads to ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm, which has no IK solution "
+                             "inside the joint limits; nothing moved")
+        go = np.flatnonzero(ok)
+        moved = self.approach(arms[go], q[go], 0.0)
+        for j, error in zip(go, moved):
+            errors[j] = error
+        return errors
+
+    def nearest_ik(self, T: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
+        """:meth:`RobotModel.ik`'s first solution per target (k, 4, 4), nearest ``q_ref`` (k, 6):
+        angles (k, 6), whether one exists (k,), and None or a message per target."""
+        sols, valid = self.robot.ik_all(T, q_ref=q_ref)
+        distance = np.where(valid, np.linalg.norm(sols - q_ref[:, None, :], axis=-1), np.inf)
+        best = np.argmin(distance, axis=1)  # the first of equals, as the stable sort
+        ok = np.asarray(valid.any(axis=1), dtype=bool)
+        q = sols[np.arange(len(T)), best]
+        return q, ok, [None] * len(T)
+
+    def _execute(self, arms: np.ndarray, q_target: np.ndarray, normals: np.ndarray) -> None:
+        """:meth:`PyBulletCell._execute` of checked moves, with the arms' random draws (k, 6 or 12)."""
+        if not len(arms):
+            return
+        q_now = self.q[arms]
+        self.now[arms] += self._durations(q_now, q_target)
+        self.offset[arms] = np.clip(self.offset[arms] - (q_target - q_now), -self._half_play, self._half_play)
+        self.q_true[arms] = q_target + self.offset[arms] + normals[:, :6] * self._joint_sigma
+        self.q[arms] = q_target
+        self.last_stop[arms] = self.now[arms]
+        if self._rings:
+            m = self.config.motion
+            d = normals[:, 6:].reshape(-1, 2, 3)
+            d = d / np.sqrt(np.einsum("kij,kij->ki", d, d))[..., None]
+            twist = np.concatenate([m.ringing_mm * d[:, 0], 1e-3 * m.ringing_mrad * d[:, 1]], axis=1)
+            self.ring_twist[arms] = twist
+            self.ring_start[arms] = self.now[arms]
+            peak = np.maximum(np.abs(twist).max(axis=1), NEGLIGIBLE_SHAKE)
+            self.ring_end[arms] = self.now[arms] + m.ringing_decay_s * np.log(peak / NEGLIGIBLE_SHAKE)
+        self.moves[arms] += 1
+        self._batch_starts[arms] = np.nan
+
+    def _durations(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
+        """:meth:`MotionTiming.duration` of moves (k, 6) → (k,) s at the cell's speed override."""
+        timing = self.cell.timing
+        distance = np.abs(q_to - q_from)
+        v = timing.speeds * (self.cell.speed_percent / 100.0)
+        a = timing.acceleration
+        t = np.where(distance >= v * v / a, distance / v + v / a, 2.0 * np.sqrt(distance / a))
+        return t.max(axis=1) + timing.overhead_s
+
+    # -- cameras ------------------------------------------------------------------------------
+    def capture(self, arms: np.ndarray, camera: int, count: int) -> np.ndarray:
+        """``count`` frames of ``camera`` per arm, back to back: readings (k, count, 3) (mm, mm,
+        rad), NaN where the cross is not readable (:meth:`PyBulletCell.capture`, analytic)."""
+        arms = np.asarray(arms, dtype=int)
+        c = camera - 1
+        stream = f"camera{camera}"
+        noise = np.stack([self._streams[a][stream].normal(size=3 * count) for a in arms]).reshape(len(arms), count, 3)
+        noise *= self._sigma[c]
+        out = np.full((len(arms), count, 3), np.nan)
+        cam = self.config.cameras
+        settle = self.config.motion.settle_time_s
+        for j in range(count):
+            t0 = np.maximum(self.now[arms], self.last_stop[arms] + settle)
+            k = self._frames_at(arms, t0)
+            rows = np.arange(len(arms))
+            readable = self._batch_readable[arms, k, c]
+            out[rows[readable], j] = self._batch_mean[arms[readable], k[readable], c] + noise[readable, j]
+            self.now[arms] = (t0 + cam.exposure_s) + cam.transfer_s
+        self.frames[arms] += count
+        return out
+
+    def _frames_at(self, arms: np.ndarray, t0: np.ndarray) -> np.ndarray:
+        """Index of the frame starting at ``t0`` in each arm's exposure batch, after exposing a
+        new batch from ``t0`` for the arms whose batch does not have it."""
+        match = self._batch_starts[arms] == t0[:, None]
+        missing = ~match.any(axis=1)
+        if missing.any():
+            self._expose(arms[missing], t0[missing])
+            match = self._batch_starts[arms] == t0[:, None]
+        return np.argmax(match, axis=1)
+
+    def _expose(self, arms: np.ndarray, t0: np.ndarray) -> None:
+        """New exposure batches (FRAME_BATCH frames from ``t0``) for ``arms``."""
+        cam = self.config.cameras
+        starts = np.empty((len(arms), FRAME_BATCH))
+        t = t0.astype(float)
+        for k in range(FRAME_BATCH):  # the clock's sums (drivers.sim.exposure.frame_starts)
+            starts[:, k] = t
+            t = (t + cam.exposure_s) + cam.transfer_s
+        t1 = starts + cam.exposure_s
+        twist = np.zeros((len(arms), FRAME_BATCH, EXPOSURE_SAMPLES, 6))
+        meets = np.zeros((len(arms), FRAME_BATCH), dtype=bool)
+        # Bursts (the cell adds them first), only for arms whose batch a burst could meet.
+        stale = starts[:, 0] > self._burst_end[arms]
+        for j in np.flatnonzero(stale):
+            self._burst_start[arms[j]], self._burst_end[arms[j]] = self._vibration[arms[j]].next_burst(starts[j, 0])
+        for j in np.flatnonzero(self._burst_start[arms] <= t1[:, -1]):
+            twist[j], meets[j] = frame_shakes(list(starts[j]), cam.exposure_s, self._vibration[arms[j]])
+        if self._rings:  # then the ringing of the last stop (Oscillation.twist of kind "ringing")
+            rings = self.ring_end[arms][:, None] >= starts  # (k, F)
+            if rings.any():
+                m = self.config.motion
+                times = exposure_times(starts, cam.exposure_s)
+                s = times - self.ring_start[arms][:, None, None]
+                envelope = np.where(s >= 0, np.exp(-np.maximum(s, 0.0) / m.ringing_decay_s), 0.0)
+                wave = envelope * np.sin(2 * np.pi * m.ringing_hz * s + 0.0)
+                ring = wave[..., None] * self.ring_twist[arms][:, None, None, :]
+                if meets.any():  # bursts too: add the ringing where it meets
+                    twist = np.where(rings[..., None, None], twist + ring, twist)
+                else:  # (0 + ring, as the cell sums)
+                    twist = np.where(rings[..., None, None], ring, 0.0)
+                meets |= rings
+        batch: ExposureBatch = expose(starts, self.true_robot.laser_pose(self.q_true[arms]), twist, meets,
+                                      self.cell.box_tracer, self.cameras, self.config.readings.edge_margin_fraction)
+        self._batch_starts[arms] = starts
+        self._batch_mean[arms] = batch.mean
+        self._batch_readable[arms] = batch.readable
+
+    # -- cell data ----------------------------------------------------------------------------
+    @property
+    def nominal_joints(self) -> np.ndarray:
+        return self.cell.nominal_joints
+
+    def camera_calibration(self, camera: int):
+        return self.cell.camera_calibration(camera)
+
+    def screen_distances_mm(self) -> tuple[float, float]:
+        return self.cell.screen_distances_mm()
+
+    def reading_repeatability(self) -> tuple[float, float, float]:
+        return self.cell.reading_repeatability()
+
+    def close(self) -> None:
+        self.cell.close()
