@@ -1,0 +1,117 @@
+"""The batched vector env against N single envs: same seeds, same actions, same episodes.
+
+Every sub-env of ``gymnasium.make_vec("LineCal-Sim-v0", vectorization_mode="vector_entry_point")``
+must do what ``gymnasium.make("LineCal-Sim-v0")`` does when reset with the same seed and given
+the same actions — successes, truncations, lost beams, next-step autoresets, nominal readings
+per roll — on the default cell with every disturbance on.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import linecal_env  # noqa: F401  (registers the ids)
+from linecal_env.policies import JacobianPolicy
+from linecal_env.policies.base import PolicyContext
+
+KWARGS = {"readings": "analytic", "points": 6, "spacing_mm": -40.0, "rolls": (0.0, 90.0), "max_steps": 8}
+N = 6
+SEED = 20
+
+
+def _policy_action(kind: str, policy, obs, rng) -> np.ndarray:
+    if kind == "servo":
+        return np.clip(policy.act(obs) + 0.002 * rng.normal(size=6), -1.0, 1.0)
+    scale = 0.05 if kind == "wander" else 0.8  # "lose": large pushes lose the beam
+    return rng.uniform(-scale, scale, 6)
+
+
+def test_every_sub_env_is_the_single_env_with_its_seed():
+    vec = gym.make_vec("LineCal-Sim-v0", num_envs=N, vectorization_mode="vector_entry_point", **KWARGS)
+    singles = [gym.make("LineCal-Sim-v0", **KWARGS) for _ in range(N)]
+    kinds = ["servo", "wander", "lose"] * 2
+    points, rolls = np.arange(N) % 6, np.where(np.arange(N) % 2, 90.0, 0.0)
+    rngs = [np.random.default_rng(100 + i) for i in range(N)]
+    try:
+        obs, info = vec.reset(seed=SEED, options={"point": points, "roll": rolls})
+        last = []
+        for i, env in enumerate(singles):
+            o, inf = env.reset(seed=SEED + i, options={"point": int(points[i]), "roll": float(rolls[i])})
+            np.testing.assert_allclose(obs[i], o, atol=1e-5, rtol=1e-6)
+            last.append((o, inf))
+        policies = [JacobianPolicy() for _ in range(N)]
+        for i, env in enumerate(singles):
+            policies[i].start_episode(PolicyContext.from_env(env), last[i][0])
+        done = np.zeros(N, dtype=bool)
+        seen = {"success": 0, "truncated": 0, "failure": 0, "reset": 0}
+        for _ in range(60):
+            actions = np.zeros((N, 6), dtype=np.float32)
+            for i in range(N):
+                if not done[i]:
+                    actions[i] = _policy_action(kinds[i], policies[i], last[i][0], rngs[i])
+            obs, rewards, terminated, truncated, infos = vec.step(actions)
+            for i, env in enumerate(singles):
+                if done[i]:  # next-step autoreset: this step resets the sub-env
+                    o, inf = env.reset()
+                    r, te, tr = 0.0, False, False
+                    policies[i].start_episode(PolicyContext.from_env(env), o)
+                    seen["reset"] += 1
+                else:
+                    o, r, te, tr, inf = env.step(actions[i])
+                where = f"sub-env {i}"
+                np.testing.assert_allclose(obs[i], o, atol=1e-5, rtol=1e-6, err_msg=where)
+                assert rewards[i] == pytest.approx(r, abs=1e-6), where
+                assert (terminated[i], truncated[i]) == (te, tr), where
+                for key in ("is_success", "steps", "moves", "images", "point"):
+                    assert infos[key][i] == inf[key], f"{where}: {key}"
+                assert infos["roll_deg"][i] == inf["roll_deg"]
+                assert infos["read_failure"][i] == inf["read_failure"], where
+                np.testing.assert_allclose(infos["sim_time"][i], inf["sim_time"], atol=1e-9, err_msg=where)
+                np.testing.assert_allclose(infos["joints"][i], inf["joints"], atol=1e-9, err_msg=where)
+                assert infos["_reading"][i] == ("reading" in inf), where
+                if "reading" in inf:
+                    np.testing.assert_allclose(infos["reading"][i], inf["reading"], atol=1e-9, err_msg=where)
+                seen["success"] += bool(inf["is_success"]) and not done[i]
+                seen["truncated"] += bool(tr)
+                seen["failure"] += inf["read_failure"] is not None
+                last[i] = (o, inf)
+            done = terminated | truncated
+        assert min(seen.values()) >= 2, f"the script must cover every kind of episode end: {seen}"
+    finally:
+        vec.close()
+        for env in singles:
+            env.close()
+
+
+def test_gymnasium_vector_conventions():
+    vec = gym.make_vec("LineCal-Sim-v0", num_envs=3, vectorization_mode="vector_entry_point", points=4)
+    try:
+        assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+        assert vec.observation_space.shape == (3, 6) and vec.action_space.shape == (3, 6)
+        assert vec.single_observation_space.shape == (6,)
+        obs, infos = vec.reset(seed=1)
+        assert obs.shape == (3, 6) and obs.dtype == np.float32
+        for key in ("is_success", "joints", "reading", "sim_time", "read_failure"):
+            assert len(infos[key]) == 3 and infos[f"_{key}"].shape == (3,)
+        obs, rewards, terminated, truncated, infos = vec.step(np.zeros((3, 6), dtype=np.float32))
+        assert rewards.shape == terminated.shape == truncated.shape == (3,)
+        # A partial reset leaves the other sub-envs where they are.
+        before = infos["sim_time"].copy()
+        obs, infos = vec.reset(options={"reset_mask": np.array([True, False, False])})
+        assert infos["sim_time"][1] == before[1] and infos["sim_time"][2] == before[2]
+        with pytest.raises(ValueError, match="NaN"):
+            vec.step(np.full((3, 6), np.nan, dtype=np.float32))
+    finally:
+        vec.close()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"readings": "rendered"}, "analytic"),
+    ({"cell_overrides": {"faults": {"camera_timeout_probability": 0.1}}}, "faults"),
+])
+def test_what_only_the_single_env_simulates_is_refused_with_a_reason(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make_vec("LineCal-Sim-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
