@@ -22,7 +22,7 @@ import numpy as np
 
 from drivers.sim.cell_config import CellConfig
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
-from drivers.sim.exposure import EXPOSURE_SAMPLES, FRAME_BATCH, ExposureBatch, expose, exposure_times, frame_shakes
+from drivers.sim.exposure import EXPOSURE_SAMPLES, FRAME_BATCH, ExposureBatch, Shakes, expose, exposure_times, frame_shakes
 from drivers.sim.pybullet_cell import STREAMS, PyBulletCell
 from linecal_env.backend import UnreachableError
 from linecal_env.rotations import jog_transforms
@@ -237,29 +237,35 @@ class BatchedCell:
             starts[:, k] = t
             t = (t + cam.exposure_s) + cam.transfer_s
         t1 = starts + cam.exposure_s
-        twist = np.zeros((len(arms), FRAME_BATCH, EXPOSURE_SAMPLES, 6))
         meets = np.zeros((len(arms), FRAME_BATCH), dtype=bool)
-        # Bursts (the cell adds them first), only for arms whose batch a burst could meet.
+        single = np.zeros((len(arms), FRAME_BATCH), dtype=bool)
+        wave = None
+        if self._rings:  # the ringing of the last stop (Oscillation.twist of kind "ringing"): wave × vector
+            single = self.ring_end[arms][:, None] >= starts  # (k, F)
+            if single.any():
+                m = self.config.motion
+                s = exposure_times(starts, cam.exposure_s) - self.ring_start[arms][:, None, None]
+                envelope = np.where(s >= 0, np.exp(-np.maximum(s, 0.0) / m.ringing_decay_s), 0.0)
+                wave = envelope * np.sin(2 * np.pi * m.ringing_hz * s + 0.0)
+                meets |= single
+        # Bursts, only for arms whose batch a burst could meet (the cell adds them before the
+        # ringing: burst + ring, summed in its order).
         stale = starts[:, 0] > self._burst_end[arms]
         for j in np.flatnonzero(stale):
             self._burst_start[arms[j]], self._burst_end[arms[j]] = self._vibration[arms[j]].next_burst(starts[j, 0])
-        for j in np.flatnonzero(self._burst_start[arms] <= t1[:, -1]):
-            twist[j], meets[j] = frame_shakes(list(starts[j]), cam.exposure_s, self._vibration[arms[j]])
-        if self._rings:  # then the ringing of the last stop (Oscillation.twist of kind "ringing")
-            rings = self.ring_end[arms][:, None] >= starts  # (k, F)
-            if rings.any():
-                m = self.config.motion
-                times = exposure_times(starts, cam.exposure_s)
-                s = times - self.ring_start[arms][:, None, None]
-                envelope = np.where(s >= 0, np.exp(-np.maximum(s, 0.0) / m.ringing_decay_s), 0.0)
-                wave = envelope * np.sin(2 * np.pi * m.ringing_hz * s + 0.0)
-                ring = wave[..., None] * self.ring_twist[arms][:, None, None, :]
-                if meets.any():  # bursts too: add the ringing where it meets
-                    twist = np.where(rings[..., None, None], twist + ring, twist)
-                else:  # (0 + ring, as the cell sums)
-                    twist = np.where(rings[..., None, None], ring, 0.0)
-                meets |= rings
-        batch: ExposureBatch = expose(starts, self.true_robot.laser_pose(self.q_true[arms]), twist, meets,
+        twist = None
+        bursty = np.flatnonzero(self._burst_start[arms] <= t1[:, -1])
+        if len(bursty):
+            twist = np.zeros((len(arms), FRAME_BATCH, EXPOSURE_SAMPLES, 6))
+            for j in bursty:
+                twist[j], hit = frame_shakes(list(starts[j]), cam.exposure_s, self._vibration[arms[j]])
+                if wave is not None:
+                    ring = single[j]
+                    twist[j, ring] += wave[j, ring, :, None] * self.ring_twist[arms[j]]
+                single[j] &= ~hit  # no longer one oscillation where a burst meets too
+                meets[j] |= hit
+        shakes = Shakes(meets, twist, single, wave, self.ring_twist[arms])
+        batch: ExposureBatch = expose(starts, self.true_robot.laser_pose(self.q_true[arms]), shakes,
                                       self.cell.box_tracer, self.cameras, self.config.readings.edge_margin_fraction)
         self._batch_starts[arms] = starts
         self._batch_mean[arms] = batch.mean

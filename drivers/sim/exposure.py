@@ -87,6 +87,46 @@ def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -
 
 
 @dataclass(frozen=True)
+class Shakes:
+    """The laser-frame shake (mm, rad) at the 16 instants of N arms' F frames.
+
+    ``meets`` (N, F): frames a shake meets at all. Frames where ``single`` (N, F) are shaken
+    by one oscillation only: their shake is ``wave`` (N, F, 16) times ``vector`` (N, 6) (the
+    ringing after a stop); the others' is ``twist`` (N, F, 16, 6) (zeros where not met)."""
+
+    meets: np.ndarray
+    twist: np.ndarray | None = None
+    single: np.ndarray | None = None
+    wave: np.ndarray | None = None
+    vector: np.ndarray | None = None
+
+    def of(self, arms: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """The shakes (k, 16, 6) of the given (arm, frame) pairs."""
+        out = np.zeros((len(arms), EXPOSURE_SAMPLES, 6)) if self.twist is None else self.twist[arms, frames]
+        if self.single is not None and self.wave is not None and self.vector is not None:
+            one = self.single[arms, frames]
+            out[one] = self.wave[arms[one], frames[one], :, None] * self.vector[arms[one], None, :]
+        return out
+
+    def sizes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per frame (N, F): the largest entry (mm or rad), rotation (rad) and translation (mm)."""
+        shape = self.meets.shape
+        peak, rot, move = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        if self.twist is not None:
+            peak = np.abs(self.twist).max(axis=(2, 3))
+            sq = self.twist * self.twist
+            rot = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
+            move = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
+        if self.single is not None and self.wave is not None and self.vector is not None:
+            w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
+            v = self.vector
+            peak = np.where(self.single, w * np.abs(v).max(axis=1)[:, None], peak)
+            rot = np.where(self.single, w * np.sqrt(np.sum(v[:, 3:] ** 2, axis=1))[:, None], rot)
+            move = np.where(self.single, w * np.sqrt(np.sum(v[:, :3] ** 2, axis=1))[:, None], move)
+        return np.where(self.meets, peak, 0.0), rot, move
+
+
+@dataclass(frozen=True)
 class ExposureBatch:
     """Frames of N arms starting at ``starts`` (N, F), per camera c = 0, 1: arrays (N, F, 2, ...).
 
@@ -118,24 +158,20 @@ class ExposureBatch:
 def expose(
     starts: np.ndarray,
     rest_poses: np.ndarray,
-    twist: np.ndarray,
-    meets: np.ndarray,
+    shakes: Shakes,
     tracer: LaserTracer,
     cameras: Sequence[ScreenCamera],
     edge_margin_fraction: float,
 ) -> ExposureBatch:
     """Frames starting at ``starts`` (N, F) of arms whose lasers rest at ``rest_poses`` (N, 4, 4,
-    base frame), shaken by ``twist`` (N, F, 16, 6) where ``meets`` (N, F) (:func:`frame_shakes`)."""
+    base frame), shaken by ``shakes``."""
     n, f = starts.shape
-    peaks = np.where(meets, np.abs(twist).max(axis=(2, 3)), 0.0)
-    shaken = meets & (peaks >= NEGLIGIBLE_SHAKE)
+    peaks, rot, move = shakes.sizes()
+    shaken = shakes.meets & (peaks >= NEGLIGIBLE_SHAKE)
     # 1. Every arm at rest, and the probes of the arms with small shakes.
     probed = np.zeros(0, dtype=int)
-    small: np.ndarray = np.zeros(shaken.shape, dtype=bool)
-    rot: np.ndarray = np.zeros(shaken.shape)
-    move: np.ndarray = np.zeros(shaken.shape)
+    small = np.zeros(shaken.shape, dtype=bool)
     if tracer.standard is not None and not tracer.bodies.obstacles and shaken.any():
-        rot, move = _shake_sizes(twist)
         small = shaken & (rot <= LINEAR_MAX_RAD) & (rot * move <= LINEAR_MAX_CROSS)
         probed = np.flatnonzero(small.any(axis=1))
     poses = rest_poses
@@ -154,8 +190,8 @@ def expose(
         probe = readings[:, n:].reshape(2, len(probed), 2, 6, 3)  # camera, arm, ±, direction, reading
         probe_seen = np.all(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
         assert traced.slack is not None and traced.reach is not None  # (slack_rows=n)
-        rot, move = rot[probed], move[probed]
-        bound = SLACK_FACTOR * (np.maximum(move, PROBE) + (traced.reach[probed, None] + 10.0) * np.maximum(rot, PROBE))
+        bound = SLACK_FACTOR * (np.maximum(move[probed], PROBE)
+                                + (traced.reach[probed, None] + 10.0) * np.maximum(rot[probed], PROBE))
         linear[probed] = small[probed] & (bound < traced.slack[probed, None]) & probe_seen[:, None]
         la, lf = np.nonzero(linear)
         if len(la):
@@ -165,19 +201,32 @@ def expose(
             rows_of = np.zeros(n, dtype=int)
             rows_of[probed] = np.arange(len(probed))
             Jl = J[:, rows_of[la]]  # (2, L, 3, 6)
-            tw = twist[la, lf]  # (L, 16, 6)
-            mean_tw = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
+            one = np.zeros(len(la), dtype=bool) if shakes.single is None else shakes.single[la, lf]
+            mean_tw = np.zeros((len(la), 6))
+            spread = np.zeros((2, len(la)))  # Σ over instants and x, z of the linear deviations²
+            if one.any():  # one oscillation: mean and spread from the wave alone
+                assert shakes.wave is not None and shakes.vector is not None
+                w = shakes.wave[la[one], lf[one]]  # (k, 16)
+                v = shakes.vector[la[one]]  # (k, 6)
+                w_mean = np.add.reduce(w, axis=1) / EXPOSURE_SAMPLES
+                mean_tw[one] = w_mean[:, None] * v
+                Jv = (Jl[:, one, :2] @ v[None, :, :, None])[..., 0]  # (2, k, 2)
+                w_dev = w - w_mean[:, None]
+                spread[:, one] = np.add.reduce(w_dev * w_dev, axis=1) * np.add.reduce(Jv * Jv, axis=-1)
+            if (~one).any():
+                tw = shakes.of(la[~one], lf[~one])  # (k, 16, 6)
+                mean_tw[~one] = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
+                dev = (tw - mean_tw[~one][:, None])[None] @ np.swapaxes(Jl[:, ~one, :2], -1, -2)  # (2, k, 16, 2)
+                spread[:, ~one] = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
             lin = readings[:, la] + (Jl @ mean_tw[None, :, :, None])[..., 0]
             lin[..., 2] = fold_cross_angle(lin[..., 2])
-            dev = (tw - mean_tw[:, None])[None] @ np.swapaxes(Jl[:, :, :2], -1, -2)  # (2, L, 16, 2)
             mean[:, la, lf] = lin
-            smear[:, la, lf] = np.sqrt(0.5 * np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
-                                       / EXPOSURE_SAMPLES)
+            smear[:, la, lf] = np.sqrt(0.5 * spread / EXPOSURE_SAMPLES)
     # 3. The other shaken frames instant by instant.
     arm, frame = np.nonzero(shaken & ~linear)
     blocked_rows = None
     if len(arm):
-        tw = twist[arm, frame].reshape(-1, 6)
+        tw = shakes.of(arm, frame).reshape(-1, 6)
         moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
         sampled = tracer.trace(moved)
         r, v, p = _read(sampled.screens, cameras)
@@ -201,7 +250,8 @@ def expose(
     blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
     truth = np.broadcast_to(readings[:, :n, None, :], (2, n, f, 3))
     return ExposureBatch(np.asarray(starts, dtype=float), _by_frame(mean), _by_frame(smear), _by_frame(seen),
-                         _by_frame(truth), blocked, _by_frame(path), _by_frame(in_view), _by_frame(readable), peaks)
+                         _by_frame(truth), blocked, _by_frame(path), _by_frame(in_view), _by_frame(readable),
+                         np.where(shaken | shakes.meets, peaks, 0.0))
 
 
 def _read(screens, cameras: Sequence[ScreenCamera]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -219,14 +269,6 @@ def _blocked(traced, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f
             first = [str(rest[c][a]) or next((str(x) for x in blocked_rows[c][j] if x), "") for c in (0, 1)]
             out[a][k] = (first[0], first[1])
     return out
-
-
-def _shake_sizes(twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Largest rotation (rad) and translation (mm) of each frame's shake (..., 16, 6) → (...)."""
-    sq = twist * twist
-    rot = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
-    move = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
-    return rot, move
 
 
 def _by_frame(per_camera: np.ndarray) -> np.ndarray:

@@ -51,7 +51,7 @@ from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, pl
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
-from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, expose, frame_shakes, frame_starts
+from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, Shakes, expose, frame_shakes, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
@@ -351,8 +351,9 @@ class PyBulletCell(Backend):
             tracer = self.tracer if self.bodies.obstacles else self.box_tracer
             starts = frame_starts(t0, FRAME_BATCH, cam.exposure_s, cam.transfer_s)
             twist, meets = frame_shakes(starts, cam.exposure_s, self.vibration)
-            batch = expose(np.array([starts]), self.true_robot.laser_pose(self._q_true)[None], twist[None], meets[None],
-                           tracer, self.cameras, self.config.readings.edge_margin_fraction)
+            batch = expose(np.array([starts]), self.true_robot.laser_pose(self._q_true)[None],
+                           Shakes(meets[None], twist[None]), tracer, self.cameras,
+                           self.config.readings.edge_margin_fraction)
             self._exposures, k = batch, 0
         return batch, k
 
