@@ -119,6 +119,30 @@ def _median(values: list[float]) -> float:
     return v[mid] if len(v) % 2 else (v[mid - 1] + v[mid]) / 2.0
 
 
+class _Prefetched:
+    """A ``take_frames(arms, k)`` that has fetched every arm's first ``certain`` frames in one
+    call (frames the fusion takes in any case) and serves them before asking for more."""
+
+    def __init__(self, count: int, certain: int, take_frames: Callable[[np.ndarray, int], np.ndarray]):
+        self.take_frames = take_frames
+        self.buffer = take_frames(np.arange(count), certain) if count else np.zeros((0, certain, DIM))
+        self.next = np.zeros(count, dtype=int)
+
+    def __call__(self, arms: np.ndarray, k: int) -> np.ndarray:
+        out = np.empty((len(arms), k, DIM))
+        start = self.next[arms]
+        buffered = np.clip(self.buffer.shape[1] - start, 0, k)
+        for have in np.unique(buffered):
+            rows = np.flatnonzero(buffered == have)
+            if have:
+                idx = start[rows][:, None] + np.arange(have)
+                out[rows, :have] = self.buffer[arms[rows][:, None], idx]
+            if have < k:
+                out[rows, have:] = self.take_frames(arms[rows], int(k - have))
+        self.next[arms] += k
+        return out
+
+
 class ReadingFuser:
     """Fuses frames from a ``take_frame()`` callable returning a reading (3,) or None."""
 
@@ -127,6 +151,17 @@ class ReadingFuser:
         self._r = [float(v) ** 2 for v in self.config.repeatability]  # R's diagonal
         self._target = [(self.config.target_std_ratio * float(v)) ** 2 for v in self.config.repeatability]
         self._gate = self.config.gate  # once: the chi-square quantile costs more than a frame's update
+        self._certain = self._certain_frames()
+
+    def _certain_frames(self) -> int:
+        """How many frames :meth:`fuse` takes whatever they show: the fewer of giving up
+        (max_failed_reads + 1 frames without a cross) and converging (every frame passes)."""
+        cfg = self.config
+        x, P, n = [0.0] * DIM, [1e6 * v for v in self._r], 0
+        while n < cfg.max_frames and not (n >= cfg.min_frames and all(P[i] <= self._target[i] for i in range(DIM))):
+            self._update(x, P, [0.0] * DIM)
+            n += 1
+        return max(1, min(cfg.max_failed_reads + 1, n))
 
     def _update(self, x: list[float], P: list[float], z: list[float]) -> None:
         """One Kalman update of state x and variances P (in place) with frame z; H = I, R
@@ -216,6 +251,7 @@ class ReadingFuser:
         cfg = self.config
         r = np.array(self._r)
         target = np.array(self._target)
+        take_frames = _Prefetched(count, self._certain, take_frames)
         first = np.zeros((count, cfg.min_frames, DIM))
         n_first = np.zeros(count, dtype=int)
         failed = np.zeros(count, dtype=int)

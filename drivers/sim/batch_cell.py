@@ -253,18 +253,20 @@ class BatchedCell:
         stale = starts[:, 0] > self._burst_end[arms]
         for j in np.flatnonzero(stale):
             self._burst_start[arms[j]], self._burst_end[arms[j]] = self._vibration[arms[j]].next_burst(starts[j, 0])
-        twist = None
+        twist, rows = None, None
         bursty = np.flatnonzero(self._burst_start[arms] <= t1[:, -1])
         if len(bursty):
-            twist = np.zeros((len(arms), FRAME_BATCH, EXPOSURE_SAMPLES, 6))
-            for j in bursty:
-                twist[j], hit = frame_shakes(list(starts[j]), cam.exposure_s, self._vibration[arms[j]])
+            twist = np.zeros((len(bursty), FRAME_BATCH, EXPOSURE_SAMPLES, 6))
+            rows = np.full(len(arms), -1)
+            rows[bursty] = np.arange(len(bursty))
+            for r, j in enumerate(bursty):
+                twist[r], hit = frame_shakes(list(starts[j]), cam.exposure_s, self._vibration[arms[j]])
                 if wave is not None:
                     ring = single[j]
-                    twist[j, ring] += wave[j, ring, :, None] * self.ring_twist[arms[j]]
+                    twist[r, ring] += wave[j, ring, :, None] * self.ring_twist[arms[j]]
                 single[j] &= ~hit  # no longer one oscillation where a burst meets too
                 meets[j] |= hit
-        shakes = Shakes(meets, twist, single, wave, self.ring_twist[arms])
+        shakes = Shakes(meets, twist, rows, single, wave, self.ring_twist[arms])
         batch: ExposureBatch = expose(starts, self.true_robot.laser_pose(self.q_true[arms]), shakes,
                                       self.cell.box_tracer, self.cameras, self.config.readings.edge_margin_fraction)
         self._batch_starts[arms] = starts

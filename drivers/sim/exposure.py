@@ -92,17 +92,26 @@ class Shakes:
 
     ``meets`` (N, F): frames a shake meets at all. Frames where ``single`` (N, F) are shaken
     by one oscillation only: their shake is ``wave`` (N, F, 16) times ``vector`` (N, 6) (the
-    ringing after a stop); the others' is ``twist`` (N, F, 16, 6) (zeros where not met)."""
+    ringing after a stop). The others' is ``twist[rows[a]]`` (F, 16, 6) for the arms a with
+    ``rows[a] >= 0`` (all arms when ``rows`` is None), zero elsewhere."""
 
     meets: np.ndarray
     twist: np.ndarray | None = None
+    rows: np.ndarray | None = None
     single: np.ndarray | None = None
     wave: np.ndarray | None = None
     vector: np.ndarray | None = None
 
+    def _rows(self) -> np.ndarray:
+        return np.arange(self.meets.shape[0]) if self.rows is None else self.rows
+
     def of(self, arms: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """The shakes (k, 16, 6) of the given (arm, frame) pairs."""
-        out = np.zeros((len(arms), EXPOSURE_SAMPLES, 6)) if self.twist is None else self.twist[arms, frames]
+        out = np.zeros((len(arms), EXPOSURE_SAMPLES, 6))
+        if self.twist is not None:
+            rows = self._rows()[arms]
+            has = rows >= 0
+            out[has] = self.twist[rows[has], frames[has]]
         if self.single is not None and self.wave is not None and self.vector is not None:
             one = self.single[arms, frames]
             out[one] = self.wave[arms[one], frames[one], :, None] * self.vector[arms[one], None, :]
@@ -113,10 +122,12 @@ class Shakes:
         shape = self.meets.shape
         peak, rot, move = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         if self.twist is not None:
-            peak = np.abs(self.twist).max(axis=(2, 3))
-            sq = self.twist * self.twist
-            rot = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
-            move = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
+            arms = np.flatnonzero(self._rows() >= 0)
+            tw = self.twist[self._rows()[arms]]
+            peak[arms] = np.abs(tw).max(axis=(2, 3))
+            sq = tw * tw
+            rot[arms] = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
+            move[arms] = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
         if self.single is not None and self.wave is not None and self.vector is not None:
             w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
             v = self.vector
