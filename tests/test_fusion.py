@@ -133,3 +133,56 @@ def test_the_closed_form_is_filterpys_kalman_filter(shaken):
         assert (fused.frames_used, fused.frames_rejected) == (used, rejected)
         np.testing.assert_allclose(fused.mean, x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(fused.cov, P, rtol=1e-12, atol=1e-30)
+
+
+def test_batch_fusion_takes_the_same_frames_and_gives_the_same_result():
+    """fuse_batch (the vector env's) against fuse (the single env's) on 1500 frame streams:
+    clean, with missing frames, shaken frames, mostly missing, wildly shaken."""
+    rng = np.random.default_rng(11)
+    config = FusionConfig(repeatability=(0.004, 0.004, 1e-4), max_frames=12)
+    fuser = ReadingFuser(config)
+    streams = []
+    for i in range(1500):
+        s = 0.3 + rng.normal(size=(20, 3)) * [0.004, 0.004, 1e-4]
+        kind = i % 5
+        if kind == 1:
+            s[rng.random(20) < 0.3] = np.nan
+        elif kind == 2:
+            s[rng.random(20) < 0.3] += 0.05
+        elif kind == 3:
+            s[rng.random(20) < 0.8] = np.nan
+        elif kind == 4:
+            s += rng.normal(size=(20, 3)) * 0.05 * (rng.random((20, 1)) < 0.5)
+        streams.append(s)
+    taken = np.zeros(len(streams), dtype=int)
+
+    def take(arms, k):
+        out = np.stack([streams[a][taken[a]:taken[a] + k] for a in arms])
+        taken[arms] += k
+        return out
+
+    batch = fuser.fuse_batch(len(streams), take)
+    kinds = set()
+    for i, stream in enumerate(streams):
+        frames = iter(stream)
+        count = {"n": 0}
+
+        def one(frames=frames, count=count):
+            count["n"] += 1
+            z = next(frames)
+            return None if np.isnan(z[0]) else z
+
+        try:
+            fused = fuser.fuse(one)
+        except FusionError as exc:
+            assert batch.failure[i] == exc.reason
+            kinds.add(exc.reason)
+        else:
+            assert batch.failure[i] is None
+            np.testing.assert_allclose(batch.mean[i], fused.mean, atol=1e-12, rtol=0)
+            np.testing.assert_allclose(batch.var[i], np.diag(fused.cov), rtol=1e-12)
+            assert (batch.frames_used[i], batch.frames_rejected[i], batch.frames_failed[i]) == (
+                fused.frames_used, fused.frames_rejected, fused.frames_failed)
+            kinds.add(None)
+        assert taken[i] == count["n"], f"stream {i}: the batch took {taken[i]} frames, fuse {count['n']}"
+    assert kinds == {None, Failure.NO_CROSS, Failure.VIBRATION}

@@ -9,7 +9,7 @@ from drivers.sim.box_layout import BoxLayout
 from drivers.sim.cell_config import BoxSection
 from drivers.sim.pybullet_cell import PyBulletCell
 from drivers.tool_jog import jog_transform
-from linecal_env.rotations import homogeneous, rot_z
+from linecal_env.rotations import homogeneous, rot_z, rotation_exp
 
 SMALL = {"cameras": {"width": 320, "height": 240}, "readings": {"mode": "analytic"}}
 
@@ -113,3 +113,52 @@ def test_exposure_average_respects_the_cross_symmetry():
     np.testing.assert_allclose(mean[:2], [2.0, 3.0])
     assert np.degrees(mean[2]) == pytest.approx(45.0)
     assert np.degrees(average_readings(np.array([[0, 0, np.radians(2.0)], [0, 0, np.radians(4.0)]]))[2]) == pytest.approx(3.0)
+
+
+def _scattered_poses(cell: PyBulletCell, seed: int) -> np.ndarray:
+    """Laser frames from near the nominal one to far off it: on and off every part."""
+    rng = np.random.default_rng(seed)
+    T0 = cell.true_robot.laser_pose(cell.nominal_joints)
+    out = []
+    for mm, rad in ((0.5, 0.002), (10.0, 0.02), (40.0, 0.1), (150.0, 0.5), (600.0, 2.0)):
+        twist = rng.normal(size=(1000, 6)) * ([mm] * 3 + [rad] * 3)
+        out.append(T0 @ homogeneous(rotation_exp(twist[:, 3:]), twist[:, :3]))
+    return np.concatenate(out)
+
+
+def test_numpy_traces_are_pybullets(cell):
+    """The closed-form standard path and the numpy ray casts of the box's parts against
+    PyBullet's ray casts: same visibility and blocking part, hit points to 1e-9 mm. PyBullet
+    accepts ray hits up to ~1e-4 of a triangle's size outside its edges (a few µm here), so a
+    beam grazing an edge may differ: at most 0.05 % of the poses."""
+    poses = _scattered_poses(cell, 2)
+    pybullet_trace, numpy_trace = cell.tracer.trace(poses), cell.box_tracer.trace(poses)
+    assert cell.box_tracer.standard is not None
+    for a, b in zip(pybullet_trace.screens, numpy_trace.screens):
+        assert 0.2 < a.visible.mean() < 0.8
+        assert (a.blocked_by != b.blocked_by).mean() <= 5e-4
+        same = (a.visible == b.visible) & (a.blocked_by == b.blocked_by)
+        both = same & a.visible
+        np.testing.assert_allclose(b.point[both], a.point[both], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(b.path_mm[both], a.path_mm[both], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(b.direction[both], a.direction[both], atol=1e-12)
+        np.testing.assert_allclose(b.arm_z[both], a.arm_z[both], atol=1e-12)
+    for k in (0, 2000, 4999):  # the beam drawn by render()
+        seg_a, seg_b = cell.tracer.trace(poses[k]).segments, cell.box_tracer.trace(poses[k]).segments
+        assert len(seg_a) == len(seg_b)
+        for (s0, e0), (s1, e1) in zip(seg_a, seg_b):
+            np.testing.assert_allclose(np.concatenate([s1, e1]), np.concatenate([s0, e0]), atol=1e-9)
+
+
+def test_obstacles_are_traced_by_pybullet():
+    c = PyBulletCell("default", SMALL)
+    try:
+        c.move_joints(c.nominal_joints)
+        assert c.capture(1).reading is not None
+        c.block_laser()
+        frame = c.capture(1)
+        assert frame.reading is None and frame.info["blocked_by"] == "obstacle"
+        c.block_laser(False)
+        assert c.capture(1).reading is not None
+    finally:
+        c.close()

@@ -1,0 +1,66 @@
+"""Exposures of the simulated cameras: frames computed ahead, and tiny shakes from derivatives.
+
+A frame shaken by the ringing a second after a stop is computed from the rest reading and
+its derivatives (drivers.sim.exposure): that must give what tracing all 16 instants gives,
+to 1e-9 mm, and a frame with a larger shake must be traced instant by instant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers.sim import exposure
+from drivers.sim.pybullet_cell import PyBulletCell
+
+
+@pytest.fixture(scope="module")
+def cell():
+    c = PyBulletCell("default", {"readings": {"mode": "analytic"}, "vibration": {"bursts_per_hour": 0}})
+    yield c
+    c.close()
+
+
+def _batches(cell, q):
+    """The next frames' exposures after an approach to q: from derivatives where the shake is
+    tiny, and traced instant by instant throughout; and the frames' shakes."""
+    cell.approach_joints(q, np.radians(0.25))
+    cam = cell.config.cameras
+    starts = exposure.frame_starts(cell.clock.now + cell.config.motion.settle_time_s, exposure.FRAME_BATCH,
+                                   cam.exposure_s, cam.transfer_s)
+    twist, meets = exposure.frame_shakes(starts, cam.exposure_s, cell.vibration)
+    args = (np.array([starts]), cell.true_robot.laser_pose(cell._q_true)[None], exposure.Shakes(meets[None], twist[None]),
+            cell.box_tracer, cell.cameras, cell.config.readings.edge_margin_fraction)
+    fast = exposure.expose(*args)
+    limit = exposure.LINEAR_MAX_RAD
+    exposure.LINEAR_MAX_RAD = -1.0  # nothing is small enough: trace every instant
+    try:
+        exact = exposure.expose(*args)
+    finally:
+        exposure.LINEAR_MAX_RAD = limit
+    return fast, exact, twist
+
+
+def test_tiny_shakes_from_derivatives_equal_tracing_every_instant(cell):
+    rng = np.random.default_rng(3)
+    compared = 0
+    for _ in range(20):
+        fast, exact, _ = _batches(cell, cell.nominal_joints + np.radians(0.2) * rng.normal(size=6))
+        shaken = exact.shake_peak[0] >= 1e-7
+        assert shaken[:3].all()  # the ringing is on for the first frames after the settle time
+        np.testing.assert_array_equal(fast.visible, exact.visible)
+        np.testing.assert_array_equal(fast.readable, exact.readable)
+        np.testing.assert_allclose(fast.mean, exact.mean, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(fast.smear_mm, exact.smear_mm, atol=1e-9, rtol=0)
+        assert np.all(fast.smear_mm[0, shaken] > 0.0)  # a real smear, not zero
+        compared += int(shaken.sum())
+    assert compared >= 60
+
+
+def test_a_burst_is_traced_instant_by_instant(cell):
+    cell.force_vibration(cell.clock.now, duration_s=20.0)
+    fast, exact, twist = _batches(cell, cell.nominal_joints)
+    rot = np.sqrt((twist[..., 3:] ** 2).sum(axis=-1)).max(axis=-1)
+    assert (rot > exposure.LINEAR_MAX_RAD).all()
+    np.testing.assert_array_equal(fast.mean, exact.mean)  # the same code path: bit for bit
+    np.testing.assert_array_equal(fast.smear_mm, exact.smear_mm)
