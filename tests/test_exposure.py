@@ -52,7 +52,7 @@ def test_tiny_shakes_from_derivatives_equal_tracing_every_instant(cell):
         np.testing.assert_array_equal(fast.readable, exact.readable)
         np.testing.assert_allclose(fast.mean, exact.mean, atol=1e-9, rtol=0)
         np.testing.assert_allclose(fast.smear_mm, exact.smear_mm, atol=1e-9, rtol=0)
-        assert np.all(fast.smear_mm[0, shaken] > 0.0)  # a real smear, not zero
+        assert np.all(fast.smear_mm[:, 0, shaken] > 0.0)  # a real smear, not zero
         compared += int(shaken.sum())
     assert compared >= 60
 

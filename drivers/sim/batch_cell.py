@@ -270,8 +270,8 @@ class BatchedCell:
         batch: ExposureBatch = expose(starts, self.true_robot.laser_pose(self.q_true[arms]), shakes,
                                       self.cell.box_tracer, self.cameras, self.config.readings.edge_margin_fraction)
         self._batch_starts[arms] = starts
-        self._batch_mean[arms] = batch.mean
-        self._batch_readable[arms] = batch.readable
+        self._batch_mean[arms] = np.moveaxis(batch.mean, 0, 2)  # (k, F, 2, 3)
+        self._batch_readable[arms] = np.moveaxis(batch.readable, 0, 2)
 
     # -- cell data ----------------------------------------------------------------------------
     @property

@@ -61,25 +61,36 @@ class ScreenCamera:
         """Half the screen area the image covers (x, z), mm."""
         return 0.5 * self.width * self.mm_per_px, 0.5 * self.height * self.mm_per_px
 
-    def displayed(self, hits: ScreenHits) -> np.ndarray:
-        """(N, 3): screen position to the right and up as displayed (mm) and angle (rad); NaN where unseen."""
+    def displayed_at(self, point: np.ndarray, direction: np.ndarray, arm_z: np.ndarray) -> np.ndarray:
+        """(N, 3): screen position to the right and up as displayed (mm) and angle (rad) of
+        beams meeting the screen at ``point`` along ``direction`` with the laser Z axis
+        ``arm_z`` (N, 3 each, box frame)."""
         screen = self.placement.screen
         right, up = self.placement.image_right, self.placement.up
-        offset = hits.point - screen.centre
-        d, z = hits.direction, hits.arm_z
+        offset = point - screen.centre
         # The Z arm on the screen: the arm axis moved along the beam into the screen plane.
-        arm = z - ((z @ screen.normal) / (d @ screen.normal))[:, None] * d
+        arm = arm_z - ((arm_z @ screen.normal) / (direction @ screen.normal))[:, None] * direction
         angle = fold_cross_angle(np.arctan2(-(arm @ right), arm @ up))
-        out = np.column_stack([offset @ right, offset @ up, angle])
+        return np.column_stack([offset @ right, offset @ up, angle])
+
+    def displayed(self, hits: ScreenHits) -> np.ndarray:
+        """(N, 3): :meth:`displayed_at` of the hits; NaN where unseen."""
+        out = self.displayed_at(hits.point, hits.direction, hits.arm_z)
         out[~hits.visible] = np.nan
         return out
 
-    def readings(self, hits: ScreenHits) -> np.ndarray:
-        """(N, 3) unfolded readings x (mm), z (mm), gamma (rad); NaN where unseen."""
-        shown = self.displayed(hits)
+    def readings_at(self, point: np.ndarray, direction: np.ndarray, arm_z: np.ndarray) -> np.ndarray:
+        """(N, 3) unfolded readings x (mm), z (mm), gamma (rad) of beams (see :meth:`displayed_at`)."""
+        shown = self.displayed_at(point, direction, arm_z)
         if not self.mirrored:
             return shown
         return np.column_stack([-shown[:, 0], shown[:, 1], fold_cross_angle(-shown[:, 2])])
+
+    def readings(self, hits: ScreenHits) -> np.ndarray:
+        """(N, 3) unfolded readings x (mm), z (mm), gamma (rad); NaN where unseen."""
+        out = self.readings_at(hits.point, hits.direction, hits.arm_z)
+        out[~hits.visible] = np.nan
+        return out
 
     def calibration(self) -> CameraCalibration:
         """The pixel ↔ screen-mm model a detector needs for this camera (scale, centre, mirror)."""

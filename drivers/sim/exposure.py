@@ -31,6 +31,7 @@ import numpy as np
 
 from drivers.sim.cameras import ScreenCamera, average_readings
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
+from drivers.sim.box_layout import reflect_directions
 from drivers.sim.laser import LaserTracer
 from linecal_env.optics.box_geometry import fold_cross_angle
 from linecal_env.rotations import homogeneous, rotation_exp
@@ -139,7 +140,7 @@ class Shakes:
 
 @dataclass(frozen=True)
 class ExposureBatch:
-    """Frames of N arms starting at ``starts`` (N, F), per camera c = 0, 1: arrays (N, F, 2, ...).
+    """Frames of N arms starting at ``starts`` (N, F), per camera c = 0, 1: arrays (2, N, F, ...).
 
     ``mean`` reading and ``smear_mm`` of the exposure, ``visible`` (the beam reached the screen
     at every instant), ``truth`` (the rest reading, NaN where the rest beam is not seen),
@@ -160,10 +161,30 @@ class ExposureBatch:
     readable: np.ndarray
     shake_peak: np.ndarray
 
-    def index(self, start: float, arm: int = 0) -> int | None:
-        """The frame of ``arm`` starting at ``start`` exactly, if the batch has it."""
-        hits = np.flatnonzero(self.starts[arm] == start)
-        return int(hits[0]) if len(hits) else None
+    def views(self, arm: int) -> list[tuple[FrameView, FrameView]]:
+        """Arm ``arm``'s frames as plain values, per frame (camera 1, camera 2)."""
+        cols = [a[:, arm].tolist() for a in (self.visible, self.smear_mm, self.path_mm, self.in_view, self.readable)]
+        peaks = self.shake_peak[arm].tolist()
+        seen = (~np.isnan(self.truth[:, arm, :, 0])).tolist()
+        mean, truth = self.mean[:, arm], self.truth[:, arm]
+        return [tuple(FrameView(mean[c, k], cols[0][c][k], cols[1][c][k], cols[2][c][k], cols[3][c][k], cols[4][c][k],  # type: ignore[misc]
+                                peaks[k], self.blocked_by[arm][k][c], truth[c, k] if seen[c][k] else None)
+                      for c in (0, 1)) for k in range(self.starts.shape[1])]
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """One camera's frame of an :class:`ExposureBatch` (mm, rad; ``truth`` None if unseen)."""
+
+    mean: np.ndarray
+    visible: bool
+    smear_mm: float
+    path_mm: float
+    in_view: bool
+    readable: bool
+    shake_peak: float
+    blocked_by: str
+    truth: np.ndarray | None
 
 
 def expose(
@@ -188,8 +209,8 @@ def expose(
     poses = rest_poses
     if len(probed):
         poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
-    traced = tracer.trace(poses, slack_rows=n)
-    readings, visible, optical = _read(traced.screens, cameras)  # (2, M, 3), (2, M), (2, M)
+    traced = _read(tracer, poses, cameras, slack_rows=n)
+    readings, visible, optical = traced.readings, traced.visible, traced.path  # (2, M, 3), (2, M), (2, M)
     rest_mean = average_readings(readings[:, :n, None, :])  # (2, N, 3): a frame at rest reads this
     mean = np.repeat(rest_mean[:, :, None, :], f, axis=2)  # (2, N, F, 3)
     seen = np.repeat(visible[:, :n, None], f, axis=2)
@@ -200,7 +221,6 @@ def expose(
         # 2. Small shakes from the derivatives, where no instant or probe can leave the path.
         probe = readings[:, n:].reshape(2, len(probed), 2, 6, 3)  # camera, arm, ±, direction, reading
         probe_seen = np.all(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
-        assert traced.slack is not None and traced.reach is not None  # (slack_rows=n)
         bound = SLACK_FACTOR * (np.maximum(move[probed], PROBE)
                                 + (traced.reach[probed, None] + 10.0) * np.maximum(rot[probed], PROBE))
         linear[probed] = small[probed] & (bound < traced.slack[probed, None]) & probe_seen[:, None]
@@ -239,8 +259,8 @@ def expose(
     if len(arm):
         tw = shakes.of(arm, frame).reshape(-1, 6)
         moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
-        sampled = tracer.trace(moved)
-        r, v, p = _read(sampled.screens, cameras)
+        sampled = _read(tracer, moved, cameras)
+        r, v, p = sampled.readings, sampled.visible, sampled.path
         rows = r.reshape(2, len(arm), EXPOSURE_SAMPLES, 3)
         all_seen = visible[:, arm] & v.reshape(2, len(arm), EXPOSURE_SAMPLES).all(axis=-1)  # rest and instants
         means = average_readings(rows)
@@ -252,7 +272,7 @@ def expose(
         paths = (optical[:, arm] + np.add.reduce(p.reshape(2, len(arm), EXPOSURE_SAMPLES), axis=-1)) / (
             EXPOSURE_SAMPLES + 1)
         path[:, arm, frame] = np.where(all_seen, paths, 0.0)
-        blocked_rows = [hits.blocked_by.reshape(len(arm), EXPOSURE_SAMPLES) for hits in sampled.screens]
+        blocked_rows = [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
     half = np.array([camera.half_field_mm for camera in cameras])[:, None, None, :]  # (2, 1, 1, 2)
     centre = np.abs(mean[..., :2])
     with np.errstate(invalid="ignore"):
@@ -260,28 +280,63 @@ def expose(
         readable = seen & np.all(centre <= half * (1.0 - 2.0 * edge_margin_fraction), axis=-1)
     blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
     truth = np.broadcast_to(readings[:, :n, None, :], (2, n, f, 3))
-    return ExposureBatch(np.asarray(starts, dtype=float), _by_frame(mean), _by_frame(smear), _by_frame(seen),
-                         _by_frame(truth), blocked, _by_frame(path), _by_frame(in_view), _by_frame(readable),
+    return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth, blocked, path, in_view, readable,
                          np.where(shaken | shakes.meets, peaks, 0.0))
 
 
-def _read(screens, cameras: Sequence[ScreenCamera]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Both cameras' readings (2, M, 3), visibility (2, M) and optical paths (2, M) of traced poses."""
-    readings = np.stack([camera.readings(hits) for hits, camera in zip(screens, cameras)])
-    return readings, np.stack([hits.visible for hits in screens]), np.stack([hits.path_mm for hits in screens])
+@dataclass(frozen=True)
+class _Beams:
+    """Both cameras' view of traced laser poses: readings (2, M, 3), visibility (2, M), optical
+    paths (2, M), what stopped each beam (2 object arrays (M,)), and the standard path's slack
+    and reach (mm) of the first poses asked for."""
+
+    readings: np.ndarray
+    visible: np.ndarray
+    path: np.ndarray
+    blocked_by: list[np.ndarray]
+    slack: np.ndarray
+    reach: np.ndarray
 
 
-def _blocked(traced, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:
+def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera], slack_rows: int = 0) -> _Beams:
+    """Readings of laser poses (M, 4, 4, base frame): beams on the standard path straight from
+    its closed form, the others from the tracer's ray casts (the same as tracing all)."""
+    m = len(poses)
+    standard = tracer.standard if not tracer.bodies.obstacles else None
+    if standard is None:
+        traced = tracer.trace(poses, slack_rows)
+        assert traced.slack is not None and traced.reach is not None
+        return _Beams(np.stack([c.readings(h) for h, c in zip(traced.screens, cameras)]),
+                      np.stack([h.visible for h in traced.screens]), np.stack([h.path_mm for h in traced.screens]),
+                      [h.blocked_by for h in traced.screens], traced.slack, traced.reach)
+    T = tracer.box_frame(poses)
+    o, d, z = T[:, :3, 3], T[:, :3, 1], T[:, :3, 2]
+    on_path, split, at1, at2, reflected = path = standard.trace(o, d)
+    rows = slice(0, slack_rows)
+    slack, reach = standard.slack(o[rows], d[rows], tuple(a[rows] for a in path))
+    to_split = np.linalg.norm(split - o, axis=1)
+    z2 = reflect_directions(z, standard.normal)  # the cross's Z arm, mirrored by the splitter
+    readings = np.stack([cameras[0].readings_at(at1, d, z), cameras[1].readings_at(at2, reflected, z2)])
+    paths = np.stack([to_split + np.linalg.norm(at1 - split, axis=1), to_split + np.linalg.norm(at2 - split, axis=1)])
+    visible = np.broadcast_to(on_path, (2, m)).copy()
+    blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
+    if not on_path.all():
+        off = ~on_path
+        cast = tracer.trace(poses[off]).screens
+        readings[:, off] = np.stack([c.readings(h) for h, c in zip(cast, cameras)])
+        visible[:, off] = np.stack([h.visible for h in cast])
+        paths[:, off] = np.stack([h.path_mm for h in cast])
+        for k, hits in enumerate(cast):
+            blocked[k][off] = hits.blocked_by
+    return _Beams(readings, visible, paths, blocked, slack, reach)
+
+
+def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:
     """What stopped the beam per arm, frame and camera: at rest, else at the first instant."""
-    rest = [hits.blocked_by[:n] for hits in traced.screens]
+    rest = [b[:n] for b in traced.blocked_by]
     out = [[(str(rest[0][a]), str(rest[1][a]))] * f for a in range(n)]
     if blocked_rows is not None and not all(np.all(b == "") for b in blocked_rows):
         for j, (a, k) in enumerate(zip(arm, frame)):
             first = [str(rest[c][a]) or next((str(x) for x in blocked_rows[c][j] if x), "") for c in (0, 1)]
             out[a][k] = (first[0], first[1])
     return out
-
-
-def _by_frame(per_camera: np.ndarray) -> np.ndarray:
-    """(2, N, F, ...) → (N, F, 2, ...): the batch's layout, camera third."""
-    return np.moveaxis(per_camera, 0, 2)

@@ -51,7 +51,7 @@ from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, pl
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
-from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, Shakes, expose, frame_shakes, frame_starts
+from drivers.sim.exposure import FRAME_BATCH, FrameView, Shakes, expose, frame_shakes, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
@@ -209,7 +209,7 @@ class PyBulletCell(Backend):
         self.bodies.remove_all_obstacles()
         self._laser_block: int | None = None
         self._q_true = self.controller.joints
-        self._exposures: ExposureBatch | None = None  # frames computed ahead (drivers.sim.exposure)
+        self._exposures: dict[float, tuple[FrameView, FrameView]] | None = None  # frames computed ahead, by start
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
         self.moves = 0
@@ -314,37 +314,32 @@ class PyBulletCell(Backend):
             raise camera_timeout(camera, cam_cfg.timeout_s)
         self.clock.wait_until(self._last_stop + self.config.motion.settle_time_s)
         t0 = self.clock.now
-        batch, k = self._exposure(t0)
+        seen = self._exposure(t0)[camera - 1]
         c = camera - 1
-        screen_camera = self.cameras[c]
-        mean, visible = batch.mean[0, k, c], bool(batch.visible[0, k, c])
-        smear = float(batch.smear_mm[0, k, c])
         self.clock.advance(cam_cfg.exposure_s)
         frame = CameraFrame(camera=camera, time=self.clock.now)
-        truth = batch.truth[0, k, c]
-        frame.truth = None if np.isnan(truth[0]) else truth.copy()
-        frame.info = {"visible": visible, "blocked_by": batch.blocked_by[0][k][c],
-                      "shake_peak": float(batch.shake_peak[0, k]), "smear_mm": smear, "mode": self.config.readings.mode}
+        frame.truth = None if seen.truth is None else seen.truth.copy()
+        frame.info = {"visible": seen.visible, "blocked_by": seen.blocked_by, "shake_peak": seen.shake_peak,
+                      "smear_mm": seen.smear_mm, "mode": self.config.readings.mode}
         rng = self._streams[f"camera{camera}"]
         if self.config.readings.mode == "analytic":
             noise = rng.normal(size=3) * self._reading_sigma[c]
-            frame.reading = mean + noise if batch.readable[0, k, c] else None
+            frame.reading = seen.mean + noise if seen.readable else None
         else:
-            u, v, angle = screen_camera.to_pixels(mean)[0] if visible else (0.0, 0.0, 0.0)
-            view = CrossView(visible, float(u), float(v), float(angle), float(batch.path_mm[0, k, c]), smear)
+            u, v, angle = self.cameras[c].to_pixels(seen.mean)[0] if seen.visible else (0.0, 0.0, 0.0)
+            view = CrossView(seen.visible, float(u), float(v), float(angle), seen.path_mm, seen.smear_mm)
             frame.image, image_truth = self._imagers[c].render(view, rng)
             frame.info["image_truth"] = image_truth
-        frame.info["in_view"] = bool(batch.in_view[0, k, c])
+        frame.info["in_view"] = seen.in_view
         self.clock.advance(cam_cfg.transfer_s)
         self.frames += 1
         return frame
 
-    def _exposure(self, t0: float) -> tuple[ExposureBatch, int]:
-        """The exposure of the frame starting at ``t0`` and its index in the batch: from the
-        current batch if it has that start, else from a new batch of the frames from ``t0``."""
-        batch = self._exposures
-        k = None if batch is None else batch.index(t0)
-        if batch is None or k is None:
+    def _exposure(self, t0: float) -> tuple[FrameView, FrameView]:
+        """What each camera's frame starting at ``t0`` sees: from the frames computed ahead if
+        they have that start, else from a new batch of the frames from ``t0``."""
+        ahead = self._exposures
+        if ahead is None or t0 not in ahead:
             cam = self.config.cameras
             # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
             # are traced in numpy.
@@ -354,8 +349,8 @@ class PyBulletCell(Backend):
             batch = expose(np.array([starts]), self.true_robot.laser_pose(self._q_true)[None],
                            Shakes(meets[None], twist[None]), tracer, self.cameras,
                            self.config.readings.edge_margin_fraction)
-            self._exposures, k = batch, 0
-        return batch, k
+            ahead = self._exposures = dict(zip(starts, batch.views(0)))
+        return ahead[t0]
 
     @_serialised
     def camera_calibration(self, camera: int) -> CameraCalibration:
