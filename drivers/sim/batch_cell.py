@@ -22,7 +22,15 @@ import numpy as np
 
 from drivers.sim.cell_config import CellConfig
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
-from drivers.sim.exposure import EXPOSURE_SAMPLES, FRAME_BATCH, ExposureBatch, Shakes, expose, exposure_times, frame_shakes
+from drivers.sim.exposure import (
+    EXPOSURE_SAMPLES,
+    FRAME_BATCH,
+    ExposureBatch,
+    Shakes,
+    expose,
+    exposure_times,
+    frame_shakes,
+)
 from drivers.sim.pybullet_cell import STREAMS, PyBulletCell
 from linecal_env.backend import UnreachableError
 from linecal_env.rotations import jog_transforms

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drivers.sim.box_layout import reflect_directions
 from drivers.sim.cameras import ScreenCamera, average_readings
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
-from drivers.sim.box_layout import reflect_directions
 from drivers.sim.laser import LaserTracer
 from linecal_env.optics.box_geometry import fold_cross_angle
 from linecal_env.rotations import homogeneous, rotation_exp
