@@ -8,7 +8,11 @@ path to rounding (~1e-15): same branches, same validity, same J4/J6 turns, same 
 rounding decides between two equally valid representatives, either may come out: a joint
 exactly half a turn from the reference (the wrist-flipped partner of the reference pose) and
 the held θ4 at an exact wrist singularity; for models with errors, the Newton refinement of a
-seed in a chaotic basin may converge on one path and not the other (1-2 poses in 5000).
+seed in a chaotic basin may converge on one path and not the other (1-2 poses in 5000). A
+joint exactly half a turn from the reference (the wrist-flipped partner of a reference that
+is itself a solution, as when a line's branches are enumerated) is wrapped by the last bit of
+its angle: the kernels flag such ties and RobotModel solves those targets with numpy, so the
+turns chosen are today's.
 
 Without numba (``pip install linecal`` without extras), or with ``LINECAL_NUMBA=0`` in the
 environment, :func:`available` is False and RobotModel uses the numpy path. numba is imported
@@ -21,9 +25,12 @@ Units: mm and rad; matrices are float64, C-contiguous.
 
 from __future__ import annotations
 
+import functools
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -51,6 +58,27 @@ def enable(on: bool = True) -> bool:
     _kernels = _import_kernels() if on else None
     _decided = True
     return _kernels is not None
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def on_reference_kinematics(fn: F) -> F:
+    """Run ``fn`` on the numpy kinematics: for decisions that exact ties leave to the last bit
+    of a number (a line plan choosing between wrist-flipped branches, whose identifiability is
+    the same), so that they come out as on the reference code, with or without numba."""
+
+    @functools.wraps(fn)
+    def wrapped(*args, **kwargs):
+        global _kernels, _decided
+        before = (_kernels, _decided)
+        _kernels, _decided = None, True
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            _kernels, _decided = before
+
+    return wrapped  # type: ignore[return-value]
 
 
 def _load() -> ModuleType | None:
@@ -105,8 +133,9 @@ def fk(packed: CompiledChain, q: np.ndarray) -> np.ndarray:
     return kernels.forward_batch(packed.mdh, packed.coupling, packed.tool, np.ascontiguousarray(q, dtype=float))
 
 
-def ik_all(packed: CompiledChain, T: np.ndarray, q_ref: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """All 8 branches (N, 8, 6) and validity (N, 8) of targets (N, 4, 4); see RobotModel.ik_all."""
+def ik_all(packed: CompiledChain, T: np.ndarray, q_ref: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All 8 branches (N, 8, 6) and validity (N, 8) of targets (N, 4, 4), see RobotModel.ik_all;
+    and the targets (N,) where a joint's wrap was a tie, which the caller solves with numpy."""
     kernels = _load()
     assert kernels is not None
     n = T.shape[0]
@@ -116,8 +145,9 @@ def ik_all(packed: CompiledChain, T: np.ndarray, q_ref: np.ndarray | None) -> tu
                             packed.tool, packed.exact)
 
 
-def ik(packed: CompiledChain, T: np.ndarray, q_ref: np.ndarray | None) -> np.ndarray:
-    """The valid solutions (k, 6) of one target (4, 4), nearest ``q_ref`` first; see RobotModel.ik."""
+def ik(packed: CompiledChain, T: np.ndarray, q_ref: np.ndarray | None) -> tuple[np.ndarray, bool]:
+    """The valid solutions (k, 6) of one target (4, 4), nearest ``q_ref`` first (see RobotModel.ik),
+    and whether a joint's wrap was a tie (then the caller solves it with numpy)."""
     kernels = _load()
     assert kernels is not None
     has_ref = q_ref is not None

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from linecal_env import kinematics_jit
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, rot_y
 
@@ -97,6 +98,7 @@ class LinePlan:
             raise UnplannableLineError(problem)
         return reachable
 
+    @kinematics_jit.on_reference_kinematics
     def _reachable(self, robot: RobotModel, roll: float) -> tuple[np.ndarray, str]:
         """The planned angles (k, 6) of the points 0..k-1 the roll's branch reaches, and why
         point k cannot be reached ("" if all are); memoised per robot and roll."""
@@ -119,6 +121,7 @@ class LinePlan:
             raise UnplannableLineError(f"the nominal pose at roll {roll:g}° is not reachable inside the joint limits")
         return solutions[0]
 
+    @kinematics_jit.on_reference_kinematics
     def branch_candidates(self, robot: RobotModel, roll_deg: float) -> list[np.ndarray]:
         """Point-0 angles (6,) rad of every IK branch that reaches all points of ``roll_deg``
         inside the joint limits; J4/J6 turns nearest ``nominal_joints``. Nearest first."""
@@ -136,6 +139,7 @@ class LinePlan:
             out.append(q0)
         return out
 
+    @kinematics_jit.on_reference_kinematics
     def with_planned_branches(
         self,
         robot: RobotModel,
@@ -184,6 +188,7 @@ class LinePlan:
         chosen = _nearest_turns([c[b] for c, b in zip(candidates, best)], robot.joint_limits)
         return LinePlan(self.nominal_joints, self.points, self.spacing, self.rolls_deg, chosen)
 
+    @kinematics_jit.on_reference_kinematics
     def condition_number(self, robot: RobotModel, box, noise=None, names: Sequence[str] | None = None) -> float:
         """Condition number of the identification at this plan's planned poses (no readings'
         values needed, only the design; see :func:`linecal_env.identification.plan.predict`)."""
@@ -191,6 +196,7 @@ class LinePlan:
         return _IdentifiabilityScore(robot, self, paths, box, noise, names)(tuple(0 for _ in self.rolls_deg))
 
 
+@kinematics_jit.on_reference_kinematics
 def follow_line(robot: RobotModel, plan: LinePlan, roll_deg: float, q_start: np.ndarray, partial: bool = False):
     """Controller angles (points, 6) rad along ``roll_deg`` of ``plan``: point 0 the solution
     nearest ``q_start``, each later point the solution nearest the one before (the branch

@@ -184,8 +184,10 @@ class RobotModel:
         if T.ndim != 2:
             raise ValueError("ik() takes one (4, 4) target; use ik_all() for a batch")
         if kinematics_jit.available():
-            return kinematics_jit.ik(self._compiled, T, None if q_ref is None else np.asarray(q_ref, dtype=float))  # type: ignore[attr-defined]
-        sols, valid = self.ik_all(T[None], q_ref=None if q_ref is None else np.asarray(q_ref)[None])
+            out, tie = kinematics_jit.ik(self._compiled, T, None if q_ref is None else np.asarray(q_ref, dtype=float))  # type: ignore[attr-defined]
+            if not tie:
+                return out
+        sols, valid = self._ik_all_numpy(T[None], q_ref=None if q_ref is None else np.asarray(q_ref)[None])
         out = sols[0][valid[0]]
         if q_ref is not None and len(out):
             out = out[np.argsort(np.linalg.norm(out - np.asarray(q_ref, dtype=float), axis=1), kind="stable")]
@@ -203,7 +205,16 @@ class RobotModel:
         if T.ndim != 3:
             raise ValueError("ik_all() takes targets of shape (N, 4, 4)")
         if kinematics_jit.available():
-            return kinematics_jit.ik_all(self._compiled, T, None if q_ref is None else np.asarray(q_ref, dtype=float))  # type: ignore[attr-defined]
+            q_ref = None if q_ref is None else np.asarray(q_ref, dtype=float)
+            q, valid, ties = kinematics_jit.ik_all(self._compiled, T, q_ref)  # type: ignore[attr-defined]
+            if ties.any():  # the numpy code's turns where the last bit decides them
+                ref = None if q_ref is None else np.broadcast_to(q_ref, (len(T), 6))[ties]
+                q[ties], valid[ties] = self._ik_all_numpy(T[ties], ref)
+            return q, valid
+        return self._ik_all_numpy(T, q_ref)
+
+    def _ik_all_numpy(self, T: np.ndarray, q_ref: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ik_all` on the numpy code (the reference)."""
         n = T.shape[0]
         theta = kinematics.analytic_joint_variables(
             self._geometry,  # type: ignore[attr-defined]
