@@ -100,15 +100,19 @@ def wait_for(proc: subprocess.Popen, condition, timeout: float = 60.0) -> None:
 
 
 def run_reference(folder: Path, readings: str, **changes) -> tuple[dict, float]:
-    """The uninterrupted night; also its wall time from its start event to its end (s)."""
+    """The uninterrupted night; also the wall time (s) from its start event to its last stored
+    pose: the part of the night the interruptions are timed against (the identification after
+    it takes as long however fast the simulator collects)."""
     path = write_config(folder, readings, **changes)
     db = folder / "out" / "campaign.sqlite"
-    proc = subprocess.Popen(night(path), env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(night(path), env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wait_for(proc, lambda: events_count(db) > 0)
     t0 = time.perf_counter()
-    out, _ = proc.communicate(timeout=300)
-    assert proc.returncode == 0, out
-    return contents(db), time.perf_counter() - t0
+    poses = changes.get("sets", SETS) * len(ROLLS) * POINTS
+    wait_for(proc, lambda: stored_poses(db) >= poses, timeout=300)
+    collected = time.perf_counter() - t0
+    assert proc.wait(timeout=300) == 0, "the uninterrupted night failed"
+    return contents(db), collected
 
 
 def interrupt(path: Path, db: Path, sig: int, after_s: float) -> int:
