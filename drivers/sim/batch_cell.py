@@ -62,7 +62,7 @@ class BatchedCell:
         self._half_play = 0.5 * np.radians(motion.backlash_deg)
         self._joint_sigma = np.radians(motion.repeatability_deg)
         self._rings = motion.ringing_mm > 0 or motion.ringing_mrad > 0
-        self._sigma = np.stack(self.cell._reading_sigma)  # (2, 3): per camera, x z gamma
+        self._sigma = np.stack(self.cell.reading_sigma)  # (2, 3): per camera, x z gamma
         self._limits = self.robot.joint_limits
         shape6 = (self.n, 6)
         self.q, self.q_true, self.offset = np.zeros(shape6), np.zeros(shape6), np.zeros(shape6)

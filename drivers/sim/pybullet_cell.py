@@ -135,8 +135,8 @@ class PyBulletCell(Backend):
         self.timing = MotionTiming(self.robot.joint_speeds, np.radians(config.motion.acceleration_deg_s2),
                                    config.motion.move_overhead_s)
         self._imagers = tuple(CrossImager(cam, config.optics) for cam in self.cameras)
-        r = config.readings  # 1-sigma of an analytic reading (x, z mm, gamma rad) per camera
-        self._reading_sigma = tuple(np.array([r.noise_mm[c]] * 2 + [np.radians(r.noise_gamma_deg[c])]) for c in (0, 1))
+        r = config.readings  # reading_sigma: 1-sigma of an analytic reading (x, z mm, gamma rad) per camera
+        self.reading_sigma = tuple(np.array([r.noise_mm[c]] * 2 + [np.radians(r.noise_gamma_deg[c])]) for c in (0, 1))
         self._build_world()
         self.reset(seed=config.seed)
 
@@ -323,7 +323,7 @@ class PyBulletCell(Backend):
                       "smear_mm": seen.smear_mm, "mode": self.config.readings.mode}
         rng = self._streams[f"camera{camera}"]
         if self.config.readings.mode == "analytic":
-            noise = rng.normal(size=3) * self._reading_sigma[c]
+            noise = rng.normal(size=3) * self.reading_sigma[c]
             frame.reading = seen.mean + noise if seen.readable else None
         else:
             u, v, angle = self.cameras[c].to_pixels(seen.mean)[0] if seen.visible else (0.0, 0.0, 0.0)
