@@ -1,4 +1,4 @@
-"""Kalman fusion of repeated cross readings of one camera at one pose (filterpy).
+"""Kalman fusion of repeated cross readings of one camera at one pose.
 
 The robot stands still while a camera takes frames, so the state is static: the true reading
 (x mm, z mm, gamma rad) of that camera. Each frame is a measurement with the camera's
@@ -13,15 +13,22 @@ single shaken frame at the start cannot capture it. When the gate rejects more t
 ``max_rejection`` of the frames, the floor is shaking: the few frames that passed agree with
 each other by chance, not with the robot at rest, so the fusion fails (``vibration``) rather
 than report them.
+
+The update is filterpy's ``KalmanFilter`` (F = H = I, Q = 0, Joseph form): a night's fusion
+(``kalman="filterpy"``, what the campaign uses) runs it. R is diagonal and so is the prior, so
+P stays diagonal and the update is three scalar filters; ``kalman="closed-form"`` (the
+Gymnasium env's default, and the vector env's batches) writes them out, because filterpy's
+general update costs ~60 µs a frame, more than a simulated frame. tests/test_fusion.py checks
+the two against each other.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from linecal_env.failures import Failure
@@ -40,6 +47,7 @@ class FusionConfig:
     target_std_ratio: float = 0.5  # stop when every fused std ≤ ratio × per-frame sigma
     max_failed_reads: int = 3
     max_rejection: float = 1.0  # share of gated frames rejected beyond which the reading fails (1: never)
+    kalman: Literal["closed-form", "filterpy"] = "closed-form"  # who runs the update (same numbers)
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_frames <= self.max_frames:
@@ -78,6 +86,25 @@ class FusedReading:
         return self.frames_rejected / total if total else 0.0
 
 
+@dataclass
+class BatchFusion:
+    """The fused readings of one camera of N arms (:meth:`ReadingFuser.fuse_batch`): ``mean``
+    and ``var`` (N, 3) (NaN where ``failure`` is set), frame counts (N,) and ``failure`` (N,)
+    object: None, or the :class:`~linecal_env.failures.Failure` that :meth:`ReadingFuser.fuse`
+    would have raised."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    frames_used: np.ndarray
+    frames_rejected: np.ndarray
+    frames_failed: np.ndarray
+    failure: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        return np.array([f is None for f in self.failure], dtype=bool)
+
+
 class FusionError(RuntimeError):
     """Too few usable frames: the laser was not seen (``reason`` :attr:`Failure.NO_CROSS`)
     or vibration spoiled every frame (:attr:`Failure.VIBRATION`)."""
@@ -89,18 +116,90 @@ class FusionError(RuntimeError):
         self.frames_failed = frames_failed
 
 
+def _mahalanobis2(z: list[float], x: list[float], s: list[float]) -> float:
+    """yᵀ S⁻¹ y of the innovation y = z − x with a diagonal S (its diagonal ``s``)."""
+    y0, y1, y2 = z[0] - x[0], z[1] - x[1], z[2] - x[2]
+    return y0 * y0 / s[0] + y1 * y1 / s[1] + y2 * y2 / s[2]
+
+
+def _median(values: list[float]) -> float:
+    """np.median of a few floats."""
+    v = sorted(values)
+    mid = len(v) // 2
+    return v[mid] if len(v) % 2 else (v[mid - 1] + v[mid]) / 2.0
+
+
+class _Prefetched:
+    """A ``take_frames(arms, k)`` that has fetched every arm's first ``certain`` frames in one
+    call (frames the fusion takes in any case) and serves them before asking for more."""
+
+    def __init__(self, count: int, certain: int, take_frames: Callable[[np.ndarray, int], np.ndarray]):
+        self.take_frames = take_frames
+        self.buffer = take_frames(np.arange(count), certain) if count else np.zeros((0, certain, DIM))
+        self.next = np.zeros(count, dtype=int)
+
+    def __call__(self, arms: np.ndarray, k: int) -> np.ndarray:
+        out = np.empty((len(arms), k, DIM))
+        start = self.next[arms]
+        buffered = np.clip(self.buffer.shape[1] - start, 0, k)
+        for have in np.unique(buffered):
+            rows = np.flatnonzero(buffered == have)
+            if have:
+                idx = start[rows][:, None] + np.arange(have)
+                out[rows, :have] = self.buffer[arms[rows][:, None], idx]
+            if have < k:
+                out[rows, have:] = self.take_frames(arms[rows], int(k - have))
+        self.next[arms] += k
+        return out
+
+
+def _filterpy_filter(r: list[float]):
+    """filterpy's filter of a static reading: F = H = I, Q = 0, R = diag(r)."""
+    from filterpy.kalman import KalmanFilter
+
+    kf = KalmanFilter(dim_x=DIM, dim_z=DIM)
+    kf.F, kf.H, kf.Q, kf.R = np.eye(DIM), np.eye(DIM), np.zeros((DIM, DIM)), np.diag(r)
+    return kf
+
+
 class ReadingFuser:
     """Fuses frames from a ``take_frame()`` callable returning a reading (3,) or None."""
 
     def __init__(self, config: FusionConfig | None = None):
         self.config = config or FusionConfig()
-        self._R = np.diag(np.square(self.config.repeatability))
+        self._r = [float(v) ** 2 for v in self.config.repeatability]  # R's diagonal
+        self._target = [(self.config.target_std_ratio * float(v)) ** 2 for v in self.config.repeatability]
         self._gate = self.config.gate  # once: the chi-square quantile costs more than a frame's update
+        self._kf = _filterpy_filter(self._r) if self.config.kalman == "filterpy" else None
+        self._certain = self._certain_frames()
+
+    def _certain_frames(self) -> int:
+        """How many frames :meth:`fuse` takes whatever they show: the fewer of giving up
+        (max_failed_reads + 1 frames without a cross) and converging (every frame passes)."""
+        cfg = self.config
+        x, P, n = [0.0] * DIM, [1e6 * v for v in self._r], 0
+        while n < cfg.max_frames and not (n >= cfg.min_frames and all(P[i] <= self._target[i] for i in range(DIM))):
+            self._update(x, P, [0.0] * DIM)
+            n += 1
+        return max(1, min(cfg.max_failed_reads + 1, n))
+
+    def _update(self, x: list[float], P: list[float], z: list[float]) -> None:
+        """One Kalman update of state x and variances P (in place) with frame z; H = I, R
+        diagonal, Joseph form (filterpy's KalmanFilter.update, component by component)."""
+        if self._kf is not None:
+            self._kf.x, self._kf.P = np.array(x), np.diag(P)
+            self._kf.update(np.array(z))
+            x[:], P[:] = self._kf.x.tolist(), np.diag(self._kf.P).tolist()
+            return
+        for i in range(DIM):
+            k = P[i] / (P[i] + self._r[i])
+            x[i] += k * (z[i] - x[i])
+            P[i] = (1.0 - k) ** 2 * P[i] + k * k * self._r[i]
 
     def fuse(self, take_frame: Callable[[], np.ndarray | None]) -> FusedReading:
         cfg = self.config
         failed = 0
-        first: list[np.ndarray] = []
+        first: list[list[float]] = []
         while len(first) < cfg.min_frames:
             reading = take_frame()
             if reading is None:
@@ -110,30 +209,29 @@ class ReadingFuser:
                         f"no cross in {failed} frames", Failure.NO_CROSS, frames_failed=failed
                     )
                 continue
-            first.append(np.asarray(reading, dtype=float))
+            first.append(np.asarray(reading, dtype=float).reshape(DIM).tolist())
         # Robust start: gate the first frames against their median (whose own variance is
         # about π/2 · σ²/n), then fuse the ones that pass from an uninformative prior.
-        start = np.median(first, axis=0)
-        kf = KalmanFilter(dim_x=DIM, dim_z=DIM)
-        kf.F, kf.H, kf.Q, kf.R = np.eye(DIM), np.eye(DIM), np.zeros((DIM, DIM)), self._R.copy()
-        kf.x = start.reshape(DIM, 1)
-        kf.P = self._R * 1e6
-        S_start = self._R * (1.0 + 0.5 * np.pi / len(first))
+        start = [_median([z[i] for z in first]) for i in range(DIM)]
+        r = self._r
+        x = list(start)
+        P = [1e6 * v for v in r]
+        widen = 1.0 + 0.5 * np.pi / len(first)
         used = rejected = 0
         innovations: list[float] = []
-        target = np.square(cfg.target_std_ratio * np.asarray(cfg.repeatability))
         frames_seen = len(first)
-        for z in first:
-            y = z - start
-            d2 = float(y @ np.linalg.solve(S_start, y))
+        s_start = [v * widen for v in r]
+        for zs in first:
+            d2 = _mahalanobis2(zs, start, s_start)
             innovations.append(d2)
             if d2 > self._gate:
                 rejected += 1
             else:
-                kf.update(z.reshape(DIM, 1))
+                self._update(x, P, zs)
                 used += 1
+        target = self._target
         while True:
-            converged = used >= cfg.min_frames and np.all(np.diag(kf.P) <= target)
+            converged = used >= cfg.min_frames and P[0] <= target[0] and P[1] <= target[1] and P[2] <= target[2]
             if converged or frames_seen >= cfg.max_frames:
                 break
             reading = take_frame()
@@ -143,14 +241,13 @@ class ReadingFuser:
                 if failed > cfg.max_failed_reads:
                     break
                 continue
-            z = np.asarray(reading, dtype=float).reshape(DIM, 1)
-            y = z - kf.x
-            d2 = float((y.T @ np.linalg.solve(kf.P + kf.R, y))[0, 0])
+            zs = np.asarray(reading, dtype=float).reshape(DIM).tolist()
+            d2 = _mahalanobis2(zs, x, [P[0] + r[0], P[1] + r[1], P[2] + r[2]])
             innovations.append(d2)
             if d2 > self._gate:
                 rejected += 1
             else:
-                kf.update(z)
+                self._update(x, P, zs)
                 used += 1
         if used < max(1, cfg.min_frames // 2 + 1) or rejected > cfg.max_rejection * (used + rejected):
             raise FusionError(
@@ -160,10 +257,94 @@ class ReadingFuser:
                 frames_failed=failed,
             )
         return FusedReading(
-            mean=kf.x.reshape(DIM).copy(),
-            cov=kf.P.copy(),
+            mean=np.array(x),
+            cov=np.diag(P),
             frames_used=used,
             frames_rejected=rejected,
             frames_failed=failed,
             innovations=innovations,
         )
+
+    def fuse_batch(self, count: int, take_frames: Callable[[np.ndarray, int], np.ndarray]) -> BatchFusion:
+        """:meth:`fuse` for ``count`` arms at once.
+
+        ``take_frames(arms, k)`` returns the next ``k`` frames (len(arms), k, 3) of those arms
+        (indices into 0..count-1), NaN rows for frames without a reading. Every arm is asked
+        for exactly the frames :meth:`fuse` would take, in order (a batch only holds frames
+        the sequential loop takes whatever they show), and gets :meth:`fuse`'s result.
+        """
+        cfg = self.config
+        r = np.array(self._r)
+        target = np.array(self._target)
+        take_frames = _Prefetched(count, self._certain, take_frames)
+        first = np.zeros((count, cfg.min_frames, DIM))
+        n_first = np.zeros(count, dtype=int)
+        failed = np.zeros(count, dtype=int)
+        failure = np.full(count, None, dtype=object)
+        # 1. The first min_frames readable frames (a few failures tolerated).
+        active = np.arange(count)
+        while len(active):
+            k = np.minimum(cfg.min_frames - n_first[active], cfg.max_failed_reads - failed[active] + 1)
+            for size in np.unique(k):  # arms asking for the same number of frames, together
+                arms = active[k == size]
+                frames = take_frames(arms, int(size))
+                for j in range(int(size)):
+                    z = frames[:, j]
+                    missing = np.isnan(z[:, 0])
+                    failed[arms[missing]] += 1
+                    got = arms[~missing]
+                    first[got, n_first[got]] = z[~missing]
+                    n_first[got] += 1
+            gave_up = active[failed[active] > cfg.max_failed_reads]
+            failure[gave_up] = Failure.NO_CROSS
+            active = active[(n_first[active] < cfg.min_frames) & (failed[active] <= cfg.max_failed_reads)]
+        going = np.flatnonzero(failure == None)  # noqa: E711  (object array of None / Failure)
+        # 2. Gate the first frames against their median, fuse those that pass.
+        start = np.median(first[going], axis=1)
+        x = np.full((count, DIM), np.nan)
+        P = np.full((count, DIM), np.nan)
+        x[going], P[going] = start, 1e6 * r
+        used = np.zeros(count, dtype=int)
+        rejected = np.zeros(count, dtype=int)
+        widen = 1.0 + 0.5 * np.pi / cfg.min_frames
+        for j in range(cfg.min_frames):
+            z = first[going, j]
+            passes = np.sum((z - start) ** 2 / (r * widen), axis=1) <= self._gate
+            rejected[going[~passes]] += 1
+            self._update_batch(x, P, going[passes], z[passes])
+            used[going[passes]] += 1
+        # 3. Frame by frame until converged, out of frames or out of failures.
+        seen = np.where(failure == None, cfg.min_frames, 0)  # noqa: E711
+        active = going
+        while len(active):
+            converged = (used[active] >= cfg.min_frames) & np.all(P[active] <= target, axis=1)
+            active = active[~converged & (seen[active] < cfg.max_frames)]
+            if not len(active):
+                break
+            z = take_frames(active, 1)[:, 0]
+            seen[active] += 1
+            missing = np.isnan(z[:, 0])
+            failed[active[missing]] += 1
+            gated = ~missing
+            arms, z = active[gated], z[gated]
+            passes = np.sum((z - x[arms]) ** 2 / (P[arms] + r), axis=1) <= self._gate
+            rejected[arms[~passes]] += 1
+            self._update_batch(x, P, arms[passes], z[passes])
+            used[arms[passes]] += 1
+            active = active[failed[active] <= cfg.max_failed_reads]
+        shaken = (failure == None) & (used < max(1, cfg.min_frames // 2 + 1))  # noqa: E711
+        failure[shaken] = Failure.VIBRATION
+        bad = failure != None  # noqa: E711
+        x[bad] = np.nan
+        P[bad] = np.nan
+        return BatchFusion(x, P, used, rejected, failed, failure)
+
+    def _update_batch(self, x: np.ndarray, P: np.ndarray, arms: np.ndarray, z: np.ndarray) -> None:
+        """:meth:`_update` of the rows ``arms`` of x, P (N, 3) with frames z (len(arms), 3)."""
+        if not len(arms):
+            return
+        r = np.array(self._r)
+        p = P[arms]
+        k = p / (p + r)
+        x[arms] += k * (z - x[arms])
+        P[arms] = (1.0 - k) ** 2 * p + k * k * r

@@ -6,6 +6,8 @@ thesis Eq. 2.4 misprints the last factor as Rz(W), Table 4.1 confirms Rx).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -139,4 +141,27 @@ def jog_transform(delta: np.ndarray) -> np.ndarray:
     delta = np.asarray(delta, dtype=float)
     if delta.shape != (6,) or not np.all(np.isfinite(delta)):
         raise ValueError(f"a jog is 6 finite numbers (dx, dy, dz, rx, ry, rz), got {delta}")
-    return homogeneous(wpr_to_matrix(delta[3], delta[4], delta[5]), delta[:3])
+    # Rz(rz) Ry(ry) Rx(rx) written out (wpr_to_matrix's product; scalars: one jog per step).
+    dx, dy, dz, w, p, r = delta.tolist()
+    cw, sw, cp, sp, cr, sr = math.cos(w), math.sin(w), math.cos(p), math.sin(p), math.cos(r), math.sin(r)
+    return np.array([
+        [cr * cp, cr * sp * sw - sr * cw, cr * sp * cw + sr * sw, dx],
+        [sr * cp, sr * sp * sw + cr * cw, sr * sp * cw - cr * sw, dy],
+        [-sp, cp * sw, cp * cw, dz],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+
+
+def jog_transforms(deltas: np.ndarray) -> np.ndarray:
+    """:func:`jog_transform` of jogs (N, 6) → (N, 4, 4), the same formula elementwise."""
+    d = np.asarray(deltas, dtype=float)
+    if d.ndim != 2 or d.shape[1] != 6 or not np.all(np.isfinite(d)):
+        raise ValueError(f"jogs must be finite (N, 6) arrays (dx, dy, dz, rx, ry, rz), got shape {d.shape}")
+    cw, sw, cp, sp, cr, sr = np.cos(d[:, 3]), np.sin(d[:, 3]), np.cos(d[:, 4]), np.sin(d[:, 4]), np.cos(d[:, 5]), np.sin(d[:, 5])
+    T = np.zeros((len(d), 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = cr * cp, cr * sp * sw - sr * cw, cr * sp * cw + sr * sw
+    T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = sr * cp, sr * sp * sw + cr * cw, sr * sp * cw - cr * sw
+    T[:, 2, 0], T[:, 2, 1], T[:, 2, 2] = -sp, cp * sw, cp * cw
+    T[:, :3, 3] = d[:, :3]
+    T[:, 3, 3] = 1.0
+    return T

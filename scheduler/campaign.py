@@ -264,11 +264,12 @@ class Campaign:
             repeatability=backend.reading_repeatability(),
             min_frames=f.min_frames, max_frames=f.max_frames,
             gate_probability=f.gate_probability, target_std_ratio=f.target_std_ratio, max_rejection=shaking,
+            kalman="filterpy",  # a night's readings go through filterpy's filter (same numbers as the closed form)
         )
         nominal_fusion = FusionConfig(
             repeatability=fusion.repeatability, min_frames=max(f.min_frames, 5),
             max_frames=f.nominal_max_frames, gate_probability=f.gate_probability,
-            target_std_ratio=f.target_std_ratio / 2, max_rejection=shaking,
+            target_std_ratio=f.target_std_ratio / 2, max_rejection=shaking, kalman="filterpy",
         )
         settings = EnvSettings(
             readings=cfg.readings, threshold_px=cfg.threshold_px, angle_threshold_deg=cfg.angle_threshold_deg,

@@ -100,3 +100,120 @@ def test_a_reading_most_of_whose_frames_the_gate_rejects_is_a_vibration_failure(
     assert half.rejection_rate == 0.5
     with pytest.raises(ValueError, match="max_rejection"):
         FusionConfig(max_rejection=0.0)
+
+
+def _filterpy_fusion(config: FusionConfig, frames_in: list) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The same fusion on filterpy's KalmanFilter (the reference of the closed form):
+    median start, start gate, then gate-and-update until converged or out of frames."""
+    from filterpy.kalman import KalmanFilter
+
+    R = np.diag(np.square(config.repeatability))
+    take = iter(frames_in)
+    first = [np.asarray(next(take)) for _ in range(config.min_frames)]
+    start = np.median(first, axis=0)
+    kf = KalmanFilter(dim_x=3, dim_z=3)
+    kf.F, kf.H, kf.Q, kf.R = np.eye(3), np.eye(3), np.zeros((3, 3)), R.copy()
+    kf.x, kf.P = start.reshape(3, 1), R * 1e6
+    S_start = R * (1.0 + 0.5 * np.pi / len(first))
+    used = rejected = 0
+    for z in first:
+        if (z - start) @ np.linalg.solve(S_start, z - start) > config.gate:
+            rejected += 1
+        else:
+            kf.update(z.reshape(3, 1))
+            used += 1
+    seen = len(first)
+    target = np.square(config.target_std_ratio * np.asarray(config.repeatability))
+    while not (used >= config.min_frames and np.all(np.diag(kf.P) <= target)) and seen < config.max_frames:
+        z = np.asarray(next(take)).reshape(3, 1)
+        seen += 1
+        y = z - kf.x
+        if float((y.T @ np.linalg.solve(kf.P + kf.R, y))[0, 0]) > config.gate:
+            rejected += 1
+        else:
+            kf.update(z)
+            used += 1
+    return kf.x.reshape(3), kf.P, used, rejected
+
+
+@pytest.mark.parametrize("shaken", [(), (0,), (1, 4), (3, 5, 6)])
+def test_the_closed_form_is_filterpys_kalman_filter(shaken):
+    pytest.importorskip("filterpy")
+    rng = np.random.default_rng(7)
+    config = FusionConfig(repeatability=tuple(SIGMA * [1.0, 2.0, 0.5]), max_frames=10, target_std_ratio=0.4)
+    for _ in range(30):
+        take = frames(rng, np.array([0.3, -1.2, 0.02]), shaken=set(shaken), shake=0.05)
+        recorded = [take() for _ in range(config.max_frames)]
+        replay = iter(recorded)
+        fused = ReadingFuser(config).fuse(lambda replay=replay: next(replay))
+        x, P, used, rejected = _filterpy_fusion(config, recorded)
+        assert (fused.frames_used, fused.frames_rejected) == (used, rejected)
+        np.testing.assert_allclose(fused.mean, x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fused.cov, P, rtol=1e-12, atol=1e-30)
+
+
+def test_batch_fusion_takes_the_same_frames_and_gives_the_same_result():
+    """fuse_batch (the vector env's) against fuse (the single env's) on 1500 frame streams:
+    clean, with missing frames, shaken frames, mostly missing, wildly shaken."""
+    rng = np.random.default_rng(11)
+    config = FusionConfig(repeatability=(0.004, 0.004, 1e-4), max_frames=12)
+    fuser = ReadingFuser(config)
+    streams = []
+    for i in range(1500):
+        s = 0.3 + rng.normal(size=(20, 3)) * [0.004, 0.004, 1e-4]
+        kind = i % 5
+        if kind == 1:
+            s[rng.random(20) < 0.3] = np.nan
+        elif kind == 2:
+            s[rng.random(20) < 0.3] += 0.05
+        elif kind == 3:
+            s[rng.random(20) < 0.8] = np.nan
+        elif kind == 4:
+            s += rng.normal(size=(20, 3)) * 0.05 * (rng.random((20, 1)) < 0.5)
+        streams.append(s)
+    taken = np.zeros(len(streams), dtype=int)
+
+    def take(arms, k):
+        out = np.stack([streams[a][taken[a]:taken[a] + k] for a in arms])
+        taken[arms] += k
+        return out
+
+    batch = fuser.fuse_batch(len(streams), take)
+    kinds = set()
+    for i, stream in enumerate(streams):
+        frames = iter(stream)
+        count = {"n": 0}
+
+        def one(frames=frames, count=count):
+            count["n"] += 1
+            z = next(frames)
+            return None if np.isnan(z[0]) else z
+
+        try:
+            fused = fuser.fuse(one)
+        except FusionError as exc:
+            assert batch.failure[i] == exc.reason
+            kinds.add(exc.reason)
+        else:
+            assert batch.failure[i] is None
+            np.testing.assert_allclose(batch.mean[i], fused.mean, atol=1e-12, rtol=0)
+            np.testing.assert_allclose(batch.var[i], np.diag(fused.cov), rtol=1e-12)
+            assert (batch.frames_used[i], batch.frames_rejected[i], batch.frames_failed[i]) == (
+                fused.frames_used, fused.frames_rejected, fused.frames_failed)
+            kinds.add(None)
+        assert taken[i] == count["n"], f"stream {i}: the batch took {taken[i]} frames, fuse {count['n']}"
+    assert kinds == {None, Failure.NO_CROSS, Failure.VIBRATION}
+
+
+def test_a_nights_filterpy_fusion_gives_the_closed_forms_numbers():
+    """kalman="filterpy" (the campaign's) runs filterpy's KalmanFilter.update on the same frames."""
+    rng = np.random.default_rng(11)
+    take = frames(rng, np.array([0.2, -0.1, 0.001]), shaken={4})
+    stream = [take() for _ in range(12)]
+    closed = ReadingFuser(FusionConfig(repeatability=tuple(SIGMA))).fuse(iter(stream).__next__)
+    night = ReadingFuser(FusionConfig(repeatability=tuple(SIGMA), kalman="filterpy"))
+    assert night._kf is not None
+    fused = night.fuse(iter(stream).__next__)
+    np.testing.assert_allclose(fused.mean, closed.mean, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fused.cov, closed.cov, rtol=1e-12, atol=0)
+    assert (fused.frames_used, fused.frames_rejected) == (closed.frames_used, closed.frames_rejected)

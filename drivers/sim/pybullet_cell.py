@@ -8,8 +8,10 @@ The cell is the thesis's factory floor (chapters 3 and 5), not an ideal world:
   jogs go through nominal FK and IK, and it reports its own joints and tool pose;
 - the arm then stands at controller angle + backlash (:mod:`drivers.sim.disturbances`) +
   repeatability noise, and its true pose comes from the true model's FK (never from PyBullet);
-- the **camera box** (:mod:`drivers.sim.box_bodies`) is made of bodies; the beam is traced by
-  PyBullet ray casts (:mod:`drivers.sim.laser`), so the enclosure and obstacles occlude it;
+- the **camera box** (:mod:`drivers.sim.box_bodies`) is made of bodies; the beam is traced
+  through them (:mod:`drivers.sim.laser`: in closed form or by ray casts of the box's parts in
+  numpy, by PyBullet ray casts while obstacles are in the cell), so the enclosure and
+  obstacles occlude it; the frames of a step are exposed together (:mod:`drivers.sim.exposure`);
 - each **camera** (:mod:`drivers.sim.cameras`, :mod:`drivers.sim.camera_images`) returns a
   rendered mono frame (``readings.mode: rendered``) or an exact-plus-noise reading
   (``analytic``), always with the exact reading as ``truth`` for tests;
@@ -47,23 +49,24 @@ import pybullet
 from drivers.sim.box_bodies import BoxBodies
 from drivers.sim.box_layout import BoxLayout
 from drivers.sim.camera_images import CrossImager, CrossView
-from drivers.sim.cameras import ScreenCamera, average_readings
+from drivers.sim.cameras import ScreenCamera
 from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, placement_value
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
-from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Backlash, JointNoise, Vibration
+from drivers.sim.disturbances import Backlash, JointNoise, Vibration
+from drivers.sim.exposure import FRAME_BATCH, FrameView, Shakes, expose, frame_shakes, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
+from drivers.sim.ray_caster import BoxRayCaster
 from drivers.sim.robot_body import RobotBody
 from linecal_env.backend import Backend, BackendError, CameraFrame, PointKey, check_exposure_s
 from linecal_env.optics.box_geometry import BoxGeometry
 from linecal_env.robot_config import ConfigError, load_robot
 from linecal_env.robot_model import RobotModel
-from linecal_env.rotations import homogeneous, pose_to_matrix, rotation_exp
+from linecal_env.rotations import homogeneous, pose_to_matrix
 from linecal_env.vision.camera_model import CameraCalibration
 
-EXPOSURE_SAMPLES = 16  # instants per exposure at which a shaken beam is traced
 FLOOR_RGBA = (0.78, 0.78, 0.76, 1.0)
 BEAM_RGB = (255, 30, 30)  # the beam drawn onto render() output
 STREAMS = ("robot", "vibration", "camera1", "camera2", "faults")
@@ -135,6 +138,8 @@ class PyBulletCell(Backend):
         self.timing = MotionTiming(self.robot.joint_speeds, np.radians(config.motion.acceleration_deg_s2),
                                    config.motion.move_overhead_s)
         self._imagers = tuple(CrossImager(cam, config.optics) for cam in self.cameras)
+        r = config.readings  # reading_sigma: 1-sigma of an analytic reading (x, z mm, gamma rad) per camera
+        self.reading_sigma = tuple(np.array([r.noise_mm[c]] * 2 + [np.radians(r.noise_gamma_deg[c])]) for c in (0, 1))
         self._build_world()
         self.reset(seed=config.seed)
 
@@ -177,6 +182,9 @@ class PyBulletCell(Backend):
             self._robot_body = RobotBody(self._client, self.true_robot, self.world_from_base)
             self.bodies = BoxBodies(self._client, self.layout, self.world_from_base @ self.box.pose)
             self.tracer = LaserTracer(self._client, self.bodies, self.world_from_base)
+            # The same traces without PyBullet, while no obstacle is in the cell.
+            self.box_tracer = LaserTracer(BoxRayCaster(self.bodies.parts, self.bodies.world_pose), self.bodies,
+                                          self.world_from_base)
         except BaseException:
             self._client.close()
             raise
@@ -205,9 +213,10 @@ class PyBulletCell(Backend):
         self._laser_block: int | None = None
         self._transmission = 1.0  # of the laser light that reaches the screens (dim_laser)
         self._q_true = self.controller.joints
+        self._exposures: dict[float, tuple[FrameView, FrameView]] | None = None  # frames computed ahead, by start
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
-        self._exposure = [float(self.config.cameras.exposure_s)] * 2
+        self._exposure_s = [float(self.config.cameras.exposure_s)] * 2
         self.moves = 0
         self.frames = 0
 
@@ -240,7 +249,7 @@ class PyBulletCell(Backend):
             "backlash": [float(v) for v in self.backlash.offset],
             "last_stop_s": float(self._last_stop) if np.isfinite(self._last_stop) else None,
             "speed_percent": int(self.speed_percent),
-            "exposure_s": [float(e) for e in self._exposure],
+            "exposure_s": [float(e) for e in self._exposure_s],
         }
 
     @_serialised
@@ -256,11 +265,12 @@ class PyBulletCell(Backend):
         self.clock.restore(float(state["time_s"]))
         self.controller.commit(joints)
         self._q_true = np.asarray(state.get("true_joints", joints), dtype=float).copy()
+        self._exposures = None
         self.backlash.set_offset(np.asarray(state.get("backlash", np.zeros(6)), dtype=float))
         last = state.get("last_stop_s")
         self._last_stop = -np.inf if last is None else float(last)
         self.speed_percent = int(state.get("speed_percent", self.speed_percent))
-        for camera, seconds in enumerate(list(state.get("exposure_s", self._exposure)), start=1):
+        for camera, seconds in enumerate(list(state.get("exposure_s", self._exposure_s)), start=1):
             self.set_exposure_s(camera, seconds)
 
     # -- Backend: robot -----------------------------------------------------------------------
@@ -298,6 +308,7 @@ class PyBulletCell(Backend):
         self.controller.commit(q_target)
         self._last_stop = self.clock.now
         self.vibration.stopped(self._last_stop, self._streams["robot"])
+        self._exposures = None
         self.moves += 1
 
     # -- Backend: cameras ---------------------------------------------------------------------
@@ -312,56 +323,47 @@ class PyBulletCell(Backend):
             raise camera_timeout(camera, cam_cfg.timeout_s)
         self.clock.wait_until(self._last_stop + self.config.motion.settle_time_s)
         t0 = self.clock.now
-        exposure = self._exposure[camera - 1]
-        poses, shake = self._exposure_poses(t0, t0 + exposure)
-        hits = self.tracer.trace(poses).screens[camera - 1]
-        screen_camera = self.cameras[camera - 1]
-        readings = screen_camera.readings(hits)
-        visible = bool(hits.visible.all())
-        exposed = readings[1:] if len(readings) > 1 else readings
-        mean = average_readings(exposed)
-        smear = float(np.sqrt(0.5 * np.mean(np.sum((exposed[:, :2] - mean[:2]) ** 2, axis=1)))) if visible else 0.0
+        exposure = self._exposure_s[camera - 1]
+        seen = self._exposure(t0, camera, exposure)
+        c = camera - 1
         self.clock.advance(exposure)
         frame = CameraFrame(camera=camera, time=self.clock.now)
-        frame.truth = readings[0].copy() if hits.visible[0] else None
-        blocked = next((str(b) for b in hits.blocked_by if b), "")
-        frame.info = {"visible": visible, "blocked_by": blocked, "shake_peak": shake, "smear_mm": smear,
-                      "mode": self.config.readings.mode, "exposure_s": exposure}
+        frame.truth = None if seen.truth is None else seen.truth.copy()
+        frame.info = {"visible": seen.visible, "blocked_by": seen.blocked_by, "shake_peak": seen.shake_peak,
+                      "smear_mm": seen.smear_mm, "mode": self.config.readings.mode, "exposure_s": exposure}
         rng = self._streams[f"camera{camera}"]
         if self.config.readings.mode == "analytic":
-            frame.reading = self._noisy_reading(camera, mean, visible, rng)
+            noise = rng.normal(size=3) * self.reading_sigma[c]
+            frame.reading = seen.mean + noise if seen.readable else None
         else:
-            u, v, angle = screen_camera.to_pixels(mean)[0] if visible else (0.0, 0.0, 0.0)
-            view = CrossView(visible, float(u), float(v), float(angle), float(np.nanmean(hits.path_mm)) if visible else 0.0, smear,
-                             self._transmission)
-            frame.image, truth = self._imagers[camera - 1].render(view, rng, exposure / cam_cfg.exposure_s)
-            frame.info["image_truth"] = truth
-        frame.info["in_view"] = bool(visible and screen_camera.in_view(mean)[0])
+            u, v, angle = self.cameras[c].to_pixels(seen.mean)[0] if seen.visible else (0.0, 0.0, 0.0)
+            view = CrossView(seen.visible, float(u), float(v), float(angle), seen.path_mm, seen.smear_mm, self._transmission)
+            frame.image, image_truth = self._imagers[c].render(view, rng, exposure / cam_cfg.exposure_s)
+            frame.info["image_truth"] = image_truth
+        frame.info["in_view"] = seen.in_view
         self.clock.advance(cam_cfg.transfer_s)
         self.frames += 1
         return frame
 
-    def _exposure_poses(self, t0: float, t1: float) -> tuple[np.ndarray, float]:
-        """True laser poses (K, 4, 4): at rest first, then at the exposure's instants if shaken;
-        and the peak shake (mm or rad, whichever is larger)."""
-        rest = self.true_robot.laser_pose(self._q_true)
-        shakes = self.vibration.active(t0, t1)
-        if not shakes:
-            return rest[None], 0.0
-        times = np.linspace(t0, t1, EXPOSURE_SAMPLES)
-        twist = self.vibration.twist(times, shakes)
-        peak = float(np.abs(twist).max())
-        if peak < NEGLIGIBLE_SHAKE:
-            return rest[None], peak
-        shaken = rest @ homogeneous(rotation_exp(twist[:, 3:]), twist[:, :3])
-        return np.concatenate([rest[None], shaken]), peak
-
-    def _noisy_reading(self, camera: int, mean: np.ndarray, visible: bool, rng: np.random.Generator) -> np.ndarray | None:
-        r = self.config.readings
-        noise = rng.normal(size=3) * np.array([r.noise_mm[camera - 1]] * 2 + [np.radians(r.noise_gamma_deg[camera - 1])])
-        if not visible or not self.cameras[camera - 1].in_view(mean, r.edge_margin_fraction)[0]:
-            return None
-        return mean + noise
+    def _exposure(self, t0: float, camera: int, exposure_s: float) -> FrameView:
+        """What ``camera``'s frame starting at ``t0`` and lasting ``exposure_s`` sees: from the
+        frames computed ahead if they have that start, else from a new batch of the frames from
+        ``t0``. Frames are computed ahead only while both cameras expose equally (auto-exposure
+        may set them apart; then each frame is computed alone)."""
+        cam = self.config.cameras
+        same = self._exposure_s[0] == self._exposure_s[1]
+        ahead = self._exposures
+        if ahead is None or t0 not in ahead or not same:
+            # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
+            # are traced in numpy.
+            tracer = self.tracer if self.bodies.obstacles else self.box_tracer
+            starts = frame_starts(t0, FRAME_BATCH if same else 1, exposure_s, cam.transfer_s)
+            twist, meets = frame_shakes(starts, exposure_s, self.vibration)
+            batch = expose(np.array([starts]), self.true_robot.laser_pose(self._q_true)[None],
+                           Shakes(meets[None], twist[None]), tracer, self.cameras,
+                           self.config.readings.edge_margin_fraction)
+            ahead = self._exposures = dict(zip(starts, batch.views(0)))
+        return ahead[t0][camera - 1]
 
     # -- ExposureControl ------------------------------------------------------------------------
     @_serialised
@@ -369,7 +371,7 @@ class PyBulletCell(Backend):
         """Exposure time (s) of ``camera``'s next frames."""
         if camera not in (1, 2):
             raise ValueError(f"camera must be 1 or 2, got {camera!r}")
-        return self._exposure[camera - 1]
+        return self._exposure_s[camera - 1]
 
     @_serialised
     def set_exposure_s(self, camera: int, seconds: float) -> float:
@@ -379,8 +381,9 @@ class PyBulletCell(Backend):
         if camera not in (1, 2):
             raise ValueError(f"camera must be 1 or 2, got {camera!r}")
         low, high = self.config.cameras.exposure_limits_s
-        self._exposure[camera - 1] = float(np.clip(check_exposure_s(seconds), low, high))
-        return self._exposure[camera - 1]
+        self._exposure_s[camera - 1] = float(np.clip(check_exposure_s(seconds), low, high))
+        self._exposures = None  # the frames computed ahead were for the old time
+        return self._exposure_s[camera - 1]
 
     @_serialised
     def camera_calibration(self, camera: int) -> CameraCalibration:
@@ -466,6 +469,7 @@ class PyBulletCell(Backend):
         elif not blocked and self._laser_block is not None:
             self.bodies.remove_obstacle(self._laser_block)
             self._laser_block = None
+        self._exposures = None
 
     @_serialised
     def dim_laser(self, transmission: float = 1.0) -> None:
@@ -490,11 +494,13 @@ class PyBulletCell(Backend):
     def add_obstacle(self, pose: np.ndarray, half_extents_mm: np.ndarray) -> int:
         """A box obstacle at ``pose`` (4, 4, robot base frame, mm); returns its id."""
         self._check_open()
+        self._exposures = None
         return self.bodies.add_obstacle(self.world_from_base @ np.asarray(pose, dtype=float), half_extents_mm)
 
     @_serialised
     def remove_obstacle(self, body: int) -> None:
         self._check_open()
+        self._exposures = None
         self.bodies.remove_obstacle(body)
 
     @_serialised
@@ -502,6 +508,7 @@ class PyBulletCell(Backend):
                         amplitude_mm: float | None = None, amplitude_mrad: float | None = None) -> None:
         """A vibration burst from ``start`` (default: now) with the config's size unless given."""
         self._check_open()
+        self._exposures = None
         self.vibration.force_burst(self.clock.now if start is None else start, duration_s, amplitude_mm, amplitude_mrad)
 
     # -- looking at it --------------------------------------------------------------------------

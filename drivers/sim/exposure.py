@@ -1,0 +1,342 @@
+"""What the cameras' exposures see, for several frames at once: :class:`ExposureBatch`.
+
+A frame exposes for ``exposure_s`` from its start: the beam is traced from the arm's true
+laser pose at rest and, while a shake (:class:`~drivers.sim.disturbances.Vibration`) is
+active, at :data:`EXPOSURE_SAMPLES` instants of the exposure; the frame reads the mean of the
+shaken readings (the rest reading when nothing shakes) and their spread on the screen (the
+smear). Between two moves nothing of this depends on which camera looks or on the random
+streams, only on the frame's start, and frames follow each other at fixed intervals. So
+the cell computes the frames of a whole step — the next :data:`FRAME_BATCH` start times — in
+one trace, and each capture takes its frame from the batch (or starts a new batch when the
+clock is not where the batch expected it: a timeout, an idle wait, another move).
+
+A frame whose shake is tiny — the ringing a second after a stop, ~1e-7 rad — is not traced at
+its 16 instants: its readings are linear in the shake to far below 1e-9 mm (the neglected
+second-order terms are |ω|² times the beam's length and |ω|·|t|, < 5e-10 mm by
+:data:`LINEAR_MAX_RAD`, :data:`LINEAR_MAX_CROSS`), so the mean reading and the smear follow
+from the rest reading and its derivatives (central differences of :data:`PROBE` in each of
+the six shake directions, traced once per arm) — when every instant and probe provably
+stays on the beam's standard path (:meth:`StandardPath.slack`). Larger shakes (vibration
+bursts) are traced instant by instant.
+
+Units: mm, rad, s; readings are each camera's unfolded (x, z, gamma), box frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.sim.box_layout import reflect_directions
+from drivers.sim.cameras import ScreenCamera, average_readings
+from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
+from drivers.sim.laser import LaserTracer
+from linecal_env.optics.box_geometry import fold_cross_angle
+from linecal_env.rotations import homogeneous, rotation_exp
+
+EXPOSURE_SAMPLES = 16  # instants per exposure at which a shaken beam is traced
+FRAME_BATCH = 8  # frames computed at once: one step of the default fusion (4 per camera)
+_STEPS = np.arange(EXPOSURE_SAMPLES, dtype=float)
+LINEAR_MAX_RAD = 5e-7  # largest shake rotation (rad) treated as linear: |ω|² · 1 m = 2.5e-10 mm
+LINEAR_MAX_CROSS = 2e-10  # largest |ω|·|t| (rad · mm, the hit points' error) treated as linear
+PROBE = 1e-6  # step (mm, rad) of the central differences
+SLACK_FACTOR = 4.0  # the path's slack must exceed this many times a shake's bound
+_PROBES = np.concatenate([np.eye(6), -np.eye(6)]) * PROBE  # (12, 6): +h, then -h per direction
+_PROBE_POSES = homogeneous(rotation_exp(_PROBES[:, 3:]), _PROBES[:, :3])  # laser-frame motions of the probes
+
+
+def frame_starts(t0: float, count: int, exposure_s: float, transfer_s: float) -> list[float]:
+    """Start times (s) of ``count`` back-to-back frames from ``t0``, as the clock adds them
+    (exposure, then transfer: the same floating-point sums)."""
+    starts, t = [], float(t0)
+    for _ in range(count):
+        starts.append(t)
+        t = (t + exposure_s) + transfer_s
+    return starts
+
+
+def exposure_times(starts: np.ndarray, exposure_s: float) -> np.ndarray:
+    """Instants (..., 16) of exposures starting at ``starts`` (...): ``np.linspace(t0, t0 +
+    exposure_s, 16)`` of each, in np.linspace's arithmetic (the same floats)."""
+    t0 = np.asarray(starts, dtype=float)
+    t1 = t0 + exposure_s
+    times = _STEPS * ((t1 - t0) / (EXPOSURE_SAMPLES - 1))[..., None] + t0[..., None]
+    times[..., -1] = t1
+    return times
+
+
+def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -> tuple[np.ndarray, np.ndarray]:
+    """The laser-frame shake (F, 16, 6) (mm, rad) at the instants of frames starting at
+    ``starts`` and whether each frame meets a shake at all (F,) bool: the shakes of
+    ``vibration`` that :meth:`Vibration.active` gives for each frame's exposure, summed in
+    its order."""
+    t0 = np.asarray(starts, dtype=float)
+    t1 = t0 + exposure_s
+    times = exposure_times(t0, exposure_s)
+    twist = np.zeros((len(t0), EXPOSURE_SAMPLES, 6))
+    meets_any = np.zeros(len(t0), bool)
+    for shake in vibration.active(float(t0[0]), float(t1[-1])):
+        meets = shake.end >= t0
+        if shake.kind != "ringing":
+            meets &= shake.start <= t1
+        if meets.any():
+            twist[meets] += shake.twist(times[meets].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
+            meets_any |= meets
+    return twist, meets_any
+
+
+@dataclass(frozen=True)
+class Shakes:
+    """The laser-frame shake (mm, rad) at the 16 instants of N arms' F frames.
+
+    ``meets`` (N, F): frames a shake meets at all. Frames where ``single`` (N, F) are shaken
+    by one oscillation only: their shake is ``wave`` (N, F, 16) times ``vector`` (N, 6) (the
+    ringing after a stop). The others' is ``twist[rows[a]]`` (F, 16, 6) for the arms a with
+    ``rows[a] >= 0`` (all arms when ``rows`` is None), zero elsewhere."""
+
+    meets: np.ndarray
+    twist: np.ndarray | None = None
+    rows: np.ndarray | None = None
+    single: np.ndarray | None = None
+    wave: np.ndarray | None = None
+    vector: np.ndarray | None = None
+
+    def _rows(self) -> np.ndarray:
+        return np.arange(self.meets.shape[0]) if self.rows is None else self.rows
+
+    def of(self, arms: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """The shakes (k, 16, 6) of the given (arm, frame) pairs."""
+        out = np.zeros((len(arms), EXPOSURE_SAMPLES, 6))
+        if self.twist is not None:
+            rows = self._rows()[arms]
+            has = rows >= 0
+            out[has] = self.twist[rows[has], frames[has]]
+        if self.single is not None and self.wave is not None and self.vector is not None:
+            one = self.single[arms, frames]
+            out[one] = self.wave[arms[one], frames[one], :, None] * self.vector[arms[one], None, :]
+        return out
+
+    def sizes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per frame (N, F): the largest entry (mm or rad), rotation (rad) and translation (mm)."""
+        shape = self.meets.shape
+        peak, rot, move = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        if self.twist is not None:
+            arms = np.flatnonzero(self._rows() >= 0)
+            tw = self.twist[self._rows()[arms]]
+            peak[arms] = np.abs(tw).max(axis=(2, 3))
+            sq = tw * tw
+            rot[arms] = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
+            move[arms] = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
+        if self.single is not None and self.wave is not None and self.vector is not None:
+            w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
+            v = self.vector
+            peak = np.where(self.single, w * np.abs(v).max(axis=1)[:, None], peak)
+            rot = np.where(self.single, w * np.sqrt(np.sum(v[:, 3:] ** 2, axis=1))[:, None], rot)
+            move = np.where(self.single, w * np.sqrt(np.sum(v[:, :3] ** 2, axis=1))[:, None], move)
+        return np.where(self.meets, peak, 0.0), rot, move
+
+
+@dataclass(frozen=True)
+class ExposureBatch:
+    """Frames of N arms starting at ``starts`` (N, F), per camera c = 0, 1: arrays (2, N, F, ...).
+
+    ``mean`` reading and ``smear_mm`` of the exposure, ``visible`` (the beam reached the screen
+    at every instant), ``truth`` (the rest reading, NaN where the rest beam is not seen),
+    ``blocked_by`` (per arm and frame, what stopped the beam per camera, "" if nothing),
+    ``path_mm`` (mean optical path), ``in_view`` (the mean inside the image) and ``readable``
+    (inside it by the analytic readings' edge margin); ``shake_peak`` (N, F) the largest shake
+    (mm or rad).
+    """
+
+    starts: np.ndarray
+    mean: np.ndarray
+    smear_mm: np.ndarray
+    visible: np.ndarray
+    truth: np.ndarray
+    blocked_by: list[list[tuple[str, str]]]
+    path_mm: np.ndarray
+    in_view: np.ndarray
+    readable: np.ndarray
+    shake_peak: np.ndarray
+
+    def views(self, arm: int) -> list[tuple[FrameView, FrameView]]:
+        """Arm ``arm``'s frames as plain values, per frame (camera 1, camera 2)."""
+        cols = [a[:, arm].tolist() for a in (self.visible, self.smear_mm, self.path_mm, self.in_view, self.readable)]
+        peaks = self.shake_peak[arm].tolist()
+        seen = (~np.isnan(self.truth[:, arm, :, 0])).tolist()
+        mean, truth = self.mean[:, arm], self.truth[:, arm]
+        return [tuple(FrameView(mean[c, k], cols[0][c][k], cols[1][c][k], cols[2][c][k], cols[3][c][k], cols[4][c][k],  # type: ignore[misc]
+                                peaks[k], self.blocked_by[arm][k][c], truth[c, k] if seen[c][k] else None)
+                      for c in (0, 1)) for k in range(self.starts.shape[1])]
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """One camera's frame of an :class:`ExposureBatch` (mm, rad; ``truth`` None if unseen)."""
+
+    mean: np.ndarray
+    visible: bool
+    smear_mm: float
+    path_mm: float
+    in_view: bool
+    readable: bool
+    shake_peak: float
+    blocked_by: str
+    truth: np.ndarray | None
+
+
+def expose(
+    starts: np.ndarray,
+    rest_poses: np.ndarray,
+    shakes: Shakes,
+    tracer: LaserTracer,
+    cameras: Sequence[ScreenCamera],
+    edge_margin_fraction: float,
+) -> ExposureBatch:
+    """Frames starting at ``starts`` (N, F) of arms whose lasers rest at ``rest_poses`` (N, 4, 4,
+    base frame), shaken by ``shakes``."""
+    n, f = starts.shape
+    peaks, rot, move = shakes.sizes()
+    shaken = shakes.meets & (peaks >= NEGLIGIBLE_SHAKE)
+    # 1. Every arm at rest, and the probes of the arms with small shakes.
+    probed = np.zeros(0, dtype=int)
+    small = np.zeros(shaken.shape, dtype=bool)
+    if tracer.standard is not None and not tracer.bodies.obstacles and shaken.any():
+        small = shaken & (rot <= LINEAR_MAX_RAD) & (rot * move <= LINEAR_MAX_CROSS)
+        probed = np.flatnonzero(small.any(axis=1))
+    poses = rest_poses
+    if len(probed):
+        poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
+    traced = _read(tracer, poses, cameras, slack_rows=n)
+    readings, visible, optical = traced.readings, traced.visible, traced.path  # (2, M, 3), (2, M), (2, M)
+    rest_mean = average_readings(readings[:, :n, None, :])  # (2, N, 3): a frame at rest reads this
+    mean = np.repeat(rest_mean[:, :, None, :], f, axis=2)  # (2, N, F, 3)
+    seen = np.repeat(visible[:, :n, None], f, axis=2)
+    smear = np.zeros((2, n, f))
+    path = np.where(seen, optical[:, :n, None], 0.0)
+    linear = np.zeros_like(shaken)
+    if len(probed):
+        # 2. Small shakes from the derivatives, where no instant or probe can leave the path.
+        probe = readings[:, n:].reshape(2, len(probed), 2, 6, 3)  # camera, arm, ±, direction, reading
+        probe_seen = np.all(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
+        bound = SLACK_FACTOR * (np.maximum(move[probed], PROBE)
+                                + (traced.reach[probed, None] + 10.0) * np.maximum(rot[probed], PROBE))
+        linear[probed] = small[probed] & (bound < traced.slack[probed, None]) & probe_seen[:, None]
+        la, lf = np.nonzero(linear)
+        if len(la):
+            delta = probe[:, :, 0] - probe[:, :, 1]
+            delta[..., 2] = fold_cross_angle(delta[..., 2])  # an angle difference across the ±45° fold
+            J = np.swapaxes(delta / (2.0 * PROBE), -1, -2)  # (2, P, 3, 6): d reading / d shake
+            rows_of = np.zeros(n, dtype=int)
+            rows_of[probed] = np.arange(len(probed))
+            Jl = J[:, rows_of[la]]  # (2, L, 3, 6)
+            one = np.zeros(len(la), dtype=bool) if shakes.single is None else shakes.single[la, lf]
+            mean_tw = np.zeros((len(la), 6))
+            spread = np.zeros((2, len(la)))  # Σ over instants and x, z of the linear deviations²
+            if one.any():  # one oscillation: mean and spread from the wave alone
+                assert shakes.wave is not None and shakes.vector is not None
+                w = shakes.wave[la[one], lf[one]]  # (k, 16)
+                v = shakes.vector[la[one]]  # (k, 6)
+                w_mean = np.add.reduce(w, axis=1) / EXPOSURE_SAMPLES
+                mean_tw[one] = w_mean[:, None] * v
+                Jv = (Jl[:, one, :2] @ v[None, :, :, None])[..., 0]  # (2, k, 2)
+                w_dev = w - w_mean[:, None]
+                spread[:, one] = np.add.reduce(w_dev * w_dev, axis=1) * np.add.reduce(Jv * Jv, axis=-1)
+            if (~one).any():
+                tw = shakes.of(la[~one], lf[~one])  # (k, 16, 6)
+                mean_tw[~one] = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
+                dev = (tw - mean_tw[~one][:, None])[None] @ np.swapaxes(Jl[:, ~one, :2], -1, -2)  # (2, k, 16, 2)
+                spread[:, ~one] = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
+            lin = readings[:, la] + (Jl @ mean_tw[None, :, :, None])[..., 0]
+            lin[..., 2] = fold_cross_angle(lin[..., 2])
+            mean[:, la, lf] = lin
+            smear[:, la, lf] = np.sqrt(0.5 * spread / EXPOSURE_SAMPLES)
+    # 3. The other shaken frames instant by instant.
+    arm, frame = np.nonzero(shaken & ~linear)
+    blocked_rows = None
+    if len(arm):
+        tw = shakes.of(arm, frame).reshape(-1, 6)
+        moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
+        sampled = _read(tracer, moved, cameras)
+        r, v, p = sampled.readings, sampled.visible, sampled.path
+        rows = r.reshape(2, len(arm), EXPOSURE_SAMPLES, 3)
+        all_seen = visible[:, arm] & v.reshape(2, len(arm), EXPOSURE_SAMPLES).all(axis=-1)  # rest and instants
+        means = average_readings(rows)
+        d = rows[..., :2] - means[..., None, :2]
+        mean[:, arm, frame] = means
+        seen[:, arm, frame] = all_seen
+        smear[:, arm, frame] = np.where(
+            all_seen, np.sqrt(0.5 * np.add.reduce(np.add.reduce(d * d, axis=-1), axis=-1) / EXPOSURE_SAMPLES), 0.0)
+        paths = (optical[:, arm] + np.add.reduce(p.reshape(2, len(arm), EXPOSURE_SAMPLES), axis=-1)) / (
+            EXPOSURE_SAMPLES + 1)
+        path[:, arm, frame] = np.where(all_seen, paths, 0.0)
+        blocked_rows = [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
+    half = np.array([camera.half_field_mm for camera in cameras])[:, None, None, :]  # (2, 1, 1, 2)
+    centre = np.abs(mean[..., :2])
+    with np.errstate(invalid="ignore"):
+        in_view = seen & np.all(centre <= half, axis=-1)
+        readable = seen & np.all(centre <= half * (1.0 - 2.0 * edge_margin_fraction), axis=-1)
+    blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
+    truth = np.broadcast_to(readings[:, :n, None, :], (2, n, f, 3))
+    return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth, blocked, path, in_view, readable,
+                         np.where(shaken | shakes.meets, peaks, 0.0))
+
+
+@dataclass(frozen=True)
+class _Beams:
+    """Both cameras' view of traced laser poses: readings (2, M, 3), visibility (2, M), optical
+    paths (2, M), what stopped each beam (2 object arrays (M,)), and the standard path's slack
+    and reach (mm) of the first poses asked for."""
+
+    readings: np.ndarray
+    visible: np.ndarray
+    path: np.ndarray
+    blocked_by: list[np.ndarray]
+    slack: np.ndarray
+    reach: np.ndarray
+
+
+def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera], slack_rows: int = 0) -> _Beams:
+    """Readings of laser poses (M, 4, 4, base frame): beams on the standard path straight from
+    its closed form, the others from the tracer's ray casts (the same as tracing all)."""
+    m = len(poses)
+    standard = tracer.standard if not tracer.bodies.obstacles else None
+    if standard is None:
+        traced = tracer.trace(poses, slack_rows)
+        assert traced.slack is not None and traced.reach is not None
+        return _Beams(np.stack([c.readings(h) for h, c in zip(traced.screens, cameras)]),
+                      np.stack([h.visible for h in traced.screens]), np.stack([h.path_mm for h in traced.screens]),
+                      [h.blocked_by for h in traced.screens], traced.slack, traced.reach)
+    T = tracer.box_frame(poses)
+    o, d, z = T[:, :3, 3], T[:, :3, 1], T[:, :3, 2]
+    on_path, split, at1, at2, reflected = path = standard.trace(o, d)
+    rows = slice(0, slack_rows)
+    slack, reach = standard.slack(o[rows], d[rows], tuple(a[rows] for a in path))
+    to_split = np.linalg.norm(split - o, axis=1)
+    z2 = reflect_directions(z, standard.normal)  # the cross's Z arm, mirrored by the splitter
+    readings = np.stack([cameras[0].readings_at(at1, d, z), cameras[1].readings_at(at2, reflected, z2)])
+    paths = np.stack([to_split + np.linalg.norm(at1 - split, axis=1), to_split + np.linalg.norm(at2 - split, axis=1)])
+    visible = np.broadcast_to(on_path, (2, m)).copy()
+    blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
+    if not on_path.all():
+        off = ~on_path
+        cast = tracer.trace(poses[off]).screens
+        readings[:, off] = np.stack([c.readings(h) for h, c in zip(cast, cameras)])
+        visible[:, off] = np.stack([h.visible for h in cast])
+        paths[:, off] = np.stack([h.path_mm for h in cast])
+        for k, hits in enumerate(cast):
+            blocked[k][off] = hits.blocked_by
+    return _Beams(readings, visible, paths, blocked, slack, reach)
+
+
+def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:
+    """What stopped the beam per arm, frame and camera: at rest, else at the first instant."""
+    rest = [b[:n] for b in traced.blocked_by]
+    out = [[(str(rest[0][a]), str(rest[1][a]))] * f for a in range(n)]
+    if blocked_rows is not None and not all(np.all(b == "") for b in blocked_rows):
+        for j, (a, k) in enumerate(zip(arm, frame)):
+            first = [str(rest[c][a]) or next((str(x) for x in blocked_rows[c][j] if x), "") for c in (0, 1)]
+            out[a][k] = (first[0], first[1])
+    return out
