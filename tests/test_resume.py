@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 import yaml
 
 from drivers.sim.pybullet_cell import PyBulletCell
@@ -267,13 +266,13 @@ def test_rendered_night_killed_mid_point_ends_as_the_uninterrupted_night(tmp_pat
 def test_a_box_that_really_moved_still_aborts_the_resumed_set(tmp_path):
     """Between the runs the box is knocked by 1 mm (the size issue #14 saw): the resumed set's nominal check sees it,
     aborts the set with the reason, and a new set begins."""
-    path = write_config(tmp_path, "analytic", sets=1)
+    # A long line, so the stop (sent at the first stored pose) always lands inside the set.
+    path = write_config(tmp_path, "analytic", sets=1, lines=[{"points": 30, "spacing_mm": -30, "rolls": list(ROLLS)}])
     db = tmp_path / "out" / "campaign.sqlite"
     stop = interrupt(path, db, signal.SIGTERM, after_s=0.0)
-    assert stop in (0, 3)
+    assert stop == 3
     with CampaignStore(db) as store:
-        if stop == 0 or store.count_sets("done"):
-            pytest.skip("the night finished before the stop request arrived")
+        assert store.count_sets("done") == 0
         n_before = len(store.poses())
         nominal = store.nominal(1, 0, 0.0)
         # Knock the box: rewrite the stored nominal as if it had been read 1 mm off (the
