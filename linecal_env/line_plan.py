@@ -14,6 +14,12 @@ before it. :meth:`LinePlan.with_planned_branches` picks each roll's branch for
 identifiability: the combination whose identification Jacobian (the constraint method's
 design Jacobian at the planned poses, :func:`linecal_env.identification.plan.predict`) is
 best conditioned. Without ``roll_joints`` the branch is the one nearest ``nominal_joints``.
+
+Poses off the line (``off_line``, :class:`~linecal_env.off_line.OffLinePoses`) are numbered
+after the line's own points: point ``points + j`` is the j-th off-line pose, a tool pose moved
+across the beam from its point on the line (:meth:`LinePlan.base_point`) so that both screens
+read its target (:meth:`LinePlan.target_reading`). It takes the IK solution nearest its
+base point's planned joints, and is collected right after it (:meth:`LinePlan.point_order`).
 """
 
 from __future__ import annotations
@@ -24,8 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from linecal_env.off_line import OffLinePoses
+from linecal_env.optics.box_geometry import offset_for_reading
 from linecal_env.robot_model import RobotModel
-from linecal_env.rotations import homogeneous, rot_y
+from linecal_env.rotations import homogeneous, invert_transform, rot_y
 
 #: largest number of branch combinations searched exhaustively; beyond it, coordinate descent
 MAX_EXHAUSTIVE_COMBINATIONS = 256
@@ -41,7 +49,8 @@ class LinePlan:
 
     ``roll_joints``: for each roll of ``rolls_deg`` (same order), the planned controller
     angles (6,) rad of its point 0, which fix the roll's IK branch and J4/J6 turns; None
-    (default) plans every roll on the branch nearest ``nominal_joints``.
+    (default) plans every roll on the branch nearest ``nominal_joints``. ``off_line``: poses
+    off the line, numbered ``points, points + 1, ...`` (module docstring); None: none.
     """
 
     nominal_joints: np.ndarray  # (6,) rad
@@ -49,7 +58,9 @@ class LinePlan:
     spacing: float = -40.0  # mm along tool Y per point
     rolls_deg: tuple[float, ...] = (0.0,)
     roll_joints: tuple[np.ndarray, ...] | None = None
+    off_line: OffLinePoses | None = None
     _paths: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _off: tuple = field(default=(), init=False, repr=False, compare=False)  # (base point, target) per off-line pose
 
     def __post_init__(self) -> None:
         q = np.asarray(self.nominal_joints, dtype=float)
@@ -66,13 +77,55 @@ class LinePlan:
             if len(joints) != len(self.rolls_deg) or any(j.shape != (6,) or not np.all(np.isfinite(j)) for j in joints):
                 raise ValueError("roll_joints must give 6 finite angles (rad) for every roll of rolls_deg")
             object.__setattr__(self, "roll_joints", joints)
+        off = () if self.off_line is None else tuple(self.off_line.poses(self.points))
+        object.__setattr__(self, "_off", off)
+
+    # -- the poses of a roll, on the line and off it ------------------------------------------
+    @property
+    def n_poses(self) -> int:
+        """Poses per roll: the line's points and the off-line poses."""
+        return self.points + len(self._off)
+
+    def point_order(self) -> list[int]:
+        """Every pose of a roll in the order collected: each point of the line, then its off-line poses."""
+        order: list[int] = []
+        later: dict[int, list[int]] = {k: [] for k in range(self.points)}
+        for j, (base, _) in enumerate(self._off):
+            later[base].append(self.points + j)
+        for k in range(self.points):
+            order += [k] + later[k]
+        return order
+
+    def is_off_line(self, point: int) -> bool:
+        self._check_point(point)
+        return point >= self.points
+
+    def base_point(self, point: int) -> int:
+        """The point on the line a pose belongs to (itself for a point on the line)."""
+        self._check_point(point)
+        return point if point < self.points else int(self._off[point - self.points][0])
+
+    def target_reading(self, point: int) -> np.ndarray:
+        """What both screens should read at ``point`` relative to the nominal reading:
+        ``x1, z1, x2, z2`` mm (zeros on the line)."""
+        self._check_point(point)
+        if point < self.points:
+            return np.zeros(4)
+        return self._off[point - self.points][1].copy()
+
+    def _check_point(self, point: int) -> None:
+        if not 0 <= point < self.n_poses:
+            extra = f" and off-line poses {self.points}..{self.n_poses - 1}" if self.n_poses > self.points else ""
+            raise ValueError(f"point {point} is outside the line (points 0..{self.points - 1}{extra})")
 
     def target_pose(self, robot: RobotModel, point: int, roll_deg: float = 0.0) -> np.ndarray:
-        """Controller tool pose (4, 4) of ``point`` at ``roll_deg``."""
-        if not 0 <= point < self.points:
-            raise ValueError(f"point {point} is outside the line (0..{self.points - 1})")
+        """Controller tool pose (4, 4) of ``point`` at ``roll_deg`` (off the line: its point on
+        the line moved across the beam until both screens would read its target)."""
+        self._check_point(point)
         T0 = robot.fk(self.nominal_joints)
-        return T0 @ homogeneous(rot_y(np.radians(roll_deg)), [0.0, point * self.spacing, 0.0])
+        base = self.base_point(point)
+        T = T0 @ homogeneous(rot_y(np.radians(roll_deg)), [0.0, base * self.spacing, 0.0])
+        return T if base == point else T @ tool_offset(robot, self.target_reading(point), roll_deg)
 
     # -- planned joints ---------------------------------------------------------------------
     def planned_joints(self, robot: RobotModel, point: int, roll_deg: float = 0.0) -> np.ndarray:
@@ -82,12 +135,18 @@ class LinePlan:
         nearest these angles. Raises :class:`UnplannableLineError` if the roll's branch leaves
         the joint limits before ``point``.
         """
-        if not 0 <= point < self.points:
-            raise ValueError(f"point {point} is outside the line (0..{self.points - 1})")
+        self._check_point(point)
+        base = self.base_point(point)
         reachable, problem = self._reachable(robot, float(roll_deg))
-        if point >= len(reachable):
+        if base >= len(reachable):
             raise UnplannableLineError(problem)
-        return reachable[point].copy()
+        if base == point:
+            return reachable[point].copy()
+        solutions = robot.ik(self.target_pose(robot, point, roll_deg), q_ref=reachable[base])
+        if len(solutions) == 0:
+            raise UnplannableLineError(f"off-line pose {point} (of point {base}) of roll {float(roll_deg):g}° is not "
+                                       "reachable inside the joint limits on the planned IK branch")
+        return solutions[0]
 
     def path(self, robot: RobotModel, roll_deg: float = 0.0) -> np.ndarray:
         """Planned controller angles (points, 6) rad of every point of ``roll_deg``; raises
@@ -182,13 +241,22 @@ class LinePlan:
                         if score(trial) < score(best):
                             best, improved = trial, True
         chosen = _nearest_turns([c[b] for c, b in zip(candidates, best)], robot.joint_limits)
-        return LinePlan(self.nominal_joints, self.points, self.spacing, self.rolls_deg, chosen)
+        return LinePlan(self.nominal_joints, self.points, self.spacing, self.rolls_deg, chosen, self.off_line)
 
     def condition_number(self, robot: RobotModel, box, noise=None, names: Sequence[str] | None = None) -> float:
         """Condition number of the identification at this plan's planned poses (no readings'
         values needed, only the design; see :func:`linecal_env.identification.plan.predict`)."""
         paths = [[self._reachable(robot, r)[0]] for r in self.rolls_deg]
         return _IdentifiabilityScore(robot, self, paths, box, noise, names)(tuple(0 for _ in self.rolls_deg))
+
+
+def tool_offset(robot: RobotModel, target: np.ndarray, roll_deg: float) -> np.ndarray:
+    """Tool-frame move (4, 4) that takes a tool pose on the line at ``roll_deg`` to one whose
+    beam reads ``target`` (x1, z1, x2, z2 mm) on both screens; a pure translation for equal
+    screens (:func:`~linecal_env.optics.box_geometry.offset_for_reading`; the laser's mount
+    turns the laser-frame move into the tool's)."""
+    laser_move = offset_for_reading(np.asarray(target, dtype=float), 0.0, 150.0, roll_deg)
+    return robot.laser @ laser_move @ invert_transform(robot.laser)
 
 
 def follow_line(robot: RobotModel, plan: LinePlan, roll_deg: float, q_start: np.ndarray, partial: bool = False):

@@ -209,7 +209,8 @@ _FlowRows.add_representer(dict, lambda d, v: d.represent_mapping(
 def noise_text(noise: NoiseModel) -> str:
     """The ``--noise`` argument of `linecal identify` for ``noise`` (exact: ``repr`` floats)."""
     c = noise.to_config()
-    return ",".join(f"{k}={c[k]!r}" for k in ("screen_mm", "cross_angle_deg", "joint_deg"))
+    return ",".join(f"{k}={c[k]!r}" for k in ("screen_mm", "cross_angle_deg", "joint_deg", "reading_scale_ppm",
+                                               "reading_scale_camera_ppm"))
 
 
 def identify_command(config: RunConfig, noise_arg: str) -> str:

@@ -22,10 +22,10 @@ from scipy.optimize import least_squares
 from linecal_env.identification.constraint_model import NUISANCE_PER_GROUP, RESIDUALS_PER_POSE, ConstraintModel
 from linecal_env.identification.dataset import DataSet, DataSetError
 from linecal_env.identification.identifiability import DEFAULT_RTOL, Identifiability, analyse, default_max_std
-from linecal_env.identification.noise_model import NoiseModel
+from linecal_env.identification.noise_model import PPM, NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
 from linecal_env.identification.result import IdentificationResult, SetSummary
-from linecal_env.identification.uncertainty import estimate_uncertainty
+from linecal_env.identification.uncertainty import estimate_uncertainty, measurement_weights, unscaled_covariance
 from linecal_env.kinematic_errors import check_parameter_names
 from linecal_env.robot_model import RobotModel
 
@@ -78,7 +78,8 @@ def identify(
     full = ConstraintModel(robot, data, names, noise)
     limit = default_max_std(names) if options.max_std is None else np.asarray(options.max_std, dtype=float)
     x_full = full.initial_vector()
-    start = analyse(*full.jacobian_blocks(x_full, design=True), names, options.rtol, limit)
+    start = analyse(*full.jacobian_blocks(x_full, design=True), names, options.rtol, limit,
+                    full.scale_direction(x_full))
     active, reasons, aliases = start.identifiable, dict(start.reasons), dict(start.aliases)
     # Re-check at each solution; parameters only ever leave, so this ends within len(names) fits.
     for _ in range(len(names) + 1):
@@ -87,7 +88,8 @@ def identify(
         x_full = np.concatenate([_embed(solution.x, active, names), solution.x[problem.n_params:]])
         J_model, J_nuisance = full.jacobian_blocks(x_full, design=True)
         cols = [names.index(n) for n in active]
-        check = analyse(J_model[:, cols], J_nuisance, active, options.rtol, limit[cols])
+        check = analyse(J_model[:, cols], J_nuisance, active, options.rtol, limit[cols],
+                        full.scale_direction(x_full)[cols])
         if not check.held:
             break
         reasons.update({n: check.reasons[n] for n in check.held})
@@ -123,8 +125,9 @@ def _result(problem: ConstraintModel, solution, ident: Identifiability, data: Da
     x = solution.x
     J_model, J_nuisance = problem.jacobian_blocks(x)
     D_model, D_nuisance = problem.jacobian_blocks(x, design=True)
-    unc = estimate_uncertainty(J_model, J_nuisance, solution.fun, D_model, D_nuisance)
-    whitened = solution.fun.reshape(-1, RESIDUALS_PER_POSE)
+    unc = estimate_uncertainty(J_model, J_nuisance, solution.fun, D_model, D_nuisance, n_prior=problem.n_scale)
+    whitened = solution.fun[: RESIDUALS_PER_POSE * data.n_poses].reshape(-1, RESIDUALS_PER_POSE)
+    scale = reading_scale_summary(problem, x, J_model, J_nuisance, unc.variance_factor)
     return IdentificationResult(
         method=METHOD_NAME,
         names=tuple(problem.names),
@@ -149,7 +152,35 @@ def _result(problem: ConstraintModel, solution, ident: Identifiability, data: Da
         message=str(solution.message),
         robot=problem.robot.name,
         source=data.source,
+        reading_scale=scale,
     )
+
+
+def reading_scale_summary(problem: ConstraintModel, x: np.ndarray, J_model: np.ndarray, J_nuisance: np.ndarray,
+                          variance_factor: float) -> dict:
+    """The readings' scale errors the fit estimated (ppm) with their std and prior; {} if none.
+
+    The std marginalises the model parameters and the lines, and is scaled by the variance
+    factor like every other std.
+    """
+    k = problem.n_scale
+    if k == 0:
+        return {}
+    lines = J_nuisance.shape[1] - k
+    # The variance factor rescales the measurements, not the prior (as for every other std).
+    weight = measurement_weights(J_nuisance.shape[0], k, variance_factor)
+    J = np.concatenate([J_model, J_nuisance], axis=1) * weight[:, None]
+    n_other = J.shape[1] - k
+    cov = unscaled_covariance(J[:, n_other:], J[:, :n_other])
+    eps = x[problem.n_params + lines:]
+    noise = problem.noise
+    return {
+        "scales": "one for both cameras" if k == 1 else "camera 1, camera 2",
+        "estimate_ppm": [float(v) / PPM for v in eps],
+        "std_ppm": [float(np.sqrt(max(c, 0.0))) / PPM for c in np.diag(cov)],
+        "prior_ppm": {"target": noise.reading_scale_rel / PPM, "camera": noise.reading_scale_camera_rel / PPM},
+        "off_line_poses": int(problem.data.off_line.sum()),
+    }
 
 
 def physical_rms(residuals: np.ndarray, has_readings: np.ndarray) -> dict[str, float]:

@@ -18,6 +18,18 @@ Per pose, five residuals, in physical units then whitened by the pose's noise:
   ``log(G_R^T R)`` (rad, G axes; y = roll about the line) and the distance from the line
   (x and z of the origin in G, mm), weighted by the acceptance tolerance.
 
+Poses deliberately **off the line** (``data.targets``, :mod:`linecal_env.off_line`) are poses
+with readings like any other: their readings are the beam's offset from the group's line on
+the screens, in millimetres, and that offset scales with the arm — what gives the fit the
+length scale a line does not have. Their readings are as good as the cameras' pixel → mm maps,
+so the fit then also estimates each camera's relative **scale error** ε (predicted readings
+``(1 + ε_k) ·`` geometry on camera k; one ε for both cameras when only the target's common
+error is stated), held near zero by a prior from the noise model
+(:meth:`~linecal_env.identification.noise_model.NoiseModel.reading_scale_covariance`): one
+extra residual per ε, ``ε`` whitened by its prior. The ε are nuisance parameters (after the
+groups' lines), so their uncertainty reaches every std. On-line data get no ε (their readings
+are near zero: the scale does not enter).
+
 Model parameters move the laser frames by the analytic twists of
 :mod:`~linecal_env.identification.parameter_twists`; the residuals' sensitivity to a laser
 frame twist and to the nuisance parameters is taken by central differences of this module's
@@ -35,7 +47,7 @@ from linecal_env.identification.dataset import DataSet, DataSetError
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_twists import apply_twist, joint_twists, laser_frames_and_twists
 from linecal_env.kinematic_errors import KinematicErrors, check_parameter_names
-from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle
+from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle, offset_for_reading
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, invert_transform, rot_y, rotation_exp, rotation_log
 
@@ -51,7 +63,9 @@ class ConstraintModel:
 
     ``robot``: the starting (nominal) model; estimated parameters are added to its errors.
     ``names``: the estimated error parameters. The unknown vector is ``x = [p, nuisance]``:
-    ``p`` (P,) in rad/mm, then 5 nuisance parameters per group.
+    ``p`` (P,) in rad/mm, then 5 nuisance parameters per group, then the readings' scale
+    errors ε (``n_scale`` of them: 0 without off-line poses, else 1 or 2). Residuals: 5 per
+    pose, then one prior residual per ε.
     """
 
     robot: RobotModel
@@ -74,12 +88,33 @@ class ConstraintModel:
                     "the roll column must be the roll about the beam in degrees (0, 90, 180, 270): only there does "
                     "the box read the cross in its own axes as at roll 0"
                 )
-        rolls = np.radians([k[2] for k in self.data.group_keys])
+        self._group_rolls = np.array([k[2] for k in self.data.group_keys], dtype=float)
         # The box's axes in each group's nuisance frame: they do not roll with the tool.
-        self._box_roll = rot_y(-rolls)
+        self._box_roll = rot_y(-np.radians(self._group_rolls))
         self._reader = BoxGeometry(np.eye(4), self.data.box.screen2_y, half_width=np.inf, half_height=np.inf)
+        self._off_line = self.data.off_line
+        self._targets = self.data.target_readings()
+        if self._off_line[self.data.nominal_index].any():
+            g = int(np.argmax(self._off_line[self.data.nominal_index]))
+            raise DataSetError(
+                f"{self.data.describe_rows(self._group == g)}: the first pose of group {self.data.group_keys[g]} "
+                "(set, line, roll) is off the line; a group's first pose is its nominal pose, on the line"
+            )
+        self._scale_prior = self._scale_prior_whitening()
         self.anchor = self.model(np.zeros(len(self.names))).laser_pose(self.data.joints[self.data.nominal_index])
         self._whitening = self._whitening_matrices(np.zeros(len(self.names)))
+
+    def _scale_prior_whitening(self) -> np.ndarray:
+        """W (k, k) with ε whitened by its prior, ``W ε``; k = 0 without off-line poses or
+        when the scale is stated exactly, 1 (the target's common error only) or 2 (per camera)."""
+        if not self._off_line.any():
+            return np.zeros((0, 0))
+        common, own = self.noise.reading_scale_rel, self.noise.reading_scale_camera_rel
+        if own > 0:
+            return np.linalg.inv(np.linalg.cholesky(self.noise.reading_scale_covariance()))
+        if common > 0:
+            return np.array([[1.0 / common]])
+        return np.zeros((0, 0))
 
     # -- sizes and models -----------------------------------------------------------------
     @property
@@ -87,12 +122,24 @@ class ConstraintModel:
         return len(self.names)
 
     @property
+    def n_scale(self) -> int:
+        """Readings' scale errors estimated (see the module docstring): 0, 1 or 2."""
+        return int(self._scale_prior.shape[0])
+
+    @property
     def n_nuisance(self) -> int:
-        return NUISANCE_PER_GROUP * self.data.n_groups
+        return NUISANCE_PER_GROUP * self.data.n_groups + self.n_scale
 
     @property
     def n_residuals(self) -> int:
-        return RESIDUALS_PER_POSE * self.data.n_poses
+        return RESIDUALS_PER_POSE * self.data.n_poses + self.n_scale
+
+    def camera_scales(self, nuisance: np.ndarray) -> np.ndarray:
+        """Relative scale errors (ε1, ε2) of the two cameras in a nuisance vector."""
+        eps = np.asarray(nuisance, dtype=float)[NUISANCE_PER_GROUP * self.data.n_groups:]
+        if eps.size == 0:
+            return np.zeros(2)
+        return np.broadcast_to(eps, (2,)).copy() if eps.size == 1 else eps.copy()
 
     def errors(self, p: np.ndarray) -> KinematicErrors:
         """The robot's own errors plus the estimated ``p`` (rad, mm)."""
@@ -106,18 +153,20 @@ class ConstraintModel:
 
     def nuisance_frames(self, nuisance: np.ndarray) -> np.ndarray:
         """Nuisance (line) frames (G, 4, 4) of the groups for nuisance parameters (5G,)."""
-        d = np.asarray(nuisance, dtype=float).reshape(-1, NUISANCE_PER_GROUP)
+        d = np.asarray(nuisance, dtype=float)[: NUISANCE_PER_GROUP * self.data.n_groups].reshape(-1, NUISANCE_PER_GROUP)
         local = homogeneous(rotation_exp(d[:, :3]), np.stack([d[:, 3], 0 * d[:, 3], d[:, 4]], axis=1))
         return self.anchor @ local
 
     # -- residuals ------------------------------------------------------------------------
     def pose_residuals(
-        self, laser: np.ndarray, line_frames: np.ndarray, along: np.ndarray | None = None
+        self, laser: np.ndarray, line_frames: np.ndarray, along: np.ndarray | None = None,
+        scales: np.ndarray | None = None,
     ) -> np.ndarray:
         """Un-whitened residuals (N, 5) of laser frames (N, 4, 4) against group frames (G, 4, 4).
 
         ``along`` (G,): where each group's nominal laser origin sits along its line (mm, G's
         y); the box is ``box.distance`` beyond it. None: taken from ``laser`` itself.
+        ``scales`` (2,): the cameras' relative scale errors ε (None: zero).
         """
         G = line_frames[self._group]
         rel = invert_transform(G) @ laser
@@ -133,6 +182,9 @@ class ConstraintModel:
             box_in_g = homogeneous(self._box_roll, shift)
             in_box = invert_transform(box_in_g[self._group[m]]) @ rel[m]
             predicted, _ = self._reader.readings(in_box)
+            if scales is not None:
+                eps = np.asarray(scales, dtype=float)
+                predicted[:, :4] = predicted[:, :4] * (1.0 + np.repeat(eps, 2))
             diff = predicted - self._readings[m]
             diff[:, 4] = fold_cross_angle(diff[:, 4])
             out[m] = diff
@@ -143,16 +195,18 @@ class ConstraintModel:
         return rel[self.data.nominal_index, 1, 3]
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        """Whitened residual vector (5N,) for unknowns ``x``."""
+        """Whitened residual vector (5N + n_scale,) for unknowns ``x``: the poses', then the scale priors."""
         p, nuisance = self.split(x)
         laser = self.model(p).laser_pose(self.data.joints)
-        r = self.pose_residuals(laser, self.nuisance_frames(nuisance))
-        return np.einsum("nij,nj->ni", self._whitening, r).reshape(-1)
+        r = self.pose_residuals(laser, self.nuisance_frames(nuisance), scales=self.camera_scales(nuisance))
+        prior = self._scale_prior @ nuisance[NUISANCE_PER_GROUP * self.data.n_groups:]
+        return np.concatenate([np.einsum("nij,nj->ni", self._whitening, r).reshape(-1), prior])
 
     def physical_residuals(self, x: np.ndarray) -> np.ndarray:
         """Un-whitened residuals (N, 5) in mm and rad (see the module docstring for the order)."""
         p, nuisance = self.split(x)
-        return self.pose_residuals(self.model(p).laser_pose(self.data.joints), self.nuisance_frames(nuisance))
+        return self.pose_residuals(self.model(p).laser_pose(self.data.joints), self.nuisance_frames(nuisance),
+                                   scales=self.camera_scales(nuisance))
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=float)
@@ -177,21 +231,23 @@ class ConstraintModel:
         p, nuisance = self.split(x)
         model = self.model(p)
         frames = self.nuisance_frames(nuisance)
+        scales = self.camera_scales(nuisance)
         joints = self.data.joints
         if design:
             joints = self.consistent_joints(model, model.laser_pose(joints), frames)
         laser, twists = laser_frames_and_twists(model, joints, self.names)
         along = self.nominal_along(invert_transform(frames[self._group]) @ laser)
-        S = self._twist_sensitivity(laser, frames, along)  # (N, 5, 6)
+        S = self._twist_sensitivity(laser, frames, along, scales)  # (N, 5, 6)
         # Readings also depend on where the nominal pose sits along the line (the box is a
         # fixed distance beyond it): chain rule through ``along``.
-        A = self._along_sensitivity(laser, frames, along)  # (N, 5)
+        A = self._along_sensitivity(laser, frames, along, scales)  # (N, 5)
         nominal_motion = np.einsum("gk,gpk->gp", frames[:, :3, 1], twists[self.data.nominal_index, :, 3:])
         J_model = np.einsum("nij,njk,npk->nip", self._whitening, S, twists) + np.einsum(
             "nij,nj,np->nip", self._whitening, A, nominal_motion[self._group]
         )
+        n_lines = NUISANCE_PER_GROUP * self.data.n_groups
         J_nuisance = np.zeros((self.data.n_poses, RESIDUALS_PER_POSE, self.n_nuisance))
-        d = nuisance.reshape(-1, NUISANCE_PER_GROUP)
+        d = nuisance[:n_lines].reshape(-1, NUISANCE_PER_GROUP)
         rows = np.arange(self.data.n_poses)
         for k in range(NUISANCE_PER_GROUP):
             h = _STEP_ROTATION if k < 3 else _STEP_POSITION
@@ -199,19 +255,54 @@ class ConstraintModel:
             plus[:, k] += h
             minus[:, k] -= h
             diff = (
-                self.pose_residuals(laser, self.nuisance_frames(plus))
-                - self.pose_residuals(laser, self.nuisance_frames(minus))
+                self.pose_residuals(laser, self.nuisance_frames(plus.reshape(-1)), scales=scales)
+                - self.pose_residuals(laser, self.nuisance_frames(minus.reshape(-1)), scales=scales)
             ) / (2 * h)
             J_nuisance[rows, :, NUISANCE_PER_GROUP * self._group + k] = np.einsum("nij,nj->ni", self._whitening, diff)
-        return J_model.reshape(self.n_residuals, self.n_params), J_nuisance.reshape(self.n_residuals, self.n_nuisance)
+        if self.n_scale:
+            # The readings are linear in (1 + ε): d(reading)/dε_k is camera k's unscaled reading.
+            unscaled = self.pose_residuals(laser, frames, along) + self._readings_or_zero()
+            per_camera = np.zeros((self.data.n_poses, RESIDUALS_PER_POSE, 2))
+            m = self._has_readings
+            per_camera[m, 0:2, 0] = unscaled[m, 0:2]
+            per_camera[m, 2:4, 1] = unscaled[m, 2:4]
+            if self.n_scale == 1:
+                per_camera = per_camera.sum(axis=2, keepdims=True)
+            J_nuisance[:, :, n_lines:] = np.einsum("nij,njk->nik", self._whitening, per_camera)
+        J_model = np.concatenate([J_model.reshape(-1, self.n_params), np.zeros((self.n_scale, self.n_params))])
+        J_prior = np.zeros((self.n_scale, self.n_nuisance))
+        J_prior[:, n_lines:] = self._scale_prior
+        J_nuisance = np.concatenate([J_nuisance.reshape(-1, self.n_nuisance), J_prior])
+        return J_model, J_nuisance
+
+    def scale_direction(self, x: np.ndarray) -> np.ndarray:
+        """The parameter change (P,) rad/mm that makes the whole arm ``(1 + s)`` times larger,
+        per unit ``s``: every laser origin moves by ``s`` times its position, no frame turns.
+
+        Least squares over the data's poses in the space of laser-frame twists (mostly
+        ``δa_i = a_i``, ``δd_i = d_i``); the direction a line constraint cannot see, since
+        scaling every length maps lines to lines.
+        """
+        p, _ = self.split(x)
+        laser, twists = laser_frames_and_twists(self.model(p), self.data.joints, self.names)
+        scaling = np.zeros((self.data.n_poses, 6))
+        scaling[:, 3:] = laser[:, :3, 3]
+        T = np.swapaxes(twists, 1, 2).reshape(-1, self.n_params)
+        v, *_ = np.linalg.lstsq(T, scaling.reshape(-1), rcond=None)
+        return v
+
+    def _readings_or_zero(self) -> np.ndarray:
+        """The measured readings (N, 5) where a pose has them, zeros elsewhere."""
+        return np.where(self._has_readings[:, None], self._readings, 0.0)
 
     def consistent_joints(self, model: RobotModel, laser: np.ndarray, line_frames: np.ndarray) -> np.ndarray:
-        """Controller angles (N, 6) that put ``model``'s laser exactly on its group's line.
+        """Controller angles (N, 6) that put ``model``'s laser exactly where its pose belongs:
+        on its group's line, or off it at the pose's target (``data.targets``).
 
         Each pose keeps its place along the line and its IK branch (the solution nearest the
         recorded joints); joint limits are ignored (this is a linearisation point only).
         """
-        targets = self.projected_on_lines(laser, line_frames) @ invert_transform(model.laser)
+        targets = self.exact_laser_frames(laser, line_frames) @ invert_transform(model.laser)
         free = model.without_limits()
         sols, valid = free.ik_all(targets, q_ref=self.data.joints)
         dist = np.linalg.norm(sols - self.data.joints[:, None, :], axis=-1)
@@ -223,13 +314,29 @@ class ConstraintModel:
             q[missing] = self.data.joints[missing]
         return q
 
+    def exact_laser_frames(self, laser: np.ndarray, line_frames: np.ndarray) -> np.ndarray:
+        """Laser frames (N, 4, 4) that read exactly their targets: each pose projected on its
+        group's line (:meth:`projected_on_lines`), a pose off the line then moved across the
+        beam to its target (:func:`~linecal_env.optics.box_geometry.offset_for_reading`)."""
+        exact = self.projected_on_lines(laser, line_frames)
+        off = self._off_line
+        if off.any():
+            rel = invert_transform(line_frames[self._group]) @ exact
+            to_screen1 = (self.nominal_along(rel) + self.data.box.distance)[self._group[off]] - rel[off, 1, 3]
+            exact[off] = exact[off] @ offset_for_reading(
+                self._targets[off], to_screen1, self.data.box.screen2_y, self._group_rolls[self._group[off]]
+            )
+        return exact
+
     def projected_on_lines(self, laser: np.ndarray, line_frames: np.ndarray) -> np.ndarray:
         """Laser frames (N, 4, 4) moved onto their group's line: G · Ty(s), s their place along it."""
         G = line_frames[self._group]
         s = np.einsum("ni,ni->n", G[:, :3, 1], laser[:, :3, 3] - G[:, :3, 3])
         return homogeneous(G[:, :3, :3], G[:, :3, 3] + s[:, None] * G[:, :3, 1])
 
-    def _twist_sensitivity(self, laser: np.ndarray, frames: np.ndarray, along: np.ndarray) -> np.ndarray:
+    def _twist_sensitivity(
+        self, laser: np.ndarray, frames: np.ndarray, along: np.ndarray, scales: np.ndarray | None = None
+    ) -> np.ndarray:
         """d residual / d twist of each pose's own laser frame, (N, 5, 6), by central differences."""
         S = np.empty((laser.shape[0], RESIDUALS_PER_POSE, 6))
         for k in range(6):
@@ -237,15 +344,18 @@ class ConstraintModel:
             step = np.zeros(6)
             step[k] = h
             S[:, :, k] = (
-                self.pose_residuals(apply_twist(laser, step), frames, along)
-                - self.pose_residuals(apply_twist(laser, -step), frames, along)
+                self.pose_residuals(apply_twist(laser, step), frames, along, scales)
+                - self.pose_residuals(apply_twist(laser, -step), frames, along, scales)
             ) / (2 * h)
         return S
 
-    def _along_sensitivity(self, laser: np.ndarray, frames: np.ndarray, along: np.ndarray) -> np.ndarray:
+    def _along_sensitivity(
+        self, laser: np.ndarray, frames: np.ndarray, along: np.ndarray, scales: np.ndarray | None = None
+    ) -> np.ndarray:
         """d residual / d (along-line place of the group's nominal pose), (N, 5)."""
         h = _STEP_POSITION
-        return (self.pose_residuals(laser, frames, along + h) - self.pose_residuals(laser, frames, along - h)) / (2 * h)
+        return (self.pose_residuals(laser, frames, along + h, scales)
+                - self.pose_residuals(laser, frames, along - h, scales)) / (2 * h)
 
     def _whitening_matrices(self, p: np.ndarray) -> np.ndarray:
         """Per-pose 5x5 matrices W with W C W^T = I for the pose's residual covariance C.

@@ -17,7 +17,10 @@ CSV (one header row, then one pose per row; ``#`` lines before the header carry 
 
 ``set``, ``line`` and ``roll`` are optional (default 0); the reading columns are optional as
 a block (all five or none); a row may leave all five reading cells empty (no readings for that
-pose). Column names are case-insensitive; unknown columns are ignored, a column given twice
+pose). Poses deliberately *off* the line (:mod:`linecal_env.off_line`) carry the reading they
+were adjusted to in the optional block ``target_x1, target_z1, target_x2, target_z2`` (mm,
+relative to the nominal reading like the readings; empty or zero on the line); such a pose
+needs readings. Column names are case-insensitive; unknown columns are ignored, a column given twice
 is an error. Files with readings must give ``# box_distance_mm`` (the readings mean nothing
 without it); a missing ``# screen2_y_mm`` takes the shipped box's 150 mm, with a note. ``# joint_units: deg`` (default) or ``rad`` says what the
 joint columns hold; data whose every angle is within ±2π (radians, by the look of it) are refused
@@ -48,6 +51,7 @@ if TYPE_CHECKING:
 JOINT_COLUMNS = tuple(f"q{i}" for i in range(1, 7))
 ID_COLUMNS = ("set", "line", "roll")
 READING_COLUMNS = READING_NAMES  # x1, z1, x2, z2 (mm), gamma (deg in the CSV)
+TARGET_COLUMNS = ("target_x1", "target_z1", "target_x2", "target_z2")  # mm; off-line poses only
 METADATA_KEYS = ("box_distance_mm", "screen2_y_mm")
 JOINT_UNITS = ("deg", "rad")
 
@@ -92,6 +96,9 @@ class DataSet:
     ``joints``: controller angles (N, 6), rad. ``set_ids``, ``line_ids``, ``roll_ids``: (N,)
     integer labels. ``readings``: (N, 5) relative readings ``x1, z1, x2, z2`` (mm), ``gamma``
     (rad), NaN rows where a pose has none; ``None`` when no pose has readings.
+    ``targets``: (N, 4) the reading ``x1, z1, x2, z2`` (mm, relative to the nominal reading)
+    each pose was adjusted to — zeros on the line, the stated offset for a pose off it
+    (:mod:`linecal_env.off_line`); ``None`` when every pose is on the line.
     ``source``: where the data came from (file name or generator), for reports.
     """
 
@@ -104,6 +111,7 @@ class DataSet:
     source: str = ""
     rows: np.ndarray | None = None  # (N,) file row of each pose, for messages; None: pose index
     notes: tuple[str, ...] = ()  # what the loader fixed or doubts, for the user (one line each)
+    targets: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         joints = np.array(self.joints, dtype=float)
@@ -137,6 +145,20 @@ class DataSet:
             if np.isinf(readings).any():
                 raise DataSetError("readings contain infinity")
             object.__setattr__(self, "readings", None if np.isnan(readings).all() else readings)
+        if self.targets is not None:
+            targets = np.array(self.targets, dtype=float)
+            if targets.shape != (n, 4):
+                raise DataSetError(f"targets must have shape ({n}, 4), got {targets.shape}")
+            if not np.all(np.isfinite(targets)):
+                raise DataSetError(f"pose {int(np.argmax(~np.isfinite(targets).all(axis=1)))}: target is not finite")
+            off = np.any(targets != 0, axis=1)
+            lacking = off & ~self._rows_with_readings(n)
+            if lacking.any():
+                raise DataSetError(
+                    f"pose {int(np.argmax(lacking))}: off the line (target {targets[int(np.argmax(lacking))].tolist()} mm) "
+                    "but without readings; an off-line pose is measured by its readings"
+                )
+            object.__setattr__(self, "targets", targets if off.any() else None)
         keys = np.stack([self.set_ids, self.line_ids, self.roll_ids], axis=1)
         _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
         order = np.argsort(first)  # groups numbered in order of first appearance
@@ -173,9 +195,23 @@ class DataSet:
     @property
     def has_readings(self) -> np.ndarray:
         """Mask (N,) of poses with camera readings."""
+        return self._rows_with_readings(self.n_poses)
+
+    def _rows_with_readings(self, n: int) -> np.ndarray:
         if self.readings is None:
-            return np.zeros(self.n_poses, dtype=bool)
+            return np.zeros(n, dtype=bool)
         return ~np.isnan(self.readings).any(axis=1)
+
+    @property
+    def off_line(self) -> np.ndarray:
+        """Mask (N,) of poses off the line (a non-zero target)."""
+        if self.targets is None:
+            return np.zeros(self.n_poses, dtype=bool)
+        return np.any(self.targets != 0, axis=1)
+
+    def target_readings(self) -> np.ndarray:
+        """(N, 4) targets, zeros for every pose on the line (mm)."""
+        return np.zeros((self.n_poses, 4)) if self.targets is None else self.targets.copy()
 
     @property
     def sets(self) -> list[int]:
@@ -193,6 +229,7 @@ class DataSet:
             roll_ids=self.roll_ids[idx],
             readings=None if self.readings is None else self.readings[idx],
             rows=None if self.rows is None else self.rows[idx],
+            targets=None if self.targets is None else self.targets[idx],
         )
 
     def describe_rows(self, mask: np.ndarray | None = None) -> str:
@@ -209,7 +246,8 @@ class DataSet:
         return self.subset(self.set_ids == set_id)
 
     def without_readings(self) -> DataSet:
-        return replace(self, readings=None)
+        """The poses on the line, without their readings (a pose off the line is nothing without them)."""
+        return replace(self.subset(~self.off_line), readings=None, targets=None)
 
     @staticmethod
     def concatenate(parts: list[DataSet]) -> DataSet:
@@ -235,6 +273,8 @@ class DataSet:
             source=" + ".join(dict.fromkeys(p.source for p in parts if p.source)),
             rows=None if any(p.rows is None for p in parts) else np.concatenate([p.rows for p in parts]),
             notes=tuple(dict.fromkeys(n for p in parts for n in p.notes)),
+            targets=(np.concatenate([p.target_readings() for p in parts])
+                     if any(p.targets is not None for p in parts) else None),
         )
 
 
@@ -312,7 +352,19 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
             f"{name}: row {header_line}, column '{missing}': missing from the header "
             f"(readings need all of {','.join(READING_COLUMNS)})"
         )
-    joints, ids, readings, rows = [], [], [], []
+    present_targets = [c for c in TARGET_COLUMNS if c in columns]
+    if present_targets and len(present_targets) != len(TARGET_COLUMNS):
+        missing = [c for c in TARGET_COLUMNS if c not in columns][0]
+        raise DataSetError(
+            f"{name}: row {header_line}, column '{missing}': missing from the header "
+            f"(targets need all of {','.join(TARGET_COLUMNS)})"
+        )
+    if present_targets and not present_readings:
+        raise DataSetError(
+            f"{name}: row {header_line}: target columns without reading columns; poses off the line are "
+            f"measured by their readings ({','.join(READING_COLUMNS)})"
+        )
+    joints, ids, readings, rows, targets = [], [], [], [], []
     for offset, row in enumerate(reader, start=1):
         lineno = header_line + offset
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
@@ -330,6 +382,20 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
                 values = [_number(cells[k], name, lineno, c) for k, c in enumerate(READING_COLUMNS)]
                 _check_readings(values, name, lineno)
                 readings.append(values)
+        if present_targets:
+            cells = [row[columns[c]].strip() for c in TARGET_COLUMNS]
+            if all(not c for c in cells):
+                targets.append([0.0] * 4)
+            else:
+                target = [_number(cells[k], name, lineno, c) for k, c in enumerate(TARGET_COLUMNS)]
+                for column, mm in zip(TARGET_COLUMNS, target):
+                    if abs(mm) > MAX_READING_MM:
+                        raise DataSetError(f"{name}: row {lineno}, column '{column}': {mm:g} mm is beyond the "
+                                           f"±{MAX_READING_MM:g} mm a target reading can be")
+                if any(target) and np.isnan(readings[-1]).any():
+                    raise DataSetError(f"{name}: row {lineno}: a pose off the line (target {target} mm) needs its "
+                                       "readings x1..gamma")
+                targets.append(target)
     if not joints:
         raise DataSetError(f"{name}: no data rows after the header (row {header_line})")
     q = np.array(joints, dtype=float)
@@ -366,6 +432,7 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
         source=name,
         rows=np.array(rows),
         notes=tuple(notes),
+        targets=np.array(targets, dtype=float) if present_targets else None,
     )
 
 
@@ -446,6 +513,7 @@ def to_csv_text(data: DataSet) -> str:
     out.write(f"# box_distance_mm: {data.box.distance!r}\n# screen2_y_mm: {data.box.screen2_y!r}\n")
     writer = csv.writer(out, lineterminator="\n")
     header = list(ID_COLUMNS) + list(JOINT_COLUMNS) + (list(READING_COLUMNS) if data.readings is not None else [])
+    header += list(TARGET_COLUMNS) if data.targets is not None else []
     writer.writerow(header)
     q = np.degrees(data.joints)
     for i in range(data.n_poses):
@@ -456,6 +524,9 @@ def to_csv_text(data: DataSet) -> str:
                 row += [""] * 5
             else:
                 row += [repr(float(v)) for v in r[:4]] + [repr(float(np.degrees(r[4])))]
+        if data.targets is not None:
+            t = data.targets[i]
+            row += [repr(float(v)) for v in t] if np.any(t != 0) else [""] * 4
         writer.writerow(row)
     return out.getvalue()
 

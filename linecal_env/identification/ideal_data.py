@@ -8,6 +8,9 @@ readings and on the controller's joint angles. Joint angles come from the true m
 each pose on the branch nearest the previous one (the thesis's choice). The camera box is
 placed from the nominal pose (thesis Eq. 4.9), ``box.distance`` mm along the beam, so the
 readings are the true screen offsets of each accepted pose relative to the nominal reading.
+Poses off the line (``off_line``, :class:`~linecal_env.off_line.OffLinePoses`) follow each
+roll's points, each its point's laser frame moved across the beam until the true box reads its
+target; ``reading_scale_error`` makes the cameras' pixel → mm maps too large by (ε1, ε2).
 
 Units: mm and rad throughout; frames are the robot base frame.
 """
@@ -23,7 +26,8 @@ import numpy.typing as npt
 from linecal_env import kinematics
 from linecal_env.identification.dataset import BoxSpec, DataSet
 from linecal_env.identification.parameter_twists import apply_twist
-from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle
+from linecal_env.off_line import OffLinePoses
+from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle, offset_for_reading
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, invert_transform, pose_to_matrix, rot_y, wpr_to_matrix
 from linecal_env.thesis_scenario import ThesisLine
@@ -96,7 +100,9 @@ class IdealDataSpec:
     ``reading_noise``: (5,) std of x1, z1, x2, z2 (mm) and gamma (rad), or None for no
     readings at all. ``joint_noise_rad``: std of the recorded controller angles.
     ``q_start``: a reference joint vector (rad) to choose the first pose's IK branch; None
-    takes the first existing branch.
+    takes the first existing branch. ``off_line``: poses off the line after each roll's points
+    (they need readings). ``reading_scale_error``: relative scale errors (ε1, ε2) of the two
+    cameras' maps: every relative reading of camera k is ``(1 + ε_k)`` times the true one.
     """
 
     line: LaserLine
@@ -110,6 +116,8 @@ class IdealDataSpec:
     q_start: np.ndarray | None = None
     set_id: int = 0
     line_id: int = 0
+    off_line: OffLinePoses | None = None
+    reading_scale_error: tuple[float, float] = (0.0, 0.0)
 
     def box_spec(self) -> BoxSpec:
         """The box given, or one 300 mm beyond the end of the line."""
@@ -128,16 +136,25 @@ def generate(true_robot: RobotModel, spec: IdealDataSpec, rng: np.random.Generat
             f"box distance {box.distance} mm must exceed the line length {spec.line.length} mm "
             "(the robot travels towards the box)"
         )
+    if spec.off_line is not None and not spec.with_readings:
+        raise ValueError("poses off the line are measured by their readings: they need with_readings")
+    off = [] if spec.off_line is None else spec.off_line.poses(spec.points)
+    along = np.linspace(0.0, spec.line.length, spec.points)
     joints, frames, roll_ids = [], [], []
     q_prev = spec.q_start
     for roll_deg in spec.rolls_deg:
         targets = spec.line.frames(spec.points, roll_deg)
+        if off:
+            bases = np.array([p for p, _ in off])
+            moves = offset_for_reading(np.array([t for _, t in off]), box.distance - along[bases], box.screen2_y,
+                                       roll_deg)
+            targets = np.concatenate([targets, targets[bases] @ moves])
         targets[1:] = apply_twist(targets[1:], _scatter_twists(targets[1:], spec.scatter, rng))
         q = solve_path(true_robot, targets, q_prev, what=f"roll {roll_deg:g}°")
         q_prev = q[0]
         joints.append(q)
         frames.append(true_robot.laser_pose(q))
-        roll_ids.append(np.full(spec.points, int(round(roll_deg))))
+        roll_ids.append(np.full(len(targets), int(round(roll_deg))))
     readings = None
     if spec.with_readings:
         # One box for every roll, set up from the first group's nominal pose (Eq. 4.9).
@@ -145,6 +162,10 @@ def generate(true_robot: RobotModel, spec: IdealDataSpec, rng: np.random.Generat
             frames[0][0], box.distance, box.screen2_y, half_width=np.inf, half_height=np.inf
         )
         readings = np.concatenate([relative_readings(f, geometry, spec.reading_noise, rng) for f in frames])
+        readings[:, :4] *= 1.0 + np.repeat(np.asarray(spec.reading_scale_error, dtype=float), 2)
+    per_roll = np.zeros((spec.points + len(off), 4))
+    if off:
+        per_roll[spec.points:] = [t for _, t in off]
     q_all = np.concatenate(joints)
     if spec.joint_noise_rad > 0:
         q_all = q_all + rng.normal(0.0, spec.joint_noise_rad, q_all.shape)
@@ -156,7 +177,9 @@ def generate(true_robot: RobotModel, spec: IdealDataSpec, rng: np.random.Generat
         roll_ids=np.concatenate(roll_ids),
         readings=readings,
         box=box,
-        source=f"ideal data: {true_robot.name}, {spec.points} points x rolls {list(spec.rolls_deg)}",
+        source=f"ideal data: {true_robot.name}, {spec.points} points x rolls {list(spec.rolls_deg)}"
+        + (f" + {len(off)} off-line poses per roll" if off else ""),
+        targets=np.tile(per_roll, (len(spec.rolls_deg), 1)) if off else None,
     )
 
 

@@ -13,6 +13,13 @@ whitened Jacobian, when its std given those parameters would exceed ``max_std`` 
 the structural tolerance, flipping in and out with the noise). It is then held at nominal,
 and the admitted parameters it aliases are reported with their coefficients — their
 estimates carry ``coefficient × (held parameter's true value)``.
+
+A line has no scale: scaling every length maps lines to lines, so on-line data cannot see the
+direction in which every length grows with its size (``scale_direction``, from
+:meth:`~linecal_env.identification.constraint_model.ConstraintModel.scale_direction`), and one
+length of that combination is held. Given that direction, the analysis says so in the held
+length's reason; poses off the line, read in calibrated millimetres, see it
+(``Identifiability.scale_seen``), and then nothing is held for it.
 """
 
 from __future__ import annotations
@@ -60,6 +67,7 @@ class Identifiability:
     singular_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     condition_number: float = float("nan")
     observability: dict[str, float] = field(default_factory=dict)
+    scale_seen: bool | None = None  # does the data see the overall length scale? None: not asked
 
     @property
     def rank(self) -> int:
@@ -100,6 +108,7 @@ def analyse(
     names: Sequence[str],
     rtol: float = DEFAULT_RTOL,
     max_std: np.ndarray | None = None,
+    scale_direction: np.ndarray | None = None,
 ) -> Identifiability:
     """Split ``names`` into identifiable and held parameters from a (whitened) Jacobian.
 
@@ -108,6 +117,8 @@ def analyse(
     admitted parameter or nuisance explains is below ``rtol`` of the column's own norm.
     ``max_std`` (P,) rad/mm: also hold a parameter whose std given the admitted ones would
     exceed it; only meaningful when the residuals are whitened by their noise (None: off).
+    ``scale_direction`` (P,): the parameters' change per unit relative scale of the arm; when
+    the data do not see it, the length it costs is held with that reason (module docstring).
     """
     names = tuple(check_parameter_names(names))
     limit = np.full(len(names), np.inf) if max_std is None else np.asarray(max_std, dtype=float)
@@ -158,6 +169,21 @@ def analyse(
         aliases[name] = real
         listed = ", ".join(f"{v:+.3g} {n}" for n, v in sorted(real.items(), key=lambda kv: -abs(kv[1]))[:4])
         reasons[name] = f"indistinguishable from a combination of {listed}" if real else "indistinguishable"
+    scale_seen = None
+    if scale_direction is not None and np.any(scale_direction):
+        v = np.asarray(scale_direction, dtype=float)
+        effect = J_model @ v
+        total = float(np.linalg.norm(effect))
+        scale_seen = total > 0 and float(np.linalg.norm(project_out(effect[:, None], J_nuisance))) > rtol * total
+        if not scale_seen:
+            for k in held:
+                name = names[k]
+                if name not in ANGULAR_PARAMETERS and abs(v[k]) > _ALIAS_MIN and name in aliases:
+                    reasons[name] = (
+                        f"the length scale: a line has no scale (every length scaled together maps lines to lines) "
+                        f"and no pose here is off the line; {reasons[name]}. Add poses off the line "
+                        "(linecal plan --offsets) or know one length beforehand"
+                    )
     kept_sorted = sorted(kept)
     sv = _unit_column_singular_values(A[:, kept_sorted] * np.where(norms > 0, norms, 1.0)[kept_sorted])
     return Identifiability(
@@ -169,6 +195,7 @@ def analyse(
         singular_values=sv,
         condition_number=float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else float("inf"),
         observability=observability_indices(sv, A.shape[0]),
+        scale_seen=scale_seen,
     )
 
 

@@ -22,6 +22,19 @@ the combinations against each other, and the variance factor, one number for all
 cannot repair that: the reported std came out 1.2–1.8× too small for most parameters (and 2×
 too large for δθ4) on the demo nights (docs/BENCHMARKS.md, "Several sets").
 
+The readings' scale. Poses off the line (:mod:`linecal_env.off_line`) read offsets of tens of
+mm, so the scale of each camera's pixel → mm map enters the result: a map ``(1 + ε)`` too large
+reads every offset ``(1 + ε)`` times too far, and the identification would make the arm
+``(1 + ε)`` times too long — ``ε · L`` on every length L. The fit therefore estimates ε as a
+calibration input with its own uncertainty (a prior), which propagates into every std:
+``reading_scale_rel``, the scale accuracy of the target the cameras were calibrated with,
+common to both cameras (a printed chessboard: ~0.1 %, the default; a glass/chrome target:
+0.001 %), and ``reading_scale_camera_rel``, each camera's own, independent part (where the
+target lay against its screen: a depth mismatch δ between the target's pattern and the
+screen's scattering layer scales the map by δ / (camera–screen distance); with the cameras
+90 mm behind the screens, 10 µm is 110 ppm). Relative 1σ; both zero: the scale is known exactly.
+They matter only for data with poses off the line; on the line the readings are near zero.
+
 Joint-angle quantization. The controller reports its angles with a finite resolution: RMI
 (FANUC) as float32 decimals of at most 7 significant digits — a step of 1e-4 deg for angles
 of 100–999 deg, 1e-5 deg for 10–99 deg; HSES (Yaskawa) in whole encoder pulses — a step of
@@ -43,6 +56,9 @@ import numpy as np
 PIXEL_MM = 0.02  # screen mm per camera pixel (50 mm imaged on 2560 px)
 DEFAULT_TOLERANCE_MM = 3 * PIXEL_MM  # thesis 5.1.2, the "high precision" threshold
 _UNIFORM = 1.0 / math.sqrt(3.0)  # std of a uniform error in ±1
+PRINTED_TARGET_SCALE = 1e-3  # relative scale accuracy of a printed chessboard (0.1 %)
+GLASS_TARGET_SCALE = 1e-5  # of a chrome-on-glass target (0.001 %)
+PPM = 1e-6
 
 
 @dataclass(frozen=True)
@@ -55,6 +71,8 @@ class NoiseModel:
     line_position_mm: float = DEFAULT_TOLERANCE_MM * _UNIFORM
     line_tilt_rad: float = math.sqrt(2.0) * DEFAULT_TOLERANCE_MM * _UNIFORM / 150.0
     line_roll_rad: float = math.radians(0.05)
+    reading_scale_rel: float = PRINTED_TARGET_SCALE
+    reading_scale_camera_rel: float = 0.0
 
     def __post_init__(self) -> None:
         joint = np.asarray(self.joint_rad, dtype=float)
@@ -122,6 +140,12 @@ class NoiseModel:
         sigma = self.quantization_sigma(step_rad)
         return replace(self, joint_rad=math.hypot(self.joint_rad, sigma))
 
+    def reading_scale_covariance(self) -> np.ndarray:
+        """(2, 2) covariance of the two cameras' relative scale errors (ε1, ε2): the target's
+        common part plus each camera's own."""
+        common, own = self.reading_scale_rel, self.reading_scale_camera_rel
+        return common**2 * np.ones((2, 2)) + own**2 * np.eye(2)
+
     def reading_sigmas(self) -> np.ndarray:
         """(5,) sigmas of x1, z1, x2, z2 (mm) and gamma (rad)."""
         s = self.screen_mm
@@ -136,9 +160,10 @@ class NoiseModel:
     @classmethod
     def from_config(cls, values: dict[str, Any]) -> NoiseModel:
         """From config/CLI units: ``screen_mm``, ``cross_angle_deg``, ``joint_deg`` (one number
-        or a list of six), ``line_position_mm``, ``line_tilt_deg``, ``line_roll_deg`` (missing
-        keys: defaults)."""
-        known = {"screen_mm", "cross_angle_deg", "joint_deg", "line_position_mm", "line_tilt_deg", "line_roll_deg"}
+        or a list of six), ``line_position_mm``, ``line_tilt_deg``, ``line_roll_deg``,
+        ``reading_scale_ppm``, ``reading_scale_camera_ppm`` (missing keys: defaults)."""
+        known = {"screen_mm", "cross_angle_deg", "joint_deg", "line_position_mm", "line_tilt_deg", "line_roll_deg",
+                 "reading_scale_ppm", "reading_scale_camera_ppm"}
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"unknown noise key(s) {sorted(unknown)}; known keys are {', '.join(sorted(known))}")
@@ -146,6 +171,8 @@ class NoiseModel:
         for key, value in values.items():
             if key == "joint_deg" and isinstance(value, (list, tuple, np.ndarray)):
                 kwargs["joint_rad"] = tuple(math.radians(float(v)) for v in value)
+            elif key.endswith("_ppm"):
+                kwargs[key.replace("_ppm", "_rel")] = float(value) * PPM
             elif key.endswith("_deg"):
                 kwargs[key.replace("_deg", "_rad")] = math.radians(float(value))
             else:
@@ -172,7 +199,7 @@ class NoiseModel:
         return cls.from_config(values)
 
     def to_config(self) -> dict[str, Any]:
-        """In config units (mm, degrees); ``joint_deg`` a number or a list of six."""
+        """In config units (mm, degrees, ppm); ``joint_deg`` a number or a list of six."""
         joint = (
             [math.degrees(v) for v in self.joint_rad] if isinstance(self.joint_rad, tuple) else math.degrees(self.joint_rad)
         )
@@ -183,4 +210,6 @@ class NoiseModel:
             "line_position_mm": self.line_position_mm,
             "line_tilt_deg": math.degrees(self.line_tilt_rad),
             "line_roll_deg": math.degrees(self.line_roll_rad),
+            "reading_scale_ppm": self.reading_scale_rel / PPM,
+            "reading_scale_camera_ppm": self.reading_scale_camera_rel / PPM,
         }

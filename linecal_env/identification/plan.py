@@ -23,7 +23,9 @@ from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
 from linecal_env.identification.result import STATUS_OK, STATUS_WEAK, WEAK_STD, display_value, json_number
 from linecal_env.identification.uncertainty import unscaled_covariance
-from linecal_env.kinematic_errors import check_parameter_names, parameter_unit
+from linecal_env.kinematic_errors import PARAMETER_NAMES, check_parameter_names, parameter_unit
+from linecal_env.line_plan import LinePlan
+from linecal_env.off_line import OffLinePoses
 from linecal_env.robot_model import RobotModel
 
 
@@ -42,6 +44,13 @@ class PlanResult:
     n_groups: int
     description: str = ""
     data: DataSet | None = field(default=None, repr=False, compare=False)
+    scale_seen: bool | None = None  # does the design see the overall length scale (poses off the line)?
+    n_off_line: int = 0
+
+    def requested_order(self) -> tuple[str, ...]:
+        """The identifiable and the held parameters, in the order of the parameter list."""
+        asked = set(self.names) | set(self.held)
+        return tuple(n for n in PARAMETER_NAMES if n in asked)
 
     def std_of(self, name: str) -> float:
         return float(self.predicted_std[self.names.index(name)])
@@ -57,8 +66,20 @@ class PlanResult:
             lines.append(f"{n:<10} {display_value(n, float(self.predicted_std[k])):>14.5f} {parameter_unit(n):<4}  {self.status(n)}")
         for n in self.held:
             lines.append(f"{n:<10} {'-':>14} {parameter_unit(n):<4}  held: {self.reasons.get(n, '')}")
-        lines.append(f"condition number {self.condition_number:.4g}; {self.n_poses} poses in {self.n_groups} group(s)")
+        lines.append(self.summary_line())
         return "\n".join(lines)
+
+    def summary_line(self) -> str:
+        off = f" ({self.n_off_line} off the line)" if self.n_off_line else ""
+        scale = {True: "; the length scale is seen", False: "; the length scale is not seen (a line has no scale)",
+                 None: ""}[self.scale_seen]
+        return f"condition number {self.condition_number:.4g}; {self.n_poses} poses{off} in {self.n_groups} group(s){scale}"
+
+    def display_std(self, name: str) -> str:
+        """``"0.01234"`` (deg or mm), ``"held"``, or ``"-"`` for a parameter not asked for."""
+        if name in self.names:
+            return f"{display_value(name, self.std_of(name)):.5f}" + (" weak" if self.status(name) == STATUS_WEAK else "")
+        return "held" if name in self.held else "-"
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -76,7 +97,9 @@ class PlanResult:
             "condition_number": json_number(self.condition_number),
             "observability": {k: json_number(v) for k, v in self.observability.items()},
             "poses": self.n_poses,
+            "off_line_poses": self.n_off_line,
             "groups": self.n_groups,
+            "length_scale_seen": self.scale_seen,
         }
 
 
@@ -92,7 +115,8 @@ def predict(
     names = tuple(check_parameter_names(names))
     noise = noise or NoiseModel()
     full = ConstraintModel(robot, data, names, noise)
-    ident = analyse(*full.jacobian_blocks(full.initial_vector(), design=True), names, rtol)
+    x0 = full.initial_vector()
+    ident = analyse(*full.jacobian_blocks(x0, design=True), names, rtol, scale_direction=full.scale_direction(x0))
     reduced = ConstraintModel(robot, data, ident.identifiable, noise)
     cov = unscaled_covariance(*reduced.jacobian_blocks(reduced.initial_vector(), design=True))
     return PlanResult(
@@ -107,7 +131,23 @@ def predict(
         n_groups=data.n_groups,
         description=description,
         data=data,
+        scale_seen=ident.scale_seen,
+        n_off_line=int(data.off_line.sum()),
     )
+
+
+def side_by_side(results: Sequence[PlanResult], labels: Sequence[str]) -> str:
+    """The predicted std of several designs in columns (deg, mm); held parameters with their reason below."""
+    names = list(dict.fromkeys(n for r in results for n in (*r.requested_order(),)))
+    width = max(16, *(len(label) + 2 for label in labels))
+    lines = [f"{'name':<10} {'unit':<4} " + "".join(f"{label:>{width}}" for label in labels)]
+    for n in names:
+        lines.append(f"{n:<10} {parameter_unit(n):<4} " + "".join(f"{r.display_std(n):>{width}}" for r in results))
+    for label, r in zip(labels, results):
+        lines.append(f"{label}: {r.summary_line()}")
+        for n in r.held:
+            lines.append(f"  {n} held: {r.reasons.get(n, '')}")
+    return "\n".join(lines)
 
 
 def plan(
@@ -121,8 +161,10 @@ def plan(
     with_readings: bool = True,
     q_start: np.ndarray | None = None,
     rtol: float = DEFAULT_RTOL,
+    off_line: OffLinePoses | None = None,
 ) -> PlanResult:
-    """Predicted std of ``names`` for ``points`` poses per roll along ``line`` (see the module docstring).
+    """Predicted std of ``names`` for ``points`` poses per roll along ``line`` (see the module docstring),
+    and ``off_line`` poses per roll beside them.
 
     Raises :class:`~linecal_env.identification.ideal_data.UnreachableLineError` when the robot
     cannot reach a planned pose.
@@ -130,11 +172,52 @@ def plan(
     if points < 2:
         raise ValueError(f"a line needs at least 2 points, got {points}")
     spec = IdealDataSpec(
-        line=line, points=points, rolls_deg=tuple(rolls_deg), box=box, with_readings=with_readings, q_start=q_start
+        line=line, points=points, rolls_deg=tuple(rolls_deg), box=box, with_readings=with_readings, q_start=q_start,
+        off_line=off_line,
     )
     data = generate(robot, spec)
     what = (
         f"{robot.name}: {line.length:g} mm line, {points} points x rolls {list(rolls_deg)}, "
         f"{'with readings' if with_readings else 'accepted within tolerance (no readings)'}"
+        + ("" if off_line is None else f"; off the line: {off_line.describe()}")
     )
     return predict(robot, data, names, noise, rtol, what)
+
+
+def line_plan_data(robot: RobotModel, line_plan: LinePlan, box: BoxSpec) -> DataSet:
+    """The planned poses of a :class:`~linecal_env.line_plan.LinePlan` — every roll, its
+    points and its off-line poses, on their planned IK branches, in the order the env collects
+    them — as design data (readings present, their values unused; off-line targets set).
+
+    Raises :class:`~linecal_env.line_plan.UnplannableLineError` when a planned pose is out of reach.
+    """
+    order = line_plan.point_order()
+    joints = np.array([line_plan.planned_joints(robot, p, r) for r in line_plan.rolls_deg for p in order])
+    n = len(joints)
+    targets = np.array([line_plan.target_reading(p) for _ in line_plan.rolls_deg for p in order])
+    return DataSet(
+        joints=joints,
+        set_ids=np.zeros(n, dtype=int),
+        line_ids=np.zeros(n, dtype=int),
+        roll_ids=np.repeat([int(round(r)) for r in line_plan.rolls_deg], len(order)),
+        readings=np.zeros((n, 5)),
+        box=box,
+        source="line plan",
+        targets=targets,
+    )
+
+
+def predict_line_plan(
+    robot: RobotModel,
+    line_plan: LinePlan,
+    box: BoxSpec,
+    noise: NoiseModel | None = None,
+    names: Sequence[str] = DEFAULT_PARAMETERS,
+    rtol: float = DEFAULT_RTOL,
+) -> PlanResult:
+    """Predicted std for the planned poses of ``line_plan`` (:func:`line_plan_data`): what a
+    night of that run config will report, set by set."""
+    what = (f"{robot.name}: {line_plan.points} points x {abs(line_plan.spacing):g} mm x rolls "
+            f"{list(line_plan.rolls_deg)}" + ("" if line_plan.off_line is None
+                                              else f"; off the line: {line_plan.off_line.describe()}"))
+    return predict(robot, line_plan_data(robot, line_plan, box), names, noise, rtol, what)

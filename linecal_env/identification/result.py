@@ -91,6 +91,8 @@ class IdentificationResult:
     stages: tuple[IdentificationResult, ...] = ()
     label: str = ""
     notes: dict[str, str] = field(default_factory=dict)  # per estimate, e.g. "from stage 1"
+    # Data with poses off the line: the readings' estimated scale errors (ppm), their std and prior.
+    reading_scale: dict[str, Any] = field(default_factory=dict)
 
     # -- access ---------------------------------------------------------------------------
     def value(self, name: str) -> float:
@@ -165,6 +167,8 @@ class IdentificationResult:
         }
         if self.stages:
             out["stages"] = [{"label": s.label, **s.to_json()} for s in self.stages]
+        if self.reading_scale:
+            out["reading_scale"] = self.reading_scale
         return out
 
     def write_json(self, path: str | Path) -> None:
@@ -188,6 +192,12 @@ class IdentificationResult:
             )
         for name in self.fixed:
             lines.append(f"{name:<10} {'-':>11} {'-':>10} {parameter_unit(name):<4}  held: {self.fixed_reasons.get(name, '')}")
+        if self.reading_scale:
+            rs = self.reading_scale
+            values = ", ".join(f"{v:+.3g} ± {e:.3g}" for v, e in zip(rs["estimate_ppm"], rs["std_ppm"]))
+            lines.append(f"readings' scale error (ppm, {rs['scales']}): {values}; prior {rs['prior_ppm']['target']:g} ppm "
+                         f"(target) + {rs['prior_ppm']['camera']:g} ppm (each camera); {rs['off_line_poses']} poses "
+                         "off the line")
         kind = "psi, unweighted" if self.method.startswith("thesis") else "in noise sigmas"
         lines.append(
             f"condition number {self.condition_number:.4g}, rms residual {self.rms_residual:.4g} "

@@ -91,6 +91,12 @@ def identify_thesis(
 
     ``result.stages`` holds both stages as their own results (Tables 4.3 and 4.4/4.5).
     """
+    if data.off_line.any():
+        raise DataSetError(
+            f"{data.describe_rows(data.off_line)}: {int(data.off_line.sum())} pose(s) off the line; the thesis's psi "
+            "method takes every pose to be on its line. Use the constraint method (it reads them as length "
+            "measurements), or leave the off-line poses out"
+        )
     stage1_names = THESIS_JOINT_OFFSETS + (LASER_LINE if laser_offsets else ())
     n_psi = 4 * (data.n_poses - data.n_groups)
     if n_psi <= len(stage1_names):

@@ -10,15 +10,23 @@ All from a *whitened* Jacobian (residuals divided by their stated noise):
 Nuisance parameters are marginalised: the model block of the full inverse equals the inverse
 of the model columns with the nuisance span projected out. Units follow the parameters
 (rad, mm).
+
+Prior residuals (the last ``n_prior`` rows: a calibration input stated with its own
+uncertainty, such as the readings' scale) are not measurements: the variance factor rescales
+the measurement rows only, ``C = (J_mᵀJ_m / σ̂² + J_pᵀJ_p)⁻¹``, so a stated prior keeps its
+size however well the measurements fit.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from linecal_env.identification.identifiability import project_out
+
+_TINY_VARIANCE = 1e-24  # variance factor of noise-free data: the measurements then fix everything they see
 
 
 @dataclass(frozen=True)
@@ -54,11 +62,13 @@ def estimate_uncertainty(
     residuals: np.ndarray,
     J_model_design: np.ndarray | None = None,
     J_nuisance_design: np.ndarray | None = None,
+    n_prior: int = 0,
 ) -> Uncertainty:
     """Uncertainty at a solution from its whitened Jacobian blocks and residuals.
 
     The optional *design* Jacobian (the one linearised at data that fit exactly, see
     :meth:`ConstraintModel.jacobian_blocks`) gives the CRB; by default the same Jacobian.
+    ``n_prior``: the last rows are prior residuals (module docstring).
     """
     m = residuals.size
     n = J_model.shape[1] + J_nuisance.shape[1]
@@ -66,7 +76,11 @@ def estimate_uncertainty(
     rss = float(residuals @ residuals)
     variance_factor = rss / dof if dof > 0 else float("nan")
     unscaled = unscaled_covariance(J_model, J_nuisance)
-    cov = variance_factor * unscaled
+    if n_prior and math.isfinite(variance_factor):
+        weight = measurement_weights(m, n_prior, variance_factor)[:, None]
+        cov = unscaled_covariance(J_model * weight, J_nuisance * weight)
+    else:
+        cov = variance_factor * unscaled
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     if J_model_design is None:
         crb = unscaled
@@ -80,6 +94,15 @@ def estimate_uncertainty(
         variance_factor=variance_factor,
         dof=dof,
     )
+
+
+def measurement_weights(m: int, n_prior: int, variance_factor: float) -> np.ndarray:
+    """Row weights (m,) that rescale the measurement rows by the variance factor and leave the
+    last ``n_prior`` (prior) rows as stated: ``1/σ̂`` and 1."""
+    weight = np.ones(m)
+    if math.isfinite(variance_factor):
+        weight[: m - n_prior] = 1.0 / math.sqrt(max(variance_factor, _TINY_VARIANCE))
+    return weight
 
 
 def correlation_matrix(covariance: np.ndarray) -> np.ndarray:

@@ -13,6 +13,9 @@ Readings are ``(x1, z1, x2, z2, gamma)``: screen positions in mm and the cross a
 counter-clockwise as displayed from an upright "+", folded into (−45°, 45°] by the cross's
 4-fold symmetry. The laser frame carries the beam along its +Y and the cross arms along its
 X and Z (:func:`linecal_env.robot_model.laser_mount`).
+
+:func:`offset_for_reading` is the inverse question for poses deliberately *off* the line: the
+laser-frame move that makes a pose on the line read a stated ``(x1, z1, x2, z2)`` instead.
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
-from linecal_env.rotations import homogeneous, invert_transform
+from linecal_env.rotations import homogeneous, invert_transform, rot_y, rotation_exp
 
 READING_NAMES = ("x1", "z1", "x2", "z2", "gamma")
 QUARTER_TURN = 0.5 * np.pi
@@ -96,3 +100,41 @@ class BoxGeometry:
         )
         out[~inside] = np.nan
         return out, inside
+
+
+def offset_for_reading(
+    target: npt.ArrayLike, distance_mm: npt.ArrayLike, screen2_y: float, roll_deg: npt.ArrayLike
+) -> np.ndarray:
+    """Laser-frame transforms (…, 4, 4) from a pose on the line to one reading ``target``.
+
+    The pose on the line reads zero on both screens, its beam along the box's +Y, rolled by
+    ``roll_deg`` about it (the box's axes do not roll with the tool: they are the roll-0
+    laser's), its origin ``distance_mm`` before screen 1. ``target`` (…, 4): the reading
+    ``x1, z1, x2, z2`` (mm, box frame) to reach, with the cross angle as on the line. Equal
+    screens (``x1 = x2``, ``z1 = z2``) give a pure translation, ``Ry(−roll)·(x, 0, z)`` in the
+    laser frame: the tool moved across the beam. Different ones also tilt the beam, about the
+    point on it ``distance_mm`` before screen 1, and turn it about itself so that the cross
+    angle stays as it was. The result ``Δ`` is applied on the right: ``laser_target = laser_on_line @ Δ``.
+    """
+    t = np.asarray(target, dtype=float)
+    D = np.broadcast_to(np.asarray(distance_mm, dtype=float), t.shape[:-1])
+    roll = np.broadcast_to(np.radians(np.asarray(roll_deg, dtype=float)), t.shape[:-1])
+    direction = np.stack([t[..., 2] - t[..., 0], np.full(t.shape[:-1], float(screen2_y)), t[..., 3] - t[..., 1]], -1)
+    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+    # The smallest rotation taking the box's +Y onto the new beam.
+    y = np.array([0.0, 1.0, 0.0])
+    axis = np.cross(y, direction)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, direction[..., 1:2])
+    tilt = rotation_exp(np.where(sin > 0, axis / np.where(sin > 0, sin, 1.0), 0.0) * angle)
+    rolled = rot_y(roll)
+    on_screen1 = np.stack([t[..., 0], np.zeros(t.shape[:-1]), t[..., 1]], -1)
+    origin = on_screen1 - (D / direction[..., 1])[..., None] * direction
+    reader = BoxGeometry(np.eye(4), screen2_y, half_width=np.inf, half_height=np.inf)
+    on_line_in_box = homogeneous(rolled, np.stack([0 * D, -D, 0 * D], -1))
+    target_in_box = homogeneous(tilt @ rolled, origin)
+    gamma_on_line = reader.readings(on_line_in_box)[0][..., 4]
+    for _ in range(3):  # a tilt about an oblique axis turns the cross a little about the beam: turn it back
+        turned = fold_cross_angle(reader.readings(target_in_box)[0][..., 4] - gamma_on_line)
+        target_in_box[..., :3, :3] = rotation_exp(direction * turned[..., None]) @ target_in_box[..., :3, :3]
+    return invert_transform(on_line_in_box) @ target_in_box

@@ -76,7 +76,9 @@ def add_noise_argument(parser: argparse.ArgumentParser) -> None:
         metavar="K=V,...",
         help="measurement noise (1 sigma): screen_mm, cross_angle_deg, joint_deg, and for poses without "
         "readings line_position_mm, line_tilt_deg, line_roll_deg (defaults 0.01 mm, 0.01 deg, 0, 0.035 mm, "
-        "0.019 deg, 0.05 deg)",
+        "0.019 deg, 0.05 deg); for poses off the line the cameras' scale accuracy reading_scale_ppm (the "
+        "calibration target's: default 1000, a printed one; 10 for chrome on glass) and reading_scale_camera_ppm "
+        "(each camera's own, default 0)",
     )
 
 

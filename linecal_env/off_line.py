@@ -1,0 +1,196 @@
+"""Poses deliberately off the line: what gives a line-constraint calibration its scale.
+
+A line has no scale: scaling every link length maps lines to lines, so poses on the line
+cannot tell a robot from its scaled copy. The box's screens can, once their pixel → mm map
+comes from a precision target: a pose moved *across* the beam by a few to a few tens of mm
+reads that offset in traceable millimetres, and a robot whose lengths are all ``(1 + s)``
+times the model's puts the beam ``(1 + s)`` times as far from the line as the model says.
+
+:class:`OffLinePoses` is a design of such poses for one line: a set of *offsets* — where the
+beam should land on both screens, ``(x, z)`` mm in the box frame (at roll 0 those are the
+tool's X and Z; at other rolls the tool moves along whichever of its axes lies there) — taken
+at some of the line's points. Every offset is a pure translation of the tool across the beam
+(:func:`~linecal_env.optics.box_geometry.offset_for_reading`), accepted like any other point
+when both cameras read it within the threshold.
+
+Pattern syntax (``linecal plan --offsets``, a run config's ``off_line.offsets``):
+
+- ``cross:R`` — (±R, 0) and (0, ±R);
+- ``square:X[xZ]`` — the four corners (±X, ±Z) (Z = X if not given);
+- ``ring:X[xZ]:N`` — N offsets evenly on the ellipse of half-axes X, Z, the first on +x;
+- ``x,z;x,z;...`` — the offsets themselves.
+
+Which points get them (``--offset-points``, ``off_line.at_points``): ``all``, a count ``N``
+(N points spread evenly over the line, its first and last among them), or a list
+``0,5,11`` of point indices.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Most offsets per point and most off-line poses per roll (a night is a few thousand poses).
+MAX_OFFSETS = 64
+MAX_POSES_PER_ROLL = 5000
+#: Largest offset (mm): beyond this no box screen reads it.
+MAX_OFFSET_MM = 200.0
+
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+
+
+class OffLineError(ValueError):
+    """A pattern or a choice of points that does not describe off-line poses."""
+
+
+@dataclass(frozen=True)
+class OffLinePoses:
+    """Every offset of ``offsets_mm`` at every point of ``at_points``.
+
+    ``offsets_mm``: ``((x, z), ...)`` mm, where the beam should land on both screens relative
+    to the nominal reading (box frame). ``at_points``: indices of the line's points that get
+    them, ascending; None: every point of the line.
+    """
+
+    offsets_mm: tuple[tuple[float, float], ...]
+    at_points: tuple[int, ...] | None = None
+    label: str = field(default="", compare=False)  # the pattern it was written as, for reports
+
+    def __post_init__(self) -> None:
+        offsets = tuple((float(x), float(z)) for x, z in self.offsets_mm)
+        if not offsets:
+            raise OffLineError("give at least one offset")
+        if len(offsets) > MAX_OFFSETS:
+            raise OffLineError(f"{len(offsets)} offsets per point is more than {MAX_OFFSETS}")
+        for x, z in offsets:
+            if not (math.isfinite(x) and math.isfinite(z)) or max(abs(x), abs(z)) > MAX_OFFSET_MM:
+                raise OffLineError(f"offset ({x:g}, {z:g}) mm: give finite offsets within ±{MAX_OFFSET_MM:g} mm")
+            if x == 0 and z == 0:
+                raise OffLineError("offset (0, 0) is the line itself; leave it out")
+        if len(set(offsets)) != len(offsets):
+            raise OffLineError(f"offsets {list(offsets)} repeat an offset; list each once")
+        object.__setattr__(self, "offsets_mm", offsets)
+        if self.at_points is not None:
+            points = tuple(sorted({int(p) for p in self.at_points}))
+            if not points or points[0] < 0:
+                raise OffLineError(f"at_points {list(self.at_points)}: give point indices ≥ 0")
+            object.__setattr__(self, "at_points", points)
+
+    # -- which poses ----------------------------------------------------------------------
+    def points_of(self, n_points: int) -> tuple[int, ...]:
+        """The line's points (of ``n_points``) that get the offsets; OffLineError if one is beyond it."""
+        if self.at_points is None:
+            return tuple(range(n_points))
+        if self.at_points[-1] >= n_points:
+            raise OffLineError(f"at_points {list(self.at_points)}: the line has points 0..{n_points - 1}")
+        return self.at_points
+
+    def count(self, n_points: int) -> int:
+        """Off-line poses per roll of a line of ``n_points`` points."""
+        return len(self.points_of(n_points)) * len(self.offsets_mm)
+
+    def poses(self, n_points: int) -> list[tuple[int, np.ndarray]]:
+        """``(point on the line, target reading x1, z1, x2, z2 mm)`` of every off-line pose, in order."""
+        return [(p, np.array([x, z, x, z])) for p in self.points_of(n_points) for x, z in self.offsets_mm]
+
+    def largest_mm(self) -> tuple[float, float]:
+        """The largest |x| and |z| of the offsets (mm): what must fit on the screens."""
+        return max(abs(x) for x, _ in self.offsets_mm), max(abs(z) for _, z in self.offsets_mm)
+
+    def describe(self) -> str:
+        """``"4 offsets square:20x15 at points [0, 6, 11]"`` (the offsets themselves without a label)."""
+        where = "every point" if self.at_points is None else f"points {list(self.at_points)}"
+        offsets = self.label or "[" + ", ".join(f"({x:g}, {z:g})" for x, z in self.offsets_mm) + "] mm"
+        return f"{len(self.offsets_mm)} offsets {offsets} at {where}"
+
+    # -- config and CLI forms -------------------------------------------------------------
+    @classmethod
+    def parse(cls, offsets: str, at_points: str | int | Sequence[int] | None = "all",
+              n_points: int | None = None) -> OffLinePoses:
+        """From the pattern syntax (module docstring) and a choice of points.
+
+        ``at_points``: ``"all"`` / None (every point), a count N (needs ``n_points``: N points
+        spread evenly, the first and the last among them), or indices (a list, or ``"0,5,11"``).
+        """
+        return cls(parse_offsets(offsets), parse_points(at_points, n_points), label=str(offsets).strip())
+
+
+def parse_offsets(text: str) -> tuple[tuple[float, float], ...]:
+    """Offsets ``((x, z), ...)`` mm from the pattern syntax of the module docstring."""
+    text = str(text).strip()
+    kind, sep, rest = text.partition(":")
+    kind = kind.strip().lower()
+    if sep and kind in ("cross", "square", "ring"):
+        parts = [p.strip() for p in rest.split(":")]
+        size = _size(parts[0], text)
+        if kind == "ring":
+            if len(parts) != 2 or not re.fullmatch(r"\d+", parts[1]) or int(parts[1]) < 1:
+                raise OffLineError(f"offsets {text!r}: write ring:X[xZ]:N, N the number of offsets (e.g. ring:20x15:8)")
+            n = int(parts[1])
+            angles = 2 * np.pi * np.arange(n) / n
+            points = [(round(size[0] * math.cos(a), 9), round(size[1] * math.sin(a), 9)) for a in angles]
+            return tuple((x + 0.0, z + 0.0) for x, z in points)
+        if len(parts) != 1:
+            raise OffLineError(f"offsets {text!r}: write {kind}:X or {kind}:XxZ (mm)")
+        x, z = size
+        if kind == "cross":
+            return ((x, 0.0), (-x, 0.0), (0.0, z), (0.0, -z))
+        return ((x, z), (-x, z), (-x, -z), (x, -z))
+    out = []
+    for item in (i.strip() for i in text.split(";")):
+        if not item:
+            continue
+        values = item.split(",")
+        if len(values) != 2 or not all(re.fullmatch(_NUMBER, v.strip()) for v in values):
+            raise OffLineError(
+                f"offsets {text!r}: {item!r} is not 'x,z' (mm); write cross:R, square:XxZ, ring:XxZ:N or "
+                "x,z;x,z;... (e.g. square:20x15)"
+            )
+        out.append((float(values[0]), float(values[1])))
+    if not out:
+        raise OffLineError("offsets: empty; write cross:R, square:XxZ, ring:XxZ:N or x,z;x,z;...")
+    return tuple(out)
+
+
+def _size(text: str, whole: str) -> tuple[float, float]:
+    m = re.fullmatch(rf"({_NUMBER})(?:[xX]({_NUMBER}))?", text)
+    if m is None or float(m.group(1)) <= 0 or (m.group(2) is not None and float(m.group(2)) <= 0):
+        raise OffLineError(f"offsets {whole!r}: the size must be X or XxZ, positive mm (e.g. 20 or 20x15)")
+    x = float(m.group(1))
+    return x, float(m.group(2)) if m.group(2) is not None else x
+
+
+def parse_points(value: str | int | Sequence[int] | None, n_points: int | None = None) -> tuple[int, ...] | None:
+    """``at_points`` of :class:`OffLinePoses` from ``"all"``/None, a count or indices."""
+    if value is None or (isinstance(value, str) and value.strip().lower() == "all"):
+        return None
+    if isinstance(value, str):
+        items = [v.strip() for v in value.split(",") if v.strip()]
+        if not items or not all(re.fullmatch(r"\d+", v) for v in items):
+            raise OffLineError(f"offset points {value!r}: write all, a count N or indices like 0,5,11")
+        if len(items) == 1:
+            return spread_points(int(items[0]), n_points)
+        return tuple(int(v) for v in items)
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return spread_points(int(value), n_points)
+    if isinstance(value, bool):
+        raise OffLineError("offset points: give all, a count or indices, not a yes/no")
+    points = tuple(int(v) for v in value)
+    if not points:
+        raise OffLineError("offset points: the list is empty")
+    return points
+
+
+def spread_points(count: int, n_points: int | None) -> tuple[int, ...]:
+    """``count`` indices spread evenly over ``0..n_points-1``, the first and the last among them."""
+    if n_points is None:
+        raise OffLineError("a count of offset points needs the line's number of points")
+    if not 1 <= count <= n_points:
+        raise OffLineError(f"offset points: {count} is not a count of 1..{n_points} (the line's points)")
+    if count == 1:
+        return (0,)
+    return tuple(sorted({int(round(v)) for v in np.linspace(0, n_points - 1, count)}))

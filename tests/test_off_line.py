@@ -1,0 +1,114 @@
+"""Poses off the line: the design syntax, the geometry that reads a stated target, the line
+plan's numbering, and `linecal plan --offsets` beside the on-line design."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from linecal_env import load_robot
+from linecal_env.line_plan import LinePlan
+from linecal_env.off_line import OffLineError, OffLinePoses, parse_offsets, parse_points
+from linecal_env.optics.box_geometry import BoxGeometry, offset_for_reading
+from linecal_env.rotations import homogeneous, rot_y
+from scheduler import cli
+
+MH180_LASER = "configs/hardware/robot_motoman_mh180_laser.yaml"
+PLACEMENT = "-131.6,-25.6,-31.1,-62.7,-44.3,0"  # a box placement that sweeps J1 along the line (bench_off_line.py)
+
+
+def test_patterns_and_points():
+    assert parse_offsets("cross:20") == ((20, 0), (-20, 0), (0, 20), (0, -20))
+    assert parse_offsets("square:20x15") == ((20, 15), (-20, 15), (-20, -15), (20, -15))
+    ring = np.array(parse_offsets("ring:20x10:4"))
+    np.testing.assert_allclose(ring, [[20, 0], [0, 10], [-20, 0], [0, -10]], atol=1e-9)
+    assert parse_offsets("1,2; -3.5,4e0") == ((1, 2), (-3.5, 4))
+    assert parse_points("all") is None and parse_points(None) is None
+    assert parse_points("3", 12) == (0, 6, 11) and parse_points(2, 12) == (0, 11)
+    assert parse_points("0,5,11") == (0, 5, 11) and parse_points([4, 1]) == (4, 1)
+    design = OffLinePoses.parse("square:20x15", 3, 12)
+    assert design.count(12) == 12 and design.largest_mm() == (20, 15)
+    assert "square:20x15 at points [0, 6, 11]" in design.describe()
+    for bad, match in (("square:0", "positive"), ("ring:20:0", "ring:X"), ("1,2,3", "x,z"), ("", "empty"),
+                       ("square:20x15:3", "square:X"), ("0,0", "the line itself"), ("1,2;1,2", "repeat"),
+                       ("500,0", "within")):
+        with pytest.raises(OffLineError, match=match):
+            OffLinePoses.parse(bad)
+    with pytest.raises(OffLineError, match="1..12"):
+        parse_points(13, 12)
+    with pytest.raises(OffLineError, match="points 0..11"):
+        OffLinePoses.parse("cross:5", "0,12").points_of(12)
+
+
+@pytest.mark.parametrize("roll", [0.0, 90.0, 180.0, 270.0])
+def test_offset_for_reading_reads_its_target(roll):
+    box = BoxGeometry(np.eye(4), 150.0, half_width=np.inf, half_height=np.inf)
+    D = np.array([500.0, 1600.0, 900.0])
+    on_line = homogeneous(rot_y(np.radians(roll)), np.stack([0 * D, -D, 0 * D], axis=1))
+    targets = np.array([[20.0, 15.0, 20.0, 15.0], [-22.0, 3.0, -22.0, 3.0], [5.0, -4.0, 9.0, -1.0]])
+    moved = on_line @ offset_for_reading(targets, D, 150.0, roll)
+    readings, _ = box.readings(moved)
+    np.testing.assert_allclose(readings[:, :4], targets, atol=1e-9)
+    np.testing.assert_allclose(readings[:, 4], box.readings(on_line)[0][:, 4], atol=1e-9)  # the cross angle stays
+    # Equal screens: a pure translation across the beam, Ry(-roll)·(x, 0, z) in the laser frame.
+    pure = offset_for_reading(targets[:2], D[:2], 150.0, roll)
+    np.testing.assert_allclose(pure[:, :3, :3], np.broadcast_to(np.eye(3), (2, 3, 3)), atol=1e-12)
+    expected = np.einsum("ij,nj->ni", rot_y(-np.radians(roll)), targets[:2][:, [0, 1, 1]] * [1, 0, 1])
+    np.testing.assert_allclose(pure[:, :3, 3], expected, atol=1e-9)
+
+
+def test_line_plan_numbers_and_places_the_off_line_poses():
+    robot = load_robot(MH180_LASER)
+    q0 = np.radians([float(v) for v in PLACEMENT.split(",")])
+    plan = LinePlan(q0, 5, -100.0, (0.0, 90.0), off_line=OffLinePoses.parse("square:20x15", "0,4"))
+    assert plan.n_poses == 5 + 8
+    assert plan.point_order() == [0, 5, 6, 7, 8, 1, 2, 3, 4, 9, 10, 11, 12]
+    assert [plan.base_point(p) for p in (3, 5, 9, 12)] == [3, 0, 4, 4]
+    assert plan.is_off_line(7) and not plan.is_off_line(4)
+    np.testing.assert_array_equal(plan.target_reading(6), [-20, 15, -20, 15])
+    np.testing.assert_array_equal(plan.target_reading(2), np.zeros(4))
+    with pytest.raises(ValueError, match="off-line poses 5..12"):
+        plan.target_pose(robot, 13)
+    for roll in plan.rolls_deg:
+        # The laser of an off-line pose sits where the box (the nominal laser moved 500 mm
+        # along the beam, roll-0 axes) reads its target, and its planned joints reach it.
+        box = BoxGeometry.from_nominal_pose(robot.laser_pose(q0), 500.0, half_width=np.inf, half_height=np.inf)
+        for p in (5, 9, 12):
+            laser = plan.target_pose(robot, p, roll) @ robot.laser
+            np.testing.assert_allclose(box.readings(laser)[0][:4], plan.target_reading(p), atol=1e-9)
+            q = plan.planned_joints(robot, p, roll)
+            np.testing.assert_allclose(robot.fk(q), plan.target_pose(robot, p, roll), atol=1e-6)
+            base = plan.planned_joints(robot, plan.base_point(p), roll)
+            assert np.max(np.abs(q - base)) < np.radians(5)  # the branch of its point on the line
+
+
+def test_plan_cli_predicts_off_line_beside_on_line(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    code = cli.main(["plan", "--robot", MH180_LASER, f"--nominal-joints={PLACEMENT}", "--points", "6",
+                     "--rolls", "0,90,180,270", "--offsets", "square:20x15", "--offset-points", "3",
+                     "--params", "lengths,joints", "--noise", "screen_mm=0.002,reading_scale_ppm=10",
+                     "--json", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "on the line" in printed and "with the off-line poses" in printed
+    assert "the length scale: a line has no scale" in printed  # dd4, in the on-line column's reasons
+    result = json.loads(out.read_text())
+    assert result["length_scale_seen"] is True and result["on_line"]["length_scale_seen"] is False
+    assert "dd4" in result["on_line"]["fixed"] and result["predicted"]["dd4"]["std"] < 0.2
+    assert result["off_line_poses"] == 4 * 3 * 4 and result["poses"] == 4 * (6 + 12)
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--offsets", "square:24x15"], "does not fit on screens"),
+    (["--offsets", "square:20x15", "--screen-half-size", "30,30", "--offset-points", "9"], "1..6"),
+    (["--offsets", "zigzag:3"], "--offsets"),
+    (["--offsets", "cross:5", "--screen-half-size", "1,1"], "no room"),
+    (["--spacing", "0"], "--spacing"),
+])
+def test_plan_cli_refuses_bad_off_line_designs(args, expected, capsys):
+    code = cli.main(["plan", "--robot", MH180_LASER, f"--nominal-joints={PLACEMENT}", "--points", "6", *args])
+    assert code != 0
+    err = capsys.readouterr().err.strip()
+    assert expected in err and "Traceback" not in err
