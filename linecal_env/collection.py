@@ -1,7 +1,8 @@
 """Walk a line with a policy and turn the accepted poses into an identification `DataSet`.
 
 One episode per point (:func:`run_point`); :func:`collect_line` walks every roll of the
-env's line, point 0 of each roll being its nominal pose (residual zero by definition).
+env's line, point 0 of each roll being its nominal pose (residual zero by definition), and
+the line's poses off it (:mod:`linecal_env.off_line`) after their points.
 The overnight scheduler uses :func:`run_point` directly so it can persist each pose before
 the next move.
 """
@@ -28,6 +29,8 @@ class PointOutcome:
     """What happened at one point of a line.
 
     ``reading``: the reading at acceptance relative to the nominal reading (mm, rad).
+    ``target``: what the point was adjusted to (x1, z1, x2, z2 mm, relative to the nominal
+    reading) for a pose off the line; None on the line.
     ``failure``: why a point was not accepted, ``detail`` the message that says more.
     """
 
@@ -43,6 +46,7 @@ class PointOutcome:
     failure: Failure | None = None
     detail: str = ""
     fusion: list = field(default_factory=list)
+    target: np.ndarray | None = None
 
     @property
     def residual(self) -> np.ndarray | None:
@@ -92,8 +96,13 @@ def run_point(env: LineCalEnv, policy: AdjustmentPolicy, point: int, roll_deg: f
         else:
             failure, detail = Failure.NOT_ACCEPTED, ""
         return PointOutcome(point, roll_deg, False, failure=failure, detail=detail, **counters(info))
-    return PointOutcome(point, roll_deg, True, joints=info["joints"], reading=BoxReading.from_observation(obs),
-                        fusion=info.get("fusion", []), **counters(info))
+    target = np.asarray(info["target"], dtype=float)
+    off_line = bool(np.any(target != 0))
+    # The observation is the reading relative to the target; store it relative to the nominal.
+    reading = BoxReading.from_observation(obs) + BoxReading.from_target(target) if off_line \
+        else BoxReading.from_observation(obs)
+    return PointOutcome(point, roll_deg, True, joints=info["joints"], reading=reading,
+                        fusion=info.get("fusion", []), target=target if off_line else None, **counters(info))
 
 
 def outcomes_to_dataset(
@@ -117,6 +126,7 @@ def outcomes_to_dataset(
         readings=readings,
         box=box,
         source=source,
+        targets=np.array([np.zeros(4) if o.target is None else o.target for o in ok]),
     )
 
 
@@ -136,7 +146,7 @@ def collect_line(
     rolls = env.line.rolls_deg if rolls_deg is None else tuple(rolls_deg)
     outcomes: list[PointOutcome] = []
     for roll in rolls:
-        for point in range(env.line.points):
+        for point in env.line.point_order():
             outcome = run_point(env, policy, point, roll)
             outcomes.append(outcome)
             if on_outcome:

@@ -13,7 +13,10 @@ A backend with the :class:`~linecal_env.backend.JogLimited` capability (the safe
 refuses an env whose jog limits exceed its own.
 
 Observation: ``Box((6,))`` float32 — camera 1 (x, z, gamma) and camera 2 (x, z, gamma)
-relative to the nominal reading, screen mm and degrees, from the detection pipeline on the
+relative to the episode's *target*, screen mm and degrees: the nominal reading, or for a pose
+deliberately off the line (:mod:`linecal_env.off_line`) the nominal reading plus the stated
+``(x1, z1, x2, z2)`` it is adjusted to (``info["target"]``; the plan's, or
+``reset(options={"target": ...})``), accepted within the threshold like any other point; from the detection pipeline on the
 backend's images (``readings="rendered"``) or from the backend's analytic readings
 (``readings="analytic"``); never from ground truth. Each camera's reading is several frames
 fused by the Kalman filter of :mod:`linecal_env.fusion`.
@@ -153,6 +156,7 @@ class LineCalEnv(gym.Env):
         self._reset_counters()
         self._roll = 0.0
         self._point = 0
+        self._target = BoxReading(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._last_obs = np.zeros(6, dtype=np.float32)
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -168,6 +172,7 @@ class LineCalEnv(gym.Env):
         self._roll = float(options.get("roll", self._roll))
         if options.get("retake_nominal"):
             self.session.forget_nominal(self._roll)
+        self._target = self._episode_target(options.get("target"))
         self._reset_counters()
         self._last_obs = np.zeros(6, dtype=np.float32)
         self.session.acceptance = self._acceptance()  # settings may have changed between episodes
@@ -247,6 +252,11 @@ class LineCalEnv(gym.Env):
         return self._point
 
     @property
+    def target(self) -> BoxReading:
+        """What the current episode adjusts to, relative to the nominal reading (mm, rad)."""
+        return self._target
+
+    @property
     def nominal_reading(self) -> BoxReading | None:
         """Absolute nominal reading of the current roll (mm, rad)."""
         return self.session.nominal(self._roll)
@@ -261,6 +271,7 @@ class LineCalEnv(gym.Env):
         :class:`BackendError` (:class:`ReadFailedError` for a failed read) if it cannot."""
         self._roll = float(roll_deg)
         self._point = 0
+        self._target = self.session.target(0)
         self._reset_counters()
         self._take_nominal(self._roll)
         reading = self.session.nominal(self._roll)
@@ -297,9 +308,18 @@ class LineCalEnv(gym.Env):
                                   self._failure or Failure.BACKEND)
         self.session.set_nominal(roll, reading, self._quality)
 
+    def _episode_target(self, stated) -> BoxReading:
+        """The episode's target: ``stated`` (x1, z1, x2, z2 mm) or the plan's for the point."""
+        if stated is None:
+            return self.session.target(self._point)
+        target = np.asarray(stated, dtype=float).reshape(-1)
+        if target.shape != (4,) or not np.all(np.isfinite(target)) or np.any(np.abs(target) > OBS_LIMIT_MM):
+            raise ValueError(f"target must be 4 finite readings x1, z1, x2, z2 within ±{OBS_LIMIT_MM:g} mm, got {stated!r}")
+        return BoxReading.from_target(target)
+
     def _observe(self, reading: BoxReading) -> tuple[np.ndarray, bool]:
         """Observation of an absolute reading; an accepted pose is remembered for the next points."""
-        obs = self.session.relative(reading, self._roll).observation()
+        obs = (self.session.relative(reading, self._roll) - self._target).observation()
         self._last_obs = obs
         success = self.session.accepts(obs)
         if success:
@@ -384,6 +404,7 @@ class LineCalEnv(gym.Env):
             "steps": self._steps,
             "sim_time": float(self.backend.time),
             "threshold_mm": self.threshold_mm,
+            "target": self._target.target(),
             "read_failure": self._failure if failed else None,
             "read_failure_detail": self._failure_detail if failed else "",
         }

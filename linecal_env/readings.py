@@ -6,7 +6,8 @@ line; camera 2's screen unfolded through the beam splitter). Units: mm and radia
 everywhere in the API. The same type holds an absolute reading (the nominal reading of a
 roll) and one relative to the nominal reading (what the env observes, a point's residual).
 
-Three other layouts exist for the same six numbers, and each has exactly one conversion here:
+Three other layouts exist for the same six numbers, and each has exactly one conversion here
+(and a pose off the line's target ``(x1, z1, x2, z2)``, :meth:`BoxReading.from_target`):
 
 - the env's observation: float32 ``(x1, z1, γ1, x2, z2, γ2)``, mm and **degrees**
   (:meth:`BoxReading.observation`, :meth:`BoxReading.from_observation`);
@@ -59,6 +60,17 @@ class BoxReading:
         return cls(o[0], o[1], float(np.radians(o[2])), o[3], o[4], float(np.radians(o[5])))
 
     @classmethod
+    def from_target(cls, target: np.ndarray) -> BoxReading:
+        """A target reading ``(x1, z1, x2, z2)`` mm on the two screens (a pose off the line,
+        :mod:`linecal_env.off_line`), the cross angles unchanged (zero)."""
+        t = np.asarray(target, dtype=float).reshape(4)
+        return cls(t[0], t[1], 0.0, t[2], t[3], 0.0)
+
+    def target(self) -> np.ndarray:
+        """The screen positions ``(x1, z1, x2, z2)`` mm (the layout of :meth:`from_target`)."""
+        return np.array([self.x1_mm, self.z1_mm, self.x2_mm, self.z2_mm])
+
+    @classmethod
     def from_residual(cls, residual: np.ndarray) -> BoxReading:
         """From a stored residual ``(x1, z1, x2, z2, γ1, γ2)``, mm and rad."""
         r = np.asarray(residual, dtype=float).reshape(6)
@@ -92,6 +104,9 @@ class BoxReading:
 
     def __sub__(self, other: BoxReading) -> BoxReading:
         return BoxReading.from_array(self.as_array() - other.as_array())
+
+    def __add__(self, other: BoxReading) -> BoxReading:
+        return BoxReading.from_array(self.as_array() + other.as_array())
 
 
 @dataclass(frozen=True)

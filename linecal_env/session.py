@@ -3,7 +3,9 @@
 An episode of :class:`~linecal_env.env.LineCalEnv` is one point; a *session* is the line it
 belongs to: the plan, the nominal reading of every roll (what "on the constraint" means),
 the poses accepted so far (from which the next point's start pose is predicted), the
-acceptance test and the reward. The env composes one session; the campaign restores a
+acceptance test and the reward. A pose off the line (:mod:`linecal_env.off_line`) has a
+*target*: the reading, relative to the nominal one, that it is adjusted to instead of zero
+(:meth:`LineSession.target`); it starts from its point's accepted pose moved across the beam. The env composes one session; the campaign restores a
 resumed night into it (stored nominal readings, stored accepted poses) through its public
 methods.
 
@@ -20,7 +22,7 @@ import numpy as np
 
 from linecal_env.backend import UnreachableError
 from linecal_env.fusion import FusedReading
-from linecal_env.line_plan import LinePlan, UnplannableLineError
+from linecal_env.line_plan import LinePlan, UnplannableLineError, tool_offset
 from linecal_env.readings import Acceptance, BoxReading
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, invert_transform, rotation_exp, rotation_log
@@ -167,6 +169,11 @@ class LineSession:
             raise KeyError(f"no nominal reading for roll {roll_deg:g}°")
         return reading - nominal
 
+    def target(self, point: int) -> BoxReading:
+        """What ``point`` is adjusted to, relative to the nominal reading: zero on the line,
+        the plan's target off it (mm; cross angles zero)."""
+        return BoxReading.from_target(self.plan.target_reading(point))
+
     # -- the planned branch ---------------------------------------------------------------
     def planned_joints(self, point: int, roll_deg: float) -> np.ndarray:
         """Planned controller angles (6,) rad of ``point`` at ``roll_deg``
@@ -196,11 +203,17 @@ class LineSession:
 
         From the two nearest accepted points before it, the drift per point (the true line as
         the nominal model sees it) is extrapolated; from one, the line direction is stepped
-        along; from none, the nominal model's line is used.
+        along; from none, the nominal model's line is used. A pose off the line starts from its
+        point's pose (accepted, or predicted so) moved across the beam to its target.
         """
         roll = float(roll_deg)
+        base = self.plan.base_point(point)
+        if base != point:
+            from_base = self._accepted.get(roll, {}).get(base) if self.predict_from_accepted else None
+            start = self.predicted_pose(base, roll) if from_base is None else from_base
+            return start @ tool_offset(self.robot, self.plan.target_reading(point), roll)
         planned = self.plan.target_pose(self.robot, point, roll)
-        done = [k for k in self.accepted_points(roll) if k < point]
+        done = [k for k in self.accepted_points(roll) if k < point]  # off-line poses are numbered after the line
         if not self.predict_from_accepted or not done:
             return planned
         poses = self._accepted[roll]

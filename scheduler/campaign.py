@@ -236,7 +236,7 @@ class Campaign:
 
     def _total_points(self) -> int:
         n_sets = self.config.sets if isinstance(self.config.sets, int) else 1
-        return n_sets * sum(len(line.rolls) * line.points for line in self.config.lines)
+        return n_sets * sum(len(line.rolls) * line.poses_per_roll for line in self.config.lines)
 
     def _make_env(self, line_id: int) -> LineCalEnv:
         cfg = self.config
@@ -278,7 +278,8 @@ class Campaign:
         if cached is not None:
             return cached
         spec = self.config.lines[line_id]
-        plan = LinePlan(q0, points=spec.points, spacing=spec.spacing_mm, rolls_deg=tuple(float(r) for r in spec.rolls))
+        plan = LinePlan(q0, points=spec.points, spacing=spec.spacing_mm, rolls_deg=tuple(float(r) for r in spec.rolls),
+                        off_line=spec.off_line_poses())
         params = self.config.identification.params
         names = DEFAULT_PARAMETERS if params is None else parse_parameter_list(",".join(params))
         backend = self._open_backend()
@@ -316,7 +317,7 @@ class Campaign:
                 for p in self.store.poses(set_id):  # resuming: walk on from the stored poses
                     if p["line"] == line_id and p["roll"] == float(roll):
                         env.session.accept_joints(roll, p["point"], np.array([p[f"q{i}"] for i in range(1, 7)]))
-                for point in range(spec.points):
+                for point in env.line.point_order():  # the line's points, each followed by its off-line poses
                     if (line_id, float(roll), point) in accepted or (line_id, float(roll), point) in rejected:
                         continue
                     if self._stop.is_set() or not cfg.time_window.is_open(self.now()):
@@ -329,7 +330,7 @@ class Campaign:
                         q, residual = outcome.accepted_pose()
                         stored = self.store.record_pose(
                             PoseRecord(set_id, line_id, float(roll), point, q, residual,
-                                       outcome.moves, outcome.images, outcome.sim_time),
+                                       outcome.moves, outcome.images, outcome.sim_time, outcome.target),
                             outcome.fusion, self._stamp(),
                         )
                         self._save_clock()

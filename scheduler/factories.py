@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from linecal_env.identification import BoxSpec, DataSet, IdentificationResult, N
 from linecal_env.identification.constraint_method import require_enough_data
 from linecal_env.identification.fitter import ConstraintFitter, box_from_json, fit_inputs_json
 from linecal_env.identification.multi_set import SetEstimate, combine_sets, identify_sets
+from linecal_env.identification.noise_model import PPM
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
 from linecal_env.policies import AdjustmentPolicy, make_policy
 from linecal_env.robot_model import RobotModel
@@ -56,6 +58,7 @@ def set_dataset(store: CampaignStore, set_id: int, box: BoxSpec) -> DataSet:
         readings=np.array([[p["x1"], p["z1"], p["x2"], p["z2"], 0.5 * (p["gamma"] + p["gamma2"])] for p in poses]),
         box=box,
         source=f"{store.path} set {set_id}",
+        targets=np.array([p.get("target") or [0.0] * 4 for p in poses]),  # off-line poses: their target
     )
 
 
@@ -73,8 +76,19 @@ def campaign_noise(config: RunConfig, backend: Backend) -> NoiseModel:
     backend's per-frame figure, the worse camera's); where the arm really stops scatters by
     the backend's joint repeatability, which the joints it reports don't show.
     """
-    return NoiseModel.for_fused_readings(backend.reading_repeatability(), config.fusion.target_std_ratio,
-                                         backend.joint_repeatability_rad())
+    noise = NoiseModel.for_fused_readings(backend.reading_repeatability(), config.fusion.target_std_ratio,
+                                          backend.joint_repeatability_rad())
+    return with_reading_scale(noise, config)
+
+
+def with_reading_scale(noise: NoiseModel, config: RunConfig) -> NoiseModel:
+    """``noise`` with the run config's stated scale accuracy of the cameras (ppm), if it states one."""
+    ident = config.identification
+    if ident.reading_scale_ppm is not None:
+        noise = replace(noise, reading_scale_rel=ident.reading_scale_ppm * PPM)
+    if ident.reading_scale_camera_ppm is not None:
+        noise = replace(noise, reading_scale_camera_rel=ident.reading_scale_camera_ppm * PPM)
+    return noise
 
 
 def fit(config: RunConfig, robot: RobotModel, data: DataSet, noise: NoiseModel) -> IdentificationResult:

@@ -6,6 +6,8 @@ Example (``configs/runs/demo-sim.yaml``)::
     backend: {kind: sim, cell: ../cells/default.yaml}   # or fanuc_rmi / motoman_hses + hardware
     lines:
       - {points: 10, spacing_mm: -40, rolls: [0, 90, 180, 270]}
+        # optional poses off the line (linecal_env.off_line): the length scale a line lacks
+        # off_line: {offsets: "ring:22x16:16", at_points: all}
     sets: 3                        # or "until_window_closes"
     policy: jacobian               # thesis | jacobian | learned
     threshold_px: 3
@@ -39,6 +41,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from linecal_env.config_base import StrictModel
 from linecal_env.identification import EstimatorName
+from linecal_env.off_line import MAX_POSES_PER_ROLL, OffLineError, OffLinePoses
 from linecal_env.policies import PolicyName
 from linecal_env.robot_config import ConfigError, format_validation_error, read_yaml
 from linecal_env.shipped import shipped_configs
@@ -95,11 +98,46 @@ class BackendSpec(StrictModel):
         return self.hardware
 
 
+class OffLineSpec(StrictModel):
+    """Poses off the line (:class:`~linecal_env.off_line.OffLinePoses`): ``offsets`` in the
+    pattern syntax (``ring:22x16:16``, ``square:20x15``, ``cross:R``, ``x,z;x,z``; mm on both
+    screens) at ``at_points`` (``all``, a count, or a list of point indices)."""
+
+    offsets: str
+    at_points: Literal["all"] | int | list[int] = "all"
+
+
 class LineSpec(StrictModel):
     points: int = Field(10, ge=2, le=500)
     spacing_mm: float = Field(-40.0, ge=-1000.0, le=1000.0)
     rolls: list[float] = Field([0.0], min_length=1, max_length=36)
     nominal_joints_deg: list[float] | None = Field(None, min_length=6, max_length=6)
+    off_line: OffLineSpec | None = None
+
+    @model_validator(mode="after")
+    def _off_line_fits(self) -> LineSpec:
+        self.off_line_poses()  # a bad pattern or point fails with the config, before any motion
+        return self
+
+    def off_line_poses(self) -> OffLinePoses | None:
+        """The line's off-line design; ValueError (named in the config error) if it is not one."""
+        if self.off_line is None:
+            return None
+        try:
+            design = OffLinePoses.parse(self.off_line.offsets, self.off_line.at_points, self.points)
+            design.points_of(self.points)
+        except OffLineError as exc:
+            raise ValueError(f"off_line: {exc}") from None
+        if self.points + design.count(self.points) > MAX_POSES_PER_ROLL:
+            raise ValueError(f"off_line: {design.count(self.points)} off-line poses per roll is more than "
+                             f"{MAX_POSES_PER_ROLL} with the line's points")
+        return design
+
+    @property
+    def poses_per_roll(self) -> int:
+        """The line's points and its off-line poses."""
+        design = self.off_line_poses()
+        return self.points + (0 if design is None else design.count(self.points))
 
     @field_validator("spacing_mm")
     @classmethod
@@ -162,6 +200,11 @@ class SuspenderSpec(StrictModel):
 class IdentificationSpec(StrictModel):
     method: EstimatorName = "constraint"
     params: list[str] | None = None
+    # The cameras' scale accuracy (1 sigma, ppm) for poses off the line: the calibration
+    # target's (reading_scale_ppm; None: the noise model's default, a printed target's 1000)
+    # and each camera's own (reading_scale_camera_ppm). See NoiseModel.
+    reading_scale_ppm: float | None = Field(None, ge=0, le=1e5)
+    reading_scale_camera_ppm: float | None = Field(None, ge=0, le=1e5)
 
 
 class RunConfig(StrictModel):
@@ -253,7 +296,22 @@ class RunConfig(StrictModel):
         return _hash(self.model_dump(exclude={"output", "window", "sets"}))
 
 
+#: Keys added after the first run configs, left out of the digest while unset, so a config
+#: that does not use them keeps the digest its campaigns were bound to.
+_LATER_LINE_KEYS = ("off_line",)
+_LATER_IDENTIFICATION_KEYS = ("reading_scale_ppm", "reading_scale_camera_ppm")
+
+
 def _hash(payload: dict) -> str:
+    payload = json.loads(json.dumps(payload))
+    for line in payload.get("lines", []):
+        for key in _LATER_LINE_KEYS:
+            if line.get(key) is None:
+                line.pop(key, None)
+    ident = payload.get("identification", {})
+    for key in _LATER_IDENTIFICATION_KEYS:
+        if ident.get(key) is None:
+            ident.pop(key, None)
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -6,7 +6,11 @@ was accepted, and the UNIQUE key (set, line, roll, point) means a resumed campai
 store a pose twice. Opening a file checks it first (schema, version, ``PRAGMA integrity_check``):
 an empty, foreign or damaged file is refused in one line before anything is written to it.
 Units as in the API: mm and rad; readings are relative to the nominal
-reading of their (set, line, roll) except in ``nominals``.
+reading of their (set, line, roll) except in ``nominals``. A pose deliberately off the line
+(:mod:`linecal_env.off_line`) also has a row in ``pose_targets``: the reading it was adjusted
+to (``x1, z1, x2, z2`` mm, relative to the nominal reading), committed with the pose. That
+table came after schema version 1 and is optional: a file without it is a campaign whose poses
+are all on the line, and it is added the first time such a file is opened for writing.
 """
 
 from __future__ import annotations
@@ -51,6 +55,15 @@ CREATE TABLE IF NOT EXISTS events (
 );
 CREATE TABLE IF NOT EXISTS results (
     set_id INTEGER PRIMARY KEY, result TEXT NOT NULL
+);
+"""
+
+# Tables added after SCHEMA_VERSION 1 without changing it: a file may lack them (older LineCal).
+OPTIONAL_SCHEMA = """
+CREATE TABLE IF NOT EXISTS pose_targets (
+    set_id INTEGER NOT NULL, line INTEGER NOT NULL, roll REAL NOT NULL, point INTEGER NOT NULL,
+    x1 REAL NOT NULL, z1 REAL NOT NULL, x2 REAL NOT NULL, z2 REAL NOT NULL,
+    PRIMARY KEY (set_id, line, roll, point)
 );
 """
 
@@ -127,6 +140,7 @@ class PoseRecord:
     moves: int
     images: int
     sim_time: float
+    target: np.ndarray | None = None  # (4,) x1, z1, x2, z2 mm for a pose off the line; None on it
 
 
 class CampaignStore:
@@ -167,6 +181,7 @@ class CampaignStore:
             if legacy:  # a LineCal 0.1 campaign: it gets the id and version it lacked
                 self._db.execute(f"PRAGMA application_id={APPLICATION_ID}")
                 self._db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+            self._db.executescript(OPTIONAL_SCHEMA)
         except sqlite3.DatabaseError as exc:
             self.close()
             raise StoreError(f"{self.path}: not a usable campaign database ({exc}); {_FIX_DAMAGED}") from None
@@ -210,6 +225,7 @@ class CampaignStore:
                 db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
                 db.execute("PRAGMA journal_mode=WAL")
                 db.executescript(SCHEMA)
+                db.executescript(OPTIONAL_SCHEMA)
             finally:
                 db.close()  # last connection: the WAL is checkpointed into the file
             fd = os.open(tmp, os.O_RDONLY)
@@ -334,6 +350,7 @@ class CampaignStore:
     def record_pose(self, pose: PoseRecord, fusion: list, at: str) -> bool:
         """Commit one accepted pose durably; False (nothing written) if it is already stored."""
         r = np.asarray(pose.residual, dtype=float)
+        target = None if pose.target is None else np.asarray(pose.target, dtype=float).reshape(4)
         try:
             with self._tx():
                 self._db.execute(
@@ -343,6 +360,9 @@ class CampaignStore:
                     (pose.set_id, pose.line, pose.roll, pose.point, *map(float, pose.q),
                      *map(float, r), pose.moves, pose.images, pose.sim_time, json.dumps(fusion), at),
                 )
+                if target is not None and np.any(target != 0):
+                    self._db.execute("INSERT INTO pose_targets VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                                     (pose.set_id, pose.line, pose.roll, pose.point, *map(float, target)))
         except sqlite3.IntegrityError:
             return False
         return True
@@ -352,10 +372,23 @@ class CampaignStore:
         return {(int(a), float(b), int(c)) for a, b, c in rows}
 
     def poses(self, set_id: int | None = None) -> list[dict]:
+        """Accepted poses in (set, line, roll, point) order; ``target`` is the (4,) list of a
+        pose off the line, None for a pose on it."""
         sql = "SELECT * FROM poses" + (" WHERE set_id=?" if set_id is not None else "") + " ORDER BY set_id, line, roll, point"
         cur = self._db.execute(sql, () if set_id is None else (set_id,))
         names = [d[0] for d in cur.description]
-        return [dict(zip(names, row)) for row in cur]
+        rows = [dict(zip(names, row)) for row in cur]
+        targets = self._targets(set_id)
+        for p in rows:
+            p["target"] = targets.get((p["set_id"], p["line"], p["roll"], p["point"]))
+        return rows
+
+    def _targets(self, set_id: int | None) -> dict[tuple, list[float]]:
+        """(set, line, roll, point) → target of the off-line poses ({} for a file without the table)."""
+        if self._db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='pose_targets'").fetchone() is None:
+            return {}
+        sql = "SELECT * FROM pose_targets" + (" WHERE set_id=?" if set_id is not None else "")
+        return {tuple(r[:4]): list(r[4:]) for r in self._db.execute(sql, () if set_id is None else (set_id,))}
 
     def record_rejected_point(self, set_id: int, line: int, roll: float, point: int, reason: str, moves: int, at: str) -> None:
         with self._tx():

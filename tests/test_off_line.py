@@ -112,3 +112,25 @@ def test_plan_cli_refuses_bad_off_line_designs(args, expected, capsys):
     assert code != 0
     err = capsys.readouterr().err.strip()
     assert expected in err and "Traceback" not in err
+
+
+def test_the_session_starts_an_off_line_pose_from_its_accepted_point():
+    from linecal_env.line_plan import tool_offset
+    from linecal_env.readings import Acceptance, BoxReading
+    from linecal_env.session import LineSession
+
+    robot = load_robot(MH180_LASER)
+    q0 = np.radians([float(v) for v in PLACEMENT.split(",")])
+    plan = LinePlan(q0, 3, -100.0, (90.0,), off_line=OffLinePoses.parse("cross:10", [1]))
+    session = LineSession(plan, robot, Acceptance((0.06, 0.06), 0.05))
+    assert session.target(0) == BoxReading(0, 0, 0, 0, 0, 0)
+    assert session.target(5) == BoxReading.from_target([0, 10, 0, 10])
+    assert session.target(5).target().tolist() == [0, 10, 0, 10]
+    np.testing.assert_allclose(session.predicted_pose(5, 90.0), plan.target_pose(robot, 5, 90.0), atol=1e-9)
+    accepted = plan.target_pose(robot, 1, 90.0) @ homogeneous(np.eye(3), [0.3, -0.2, 0.1])  # where the arm really was
+    session.accept(90.0, 1, accepted)
+    np.testing.assert_allclose(session.predicted_pose(5, 90.0),
+                               accepted @ tool_offset(robot, [0, 10, 0, 10], 90.0), atol=1e-9)
+    session.accept(90.0, 5, plan.target_pose(robot, 5, 90.0))  # an accepted off-line pose does not steer the line
+    np.testing.assert_allclose(session.predicted_pose(2, 90.0)[:3, 3],
+                               (accepted @ homogeneous(np.eye(3), [0, -100.0, 0]))[:3, 3], atol=1e-9)

@@ -58,9 +58,10 @@ class PolicyContext:
 
 def _distances_at_point(env, nominal: tuple[float, float]) -> tuple[float, float]:
     """Screen distances (mm) at the env's current point: point k sits k·spacing along tool +Y
-    from the nominal pose (spacing < 0 moves away from the box, so the screens get farther)."""
+    from the nominal pose (spacing < 0 moves away from the box, so the screens get farther);
+    a pose off the line at its point's distance."""
     line = getattr(env, "line", None)
-    travel = -env.point * line.spacing if line is not None else 0.0
+    travel = -line.base_point(env.point) * line.spacing if line is not None else 0.0
     return float(nominal[0] + travel), float(nominal[1] + travel)
 
 

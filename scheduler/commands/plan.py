@@ -58,7 +58,9 @@ MAX_POINTS = 500  # poses per roll (a run config's line has at most as many)
 MAX_LINE_LENGTH_MM = 10_000.0
 MAX_BOX_DISTANCE_MM = 20_000.0
 DEFAULT_SCREEN_HALF_MM = (25.0, 18.75)  # the EO-5012's field on the shipped cells' screens: 50 mm x 37.5 mm
-SCREEN_MARGIN_MM = 2.0  # an offset leaves this much of the field to the cross's arms
+# An offset leaves this much of the field: the cross's arms need some of it, and the nominal
+# reading itself sits up to ~1 mm off the screen's centre on the shipped cells.
+SCREEN_MARGIN_MM = 3.0
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
 
 
