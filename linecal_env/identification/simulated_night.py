@@ -16,6 +16,12 @@ jogging loop), in milliseconds per set:
   the two cameras as the campaign stores it);
 - **joint repeatability**: where the arm really stands differs from the recorded controller
   angles by Gaussian noise per joint (rad), independently at every stop;
+- optionally **poses off the line** (``design.off_line``, :mod:`linecal_env.off_line`): each
+  roll's points are followed by its off-line poses, each its point's line pose moved across
+  the beam to its target (:func:`~linecal_env.optics.box_geometry.offset_for_reading`) and
+  accepted within the threshold of it like any point; the cameras' maps may be off in scale by
+  ``design.reading_scale_error`` (ε1, ε2: every relative reading of camera k ``(1 + ε_k)``
+  times the true one);
 - optionally a **bump**: the box is moved rigidly (``bump_mm`` in a random direction and
   ``bump_rad`` about a random axis) after a given pose of one set and stays there; the
   adjustment then drives the laser onto the moved box's line, so the rest of that group is on
@@ -36,8 +42,9 @@ import numpy as np
 
 from linecal_env.identification.dataset import BoxSpec, DataSet
 from linecal_env.identification.ideal_data import UnreachableLineError, polish_ik
-from linecal_env.line_plan import LinePlan
-from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle
+from linecal_env.line_plan import LinePlan, UnplannableLineError
+from linecal_env.off_line import OffLinePoses
+from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle, offset_for_reading
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, invert_transform, rotation_exp
 
@@ -72,13 +79,25 @@ class Bump:
 
 @dataclass(frozen=True)
 class NightDesign:
-    """A campaign's design: ``sets`` × one line of ``points`` × ``rolls_deg``, from ``nominal_joints``."""
+    """A campaign's design: ``sets`` × one line of ``points`` × ``rolls_deg``, from ``nominal_joints``.
+
+    ``roll_joints``: each roll's planned point-0 angles (rad; the campaign's planned IK
+    branches, :meth:`LinePlan.with_planned_branches`), None: the branch nearest
+    ``nominal_joints``. ``off_line``: poses off the line; ``reading_scale_error``: (ε1, ε2).
+    """
 
     nominal_joints: np.ndarray
     sets: int = 3
     points: int = 12
     spacing_mm: float = -100.0
     rolls_deg: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
+    roll_joints: tuple[np.ndarray, ...] | None = None
+    off_line: OffLinePoses | None = None
+    reading_scale_error: tuple[float, float] = (0.0, 0.0)
+
+    def line_plan(self) -> LinePlan:
+        return LinePlan(np.asarray(self.nominal_joints, dtype=float), self.points, self.spacing_mm, self.rolls_deg,
+                        self.roll_joints, self.off_line)
 
 
 def simulate_night(
@@ -97,12 +116,14 @@ def simulate_night(
     box as placed (base frame), ``spec`` what the campaign records of it (distance from the
     nominal laser origin to screen 1, screen separation; mm). Raises :class:`UnreachableLineError` if a pose is out of reach.
     """
-    plan = LinePlan(np.asarray(design.nominal_joints, dtype=float), design.points, design.spacing_mm, design.rolls_deg)
+    plan = design.line_plan()
+    off = [] if design.off_line is None else design.off_line.poses(design.points)
+    scale = 1.0 + np.repeat(np.asarray(design.reading_scale_error, dtype=float), 2)
     current_box = box
     parts = []
     for set_id in range(design.sets):
         pose_in_set = 0
-        joints, readings, rolls = [], [], []
+        joints, readings, rolls, targets = [], [], [], []
         for roll in design.rolls_deg:
             q_nominal = _nominal_joints(robot, plan, roll)
             scatter_nominal = rng.normal(0.0, 1.0, 6) * np.asarray(noise.joint_rad)
@@ -111,24 +132,34 @@ def simulate_night(
             q_prev = q_nominal + scatter_nominal
             group_q = [q_nominal]
             group_r = [np.zeros(5)]
+            group_t = [np.zeros(4)]
+            on_line_q = {0: q_prev}
             pose_in_set += 1
-            for k in range(1, design.points):
+            order = [(k, None) for k in range(1, design.points)] + off
+            for k, offset in order:
                 if bump is not None and bump.set_id == set_id and pose_in_set == bump.after_pose:
                     moved = _bumped(current_box, bump, rng)
                     line = moved.pose @ invert_transform(current_box.pose) @ line
                     current_box = moved
                 target = line @ homogeneous(np.eye(3), [0.0, k * design.spacing_mm, 0.0])
+                if offset is not None:  # off the line: moved across the beam to read ``offset``
+                    to_screen1 = -float((current_box._inverse @ target)[1, 3])
+                    target = target @ offset_for_reading(offset, to_screen1, current_box.screen2_y, roll)
                 target = target @ _acceptance_offset(current_box, target, noise, rng)
-                q_true = _ik(true_robot, target, q_prev)
-                q_prev = q_true
+                q_true = _ik(true_robot, target, q_prev if offset is None else on_line_q[k])
+                if offset is None:
+                    q_prev = on_line_q[k] = q_true
                 group_q.append(q_true - rng.normal(0.0, 1.0, 6) * np.asarray(noise.joint_rad))
                 reading = _read(current_box, true_robot.laser_pose(q_true)[None], noise, rng)[0] - nominal_reading
                 reading[4] = fold_cross_angle(reading[4])
+                reading[:4] *= scale
                 group_r.append(reading)
+                group_t.append(np.zeros(4) if offset is None else offset)
                 pose_in_set += 1
             joints += group_q
             readings += group_r
-            rolls += [int(round(roll))] * design.points
+            targets += group_t
+            rolls += [int(round(roll))] * len(group_q)
         n = len(joints)
         parts.append(
             DataSet(
@@ -139,17 +170,19 @@ def simulate_night(
                 readings=np.array(readings),
                 box=spec,
                 source="simulated night",
+                targets=np.array(targets) if off else None,
             )
         )
     return DataSet.concatenate(parts)
 
 
 def _nominal_joints(robot: RobotModel, plan: LinePlan, roll_deg: float) -> np.ndarray:
-    T = plan.target_pose(robot, 0, roll_deg)
-    sols = robot.ik(T, q_ref=plan.nominal_joints)
-    if len(sols) == 0:
-        raise UnreachableLineError(f"roll {roll_deg:g}: nominal pose out of reach")
-    return sols[0]
+    """The planned angles of the roll's nominal pose (its planned branch, or the one nearest
+    the nominal joints)."""
+    try:
+        return plan.planned_joints(robot, 0, roll_deg)
+    except UnplannableLineError as exc:
+        raise UnreachableLineError(f"roll {roll_deg:g}: nominal pose out of reach ({exc})") from None
 
 
 def _ik(robot: RobotModel, laser_target: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
