@@ -1,6 +1,6 @@
 """Benchmark: lengths and scale from poses off the line (issue 17), on both shipped robots.
 
-    python bench/bench_off_line.py [--trials 60] [--nights 5] [--out docs/bench_off_line.md]
+    python bench/bench_off_line.py [--trials 80] [--nights 10] [--out docs/bench_off_line.md]
 
 1. **Design analysis** (``linecal plan``'s prediction, the CRB from the identification's own
    design Jacobian), for each shipped cell (``default``: Motoman MH180; ``emulated_fanuc``:
@@ -44,6 +44,7 @@ from linecal_env.calibration import (
     model_reach,
     validate_accuracy,
 )
+from linecal_env.calibration.predicted_accuracy import predicted_accuracy
 from linecal_env.collection import box_spec
 from linecal_env.identification import DataSet, NoiseModel, identify
 from linecal_env.identification.dataset import BoxSpec
@@ -215,13 +216,18 @@ def analysis(cell: Cell, trials: int, seed: int) -> tuple[list[str], np.ndarray]
 
 # -- 2. accuracy on the default cell's own arm ------------------------------------------------
 def validate(cell: Cell, start: RobotModel, data: DataSet, noise: NoiseModel,
-             names: tuple[str, ...] = DEFAULT_PARAMETERS) -> tuple[float, float, tuple[str, ...]]:
+             names: tuple[str, ...] = DEFAULT_PARAMETERS) -> tuple[float, float, float, tuple[str, ...]]:
+    """Relative distance RMS before and after correction (mm), the fit's own predicted 1σ of it
+    (its covariance propagated, held parameters not included), and what it held."""
     result = identify(start, data, names, noise)
-    corrected = correct_robot(start, IdentifiedParameters.from_result(result)).model
+    identified = IdentifiedParameters.from_result(result)
+    corrected = correct_robot(start, identified).model
+    sampling = WorkspaceSampling(floor_z_mm=cell.floor_mm)
     report = validate_accuracy(cell.robot, corrected, model_reach(cell.true_robot), VALIDATION_POSES, VALIDATION_SEED,
-                               sampling=WorkspaceSampling(floor_z_mm=cell.floor_mm))
+                               sampling=sampling)
+    predicted = predicted_accuracy(start, identified, sampling=sampling).distance_mm
     return (report.stats(BEFORE)["relative_distance_mm"].rms, report.stats(AFTER)["relative_distance_mm"].rms,
-            result.fixed)
+            predicted, result.fixed)
 
 
 def accuracy(cell: Cell, searched: np.ndarray, nights: int, seed: int) -> list[str]:
@@ -238,20 +244,23 @@ def accuracy(cell: Cell, searched: np.ndarray, nights: int, seed: int) -> list[s
          planned(cell, searched, off_line(*OFF_LINE)), NIGHT_SETS["off"]),
     )
     out = ["| design | poses per night | relative distance RMS before (mm) | after, noise-free | after, the cell's "
-           f"noise ({nights} nights) | held |", "|---|---|---|---|---|---|"]
+           f"noise: mean ± std over {nights} nights (worst) | the fit's predicted 1σ | held |", "|---|---|---|---|---|---|---|"]
     for label, start, plan, sets in designs:
         names = DEMO_PARAMETERS if "demo's" in label else DEFAULT_PARAMETERS
         design = NightDesign(plan.nominal_joints, sets, POINTS, SPACING, ROLLS, plan.roll_joints, plan.off_line)
         box = box_at(cell, plan.nominal_joints)
         data = simulate_night(cell.robot, cell.true_robot, box, cell.box, design, quiet, np.random.default_rng(seed))
-        before, exact, held = validate(cell, start, data, cell.noise, names)
-        noisy = []
+        before, exact, _, held = validate(cell, start, data, cell.noise, names)
+        noisy, sigma = [], []
         for k in range(nights):
             data = simulate_night(cell.robot, cell.true_robot, box, cell.box, design, cell.night_noise,
                                   np.random.default_rng(seed + 1 + k))
-            noisy.append(validate(cell, start, data, cell.noise, names)[1])
-        out.append(f"| {label} | {data.n_poses} | {before:.3f} | {exact:.4f} | {np.mean(noisy):.4f} ± {np.std(noisy):.4f}"
-                   f" | {', '.join(n for n in held if n in LENGTHS + ('dtheta6', 'laser_x', 'laser_z'))} |")
+            _, after, predicted, _ = validate(cell, start, data, cell.noise, names)
+            noisy.append(after)
+            sigma.append(predicted)
+        out.append(f"| {label} | {data.n_poses} | {before:.3f} | {exact:.4f} | {np.mean(noisy):.4f} ± {np.std(noisy):.4f} "
+                   f"({np.max(noisy):.4f}) | {np.mean(sigma):.4f} | "
+                   f"{', '.join(n for n in held if n in LENGTHS + ('dtheta6', 'laser_x', 'laser_z'))} |")
     out.append("")
     return out
 
@@ -288,8 +297,8 @@ def robot_time(cell_name: str, q0: np.ndarray, pattern: tuple[str, str] | None, 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--trials", type=int, default=60, help="random box placements searched per robot")
-    parser.add_argument("--nights", type=int, default=5, help="noisy nights per design (accuracy)")
+    parser.add_argument("--trials", type=int, default=80, help="random box placements searched per robot")
+    parser.add_argument("--nights", type=int, default=10, help="noisy nights per design (accuracy)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent / "docs" / "bench_off_line.md")
     args = parser.parse_args()

@@ -60,6 +60,10 @@ class PointOutcome:
             raise ValueError(f"point {self.point} at roll {self.roll_deg:g}° has no accepted pose: {self.describe()}")
         return self.joints, residual
 
+    def target_or_zero(self) -> np.ndarray:
+        """The target (x1, z1, x2, z2 mm), zeros for a point on the line."""
+        return np.zeros(4) if self.target is None else np.asarray(self.target, dtype=float)
+
     @property
     def reason(self) -> str | None:
         """The failure's token (``"no-cross"``, ...), as the store and the CLI record it."""

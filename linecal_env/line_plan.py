@@ -208,9 +208,10 @@ class LinePlan:
         :class:`~linecal_env.identification.noise_model.NoiseModel` the identification will
         weight by; ``names``: the parameters it will identify (default list if None). Every
         combination of the rolls' reachable branches is scored by the condition number of
-        the identification at the planned poses (coordinate descent beyond
+        the identification at the planned poses of the line (coordinate descent beyond
         :data:`MAX_EXHAUSTIVE_COMBINATIONS`); ties keep the branch nearest
-        ``nominal_joints``. Deterministic: the same inputs give the same branches.
+        ``nominal_joints``. Deterministic: the same inputs give the same branches. Poses off
+        the line take their point's branch and do not enter the choice.
         """
         candidates, paths = [], []
         for roll in self.rolls_deg:

@@ -336,7 +336,7 @@ class Campaign:
                         self._save_clock()
                         bar.update(1)
                         bar.set_postfix(set=set_id, roll=roll, moves=outcome.moves,
-                                        resid_mm=f"{np.max(np.abs(residual[:4])):.4f}")
+                                        resid_mm=f"{np.max(np.abs(residual[:4] - outcome.target_or_zero())):.4f}")
                         if not stored:
                             self.event("duplicate", f"pose {point} already stored", set_id, point)
                     else:

@@ -152,7 +152,8 @@ def quality_flags(identified: IdentifiedParameters, doc: dict[str, Any]) -> list
     scale = scale_lengths(doc)
     if scale:
         flags.append(f"a line has no scale: {', '.join(scale)} held as a combination of other lengths, so "
-                     "relative distances keep that share of its true error; put one length known beforehand in "
+                     "relative distances keep that share of its true error; add poses off the line (run config "
+                     "lines.off_line, designed with linecal plan --offsets) or put one length known beforehand in "
                      "the robot config's errors to remove it (docs/BENCHMARKS.md, 'A line has no scale')")
     return flags
 

@@ -103,8 +103,11 @@ def campaign_summary(store: CampaignStore, across_sets: Callable[[dict], dict] |
 
 
 def _residuals(poses: Sequence[dict]) -> np.ndarray:
-    """(N, 4) residual readings x1, z1, x2, z2 (mm)."""
-    return np.array([[p[c] for c in CHANNELS] for p in poses], dtype=float).reshape(-1, len(CHANNELS))
+    """(N, 4) residual readings x1, z1, x2, z2 (mm): what was left at acceptance, relative to
+    the target of a pose off the line (its reading less the offset it was adjusted to)."""
+    readings = np.array([[p[c] for c in CHANNELS] for p in poses], dtype=float).reshape(-1, len(CHANNELS))
+    targets = np.array([p.get("target") or [0.0] * len(CHANNELS) for p in poses], dtype=float)
+    return readings - targets.reshape(readings.shape)
 
 
 def residual_stats(poses: Sequence[dict]) -> dict[str, list[dict[str, Any]]]:

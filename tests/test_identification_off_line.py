@@ -21,8 +21,10 @@ from linecal_env.identification import (
     plan,
 )
 from linecal_env.identification.constraint_model import ConstraintModel
-from linecal_env.identification.dataset import parse_csv, to_csv_text
+from linecal_env.identification.dataset import BoxSpec, parse_csv, to_csv_text
+from linecal_env.identification.simulated_night import NightDesign, NightNoise, simulate_night
 from linecal_env.off_line import OffLinePoses
+from linecal_env.optics.box_geometry import BoxGeometry
 from linecal_env.rotations import homogeneous
 
 ROBOT = load_robot("configs/hardware/robot_motoman_mh180_laser.yaml")
@@ -118,3 +120,21 @@ def test_off_line_data_that_cannot_be_used_are_refused():
     first_off = d.subset(np.r_[np.flatnonzero(d.off_line)[:1], np.arange(d.n_poses)])
     with pytest.raises(DataSetError, match="is off the line"):
         identify(ROBOT, first_off)
+
+
+def test_a_simulated_night_reads_its_targets_through_each_cameras_scale():
+    box = BoxGeometry.from_nominal_pose(TRUE.laser_pose(Q0), 500.0, 150.0, half_width=25.0, half_height=18.75)
+    design = NightDesign(Q0, sets=2, points=4, spacing_mm=-100.0, rolls_deg=(0.0, 90.0),
+                         off_line=OffLinePoses.parse("square:20x15", [0, 3]), reading_scale_error=(1e-3, -2e-3))
+    exact = NightNoise((0.0, 0.0), 0.0, (0.0,) * 6, 0.0, 0.0)
+    data = simulate_night(ROBOT, TRUE, box, BoxSpec(500.0, 150.0), design, exact, np.random.default_rng(0))
+    off = data.off_line
+    assert data.n_poses == 2 * 2 * (4 + 8) and off.sum() == 2 * 2 * 8
+    # Each camera's scale error (0.02 and 0.04 mm at 20 mm); the rest is the other rolls' lines
+    # meeting the box a little obliquely (the laser's mounting errors).
+    np.testing.assert_allclose(data.readings[off, :2], data.targets[off, :2] * (1 + 1e-3), atol=1e-4)
+    np.testing.assert_allclose(data.readings[off, 2:4], data.targets[off, 2:4] * (1 - 2e-3), atol=1e-4)
+    np.testing.assert_allclose(data.readings[~off, :4], 0.0, atol=1e-9)
+    noisy = simulate_night(ROBOT, TRUE, box, BoxSpec(500.0, 150.0), design, NightNoise(), np.random.default_rng(0))
+    residual = noisy.readings[noisy.off_line, :4] - noisy.targets[noisy.off_line]
+    assert 0 < np.abs(residual).max() < NightNoise().tolerance_mm + 0.1  # accepted within the threshold
