@@ -176,7 +176,7 @@ def length_row(label: str, p: PlanResult, sets: int) -> str:
 def analysis(cell: Cell, trials: int, seed: int) -> tuple[list[str], np.ndarray]:
     t0 = time.perf_counter()
     best, score, valid = search(cell, trials, seed)
-    out = [f"### {CELLS[cell.name]} (`{cell.name}` cell)", ""]
+    out = [f"#### {CELLS[cell.name]} (`{cell.name}` cell)", ""]
     out.append(f"Placement search: {valid} of {trials} random placements plannable (every roll's points inside "
                f"the limits); best {np.round(np.degrees(best), 1).tolist()} deg, worst length std "
                f"{score:.4f} mm with {SEARCH_DESIGN[0]} at {SEARCH_DESIGN[1]} points ({time.perf_counter() - t0:.0f} s).")

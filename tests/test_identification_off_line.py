@@ -56,9 +56,9 @@ def test_off_line_poses_give_the_scale_a_line_lacks():
     assert "dd4" not in off.fixed and off.fixed_reasons.get("dd3", "").startswith("indistinguishable")  # J2 ∥ J3
     for name in LENGTHS:
         assert off.value(name) == pytest.approx(ERRORS.get(name), abs=1e-8), name
-    # An offset turns with J6, so J6's zero shows too — with the laser's roll about the same axis.
-    assert "laser_ry" in off.fixed and "dtheta6" not in off.fixed and "dtheta6" in on_line.fixed
-    assert off.value("dtheta6") == pytest.approx(ERRORS.get("dtheta6") + ERRORS.get("laser_ry"), abs=1e-8)
+    # Relative readings do not say how the box is turned about the beam against the cross, so the
+    # cross's own roll (J6's zero, with the laser on the J6 axis) stays as invisible as on the line.
+    assert "dtheta6" in off.fixed and "dtheta6" in on_line.fixed
     assert off.reading_scale["off_line_poses"] == 4 * OFF.count(6)
     assert "reading_scale" in off.to_json() and "reading_scale" not in on_line.to_json()
 

@@ -30,6 +30,16 @@ extra residual per ε, ``ε`` whitened by its prior. The ε are nuisance paramet
 groups' lines), so their uncertainty reaches every std. On-line data get no ε (their readings
 are near zero: the scale does not enter).
 
+The readings are relative to each group's nominal reading, so they do not say how the box is
+turned about the beam relative to the cross at the nominal pose (the cross angle there reads
+zero by definition, whatever the box's roll). A group with poses off the line therefore
+predicts its cross angles relative to its nominal pose's (``gamma − gamma_nominal``), and its
+line frame's roll about the beam is the box's, measured by the directions of the offsets on
+the screens: a roll the model took from the nominal cross instead would turn every offset by
+the small difference between the box's axes and that roll's cross (a few 0.1 mrad from the
+mounting and joint errors), and bias the fit. The roll of the cross about the beam itself
+(dtheta6 with the laser on the J6 axis) stays as invisible as on the line.
+
 Model parameters move the laser frames by the analytic twists of
 :mod:`~linecal_env.identification.parameter_twists`; the residuals' sensitivity to a laser
 frame twist and to the nuisance parameters is taken by central differences of this module's
@@ -94,12 +104,18 @@ class ConstraintModel:
         self._reader = BoxGeometry(np.eye(4), self.data.box.screen2_y, half_width=np.inf, half_height=np.inf)
         self._off_line = self.data.off_line
         self._targets = self.data.target_readings()
-        if self._off_line[self.data.nominal_index].any():
-            g = int(np.argmax(self._off_line[self.data.nominal_index]))
+        nominal_off = self._off_line[self.data.nominal_index] | (
+            ~self._has_readings[self.data.nominal_index]
+            & np.array([self._off_line[self._group == g].any() for g in range(self.data.n_groups)]))
+        if nominal_off.any():
+            g = int(np.argmax(nominal_off))
             raise DataSetError(
                 f"{self.data.describe_rows(self._group == g)}: the first pose of group {self.data.group_keys[g]} "
-                "(set, line, roll) is off the line; a group's first pose is its nominal pose, on the line"
+                "(set, line, roll) is off the line or has no readings; a group's first pose is its nominal pose, "
+                "on the line, and the readings of the poses off it are relative to its reading"
             )
+        # Groups whose cross angles are read relative to their nominal pose's (module docstring).
+        self._relative_gamma = np.array([self._off_line[self._group == g].any() for g in range(self.data.n_groups)])
         self._scale_prior = self._scale_prior_whitening()
         self.anchor = self.model(np.zeros(len(self.names))).laser_pose(self.data.joints[self.data.nominal_index])
         self._whitening = self._whitening_matrices(np.zeros(len(self.names)))
@@ -185,6 +201,11 @@ class ConstraintModel:
             if scales is not None:
                 eps = np.asarray(scales, dtype=float)
                 predicted[:, :4] = predicted[:, :4] * (1.0 + np.repeat(eps, 2))
+            if self._relative_gamma.any():
+                gamma = np.zeros(laser.shape[0])
+                gamma[m] = predicted[:, 4]
+                relative = self._relative_gamma[self._group[m]]
+                predicted[relative, 4] -= gamma[self.data.nominal_index][self._group[m]][relative]
             diff = predicted - self._readings[m]
             diff[:, 4] = fold_cross_angle(diff[:, 4])
             out[m] = diff
