@@ -214,7 +214,8 @@ def noise_text(noise: NoiseModel) -> str:
     def text(value: float | list[float]) -> str:
         return "/".join(repr(v) for v in value) if isinstance(value, list) else repr(value)
 
-    return ",".join(f"{k}={text(c[k])}" for k in ("screen_mm", "cross_angle_deg", "joint_deg"))
+    return ",".join(f"{k}={text(c[k])}" for k in ("screen_mm", "cross_angle_deg", "joint_deg", "reading_scale_ppm",
+                                                   "reading_scale_camera_ppm"))
 
 
 def identify_command(config: RunConfig, noise_arg: str) -> str:
