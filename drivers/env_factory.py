@@ -40,6 +40,20 @@ def _line(backend, points: int, spacing_mm: float, rolls, nominal_joints_deg) ->
     return LinePlan(q0, points=points, spacing=spacing_mm, rolls_deg=tuple(rolls))
 
 
+def _sim_overrides(readings: str, cell_overrides: dict | None) -> dict:
+    """The simulated cell's config overrides: the readings mode, then the caller's (sections merged)."""
+    overrides: dict = {"readings": {"mode": readings}}
+    for key, value in (cell_overrides or {}).items():
+        overrides[key] = {**overrides.get(key, {}), **value} if isinstance(value, dict) else value
+    return overrides
+
+
+def _fuse_with_cell_repeatability(env_settings, settings: dict, backend) -> None:
+    """Unless the caller gave the fusion, its R is the cell's camera repeatability."""
+    if "fusion" not in settings:
+        env_settings.fusion = dataclasses.replace(env_settings.fusion, repeatability=backend.reading_repeatability())
+
+
 def make_sim_env(
     cell: str = "default",
     readings: str = "analytic",
@@ -55,12 +69,8 @@ def make_sim_env(
     from drivers.sim.pybullet_cell import PyBulletCell
 
     env_settings = _settings({"readings": readings, **settings})
-    overrides = {"readings": {"mode": readings}}
-    for key, value in (cell_overrides or {}).items():
-        overrides[key] = {**overrides.get(key, {}), **value} if isinstance(value, dict) else value
-    backend = PyBulletCell(cell, overrides=overrides)
-    if "fusion" not in settings:  # R of the Kalman fusion: the cell's camera repeatability
-        env_settings.fusion = dataclasses.replace(env_settings.fusion, repeatability=backend.reading_repeatability())
+    backend = PyBulletCell(cell, overrides=_sim_overrides(readings, cell_overrides))
+    _fuse_with_cell_repeatability(env_settings, settings, backend)
     return LineCalEnv(backend, _line(backend, points, spacing_mm, rolls, nominal_joints_deg), env_settings, render_mode)
 
 
@@ -81,13 +91,9 @@ def make_sim_vector_env(
     from linecal_env.vector_env import LineCalVectorEnv
 
     env_settings = _settings({"readings": readings, **settings})
-    overrides = {"readings": {"mode": readings}}
-    for key, value in (cell_overrides or {}).items():
-        overrides[key] = {**overrides.get(key, {}), **value} if isinstance(value, dict) else value
-    backend = BatchedCell(num_envs, cell, overrides)
+    backend = BatchedCell(num_envs, cell, _sim_overrides(readings, cell_overrides))
     try:
-        if "fusion" not in settings:  # R of the Kalman fusion: the cell's camera repeatability
-            env_settings.fusion = dataclasses.replace(env_settings.fusion, repeatability=backend.reading_repeatability())
+        _fuse_with_cell_repeatability(env_settings, settings, backend)
         return LineCalVectorEnv(backend, _line(backend, points, spacing_mm, rolls, nominal_joints_deg), env_settings)
     except BaseException:
         backend.close()

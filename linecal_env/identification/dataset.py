@@ -345,20 +345,8 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
     for col in JOINT_COLUMNS:
         if col not in columns:
             raise DataSetError(f"{name}: row {header_line}, column '{col}': missing from the header ({','.join(header)})")
-    present_readings = [c for c in READING_COLUMNS if c in columns]
-    if present_readings and len(present_readings) != len(READING_COLUMNS):
-        missing = [c for c in READING_COLUMNS if c not in columns][0]
-        raise DataSetError(
-            f"{name}: row {header_line}, column '{missing}': missing from the header "
-            f"(readings need all of {','.join(READING_COLUMNS)})"
-        )
-    present_targets = [c for c in TARGET_COLUMNS if c in columns]
-    if present_targets and len(present_targets) != len(TARGET_COLUMNS):
-        missing = [c for c in TARGET_COLUMNS if c not in columns][0]
-        raise DataSetError(
-            f"{name}: row {header_line}, column '{missing}': missing from the header "
-            f"(targets need all of {','.join(TARGET_COLUMNS)})"
-        )
+    present_readings = _all_or_none(READING_COLUMNS, "readings", columns, name, header_line)
+    present_targets = _all_or_none(TARGET_COLUMNS, "targets", columns, name, header_line)
     if present_targets and not present_readings:
         raise DataSetError(
             f"{name}: row {header_line}: target columns without reading columns; poses off the line are "
@@ -434,6 +422,18 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
         notes=tuple(notes),
         targets=np.array(targets, dtype=float) if present_targets else None,
     )
+
+
+def _all_or_none(group: tuple[str, ...], what: str, columns: dict[str, int], name: str, header_line: int) -> list[str]:
+    """The columns of ``group`` the header has; DataSetError when it has some but not all."""
+    present = [c for c in group if c in columns]
+    if present and len(present) != len(group):
+        missing = [c for c in group if c not in columns][0]
+        raise DataSetError(
+            f"{name}: row {header_line}, column '{missing}': missing from the header "
+            f"({what} need all of {','.join(group)})"
+        )
+    return present
 
 
 def _joints_to_rad(q: np.ndarray, units: str, name: str, rows: list[int], notes: list[str]) -> np.ndarray:
