@@ -7,11 +7,13 @@ writing (disk full, permissions) leaves no partial file and no temp file behind.
 
 - :func:`write_text_atomically` — one text file, into an existing folder;
 - :func:`write_files_atomically` — several files, renamed into place only when every one is on
-  disk; missing folders are created, and removed again if the call fails.
+  disk; missing folders are created, and removed again if the call fails;
+- :func:`write_json_document` — one JSON document (strict JSON), missing folders created.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -29,6 +31,18 @@ def write_text_atomically(path: Path, text: str) -> None:
     except BaseException:
         _unlink(tmp)
         raise
+
+
+def write_json_document(doc: object, path: str | Path) -> Path:
+    """Write ``doc`` as JSON (indent 1) to ``path`` atomically, creating missing folders; the path.
+
+    Strict JSON: NaN or infinity raises ``ValueError`` before anything is written (map them to
+    ``None`` first), so no reader gets a file that standard JSON parsers reject.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomically(path, json.dumps(doc, indent=1, allow_nan=False))
+    return path
 
 
 def write_files_atomically(files: dict[Path, str | bytes]) -> None:

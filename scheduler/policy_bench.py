@@ -1,8 +1,8 @@
 """Policy bench: run adjustment policies from the same seeded start states and compare them.
 
 Pure functions usable from Python; ``linecal bench`` (:mod:`scheduler.commands.bench`) is a
-thin shell around :func:`run_bench`, :func:`format_table`, :func:`write_json` and
-:func:`plot_bench`.
+thin shell around :func:`run_bench`, :func:`format_table`, :func:`to_json_dict` (written with
+:func:`linecal_env.atomic_files.write_json_document`) and :func:`plot_bench`.
 
     config = BenchConfig(threshold_px=3.0, readings="analytic")
     result = run_bench(config, ["thesis", "jacobian"], episodes=200, seed=0, workers=2)
@@ -27,7 +27,7 @@ camera images, steps (jogs), simulated robot time (s) and wall time (s). The app
 point and the offset jog are the same for every policy and are reported apart
 (``start_moves``, ``start_sim_time_s``, counted from the seeded reset, nominal reading included).
 
-JSON written by :func:`write_json` (schema ``linecal.policy_bench/1``)::
+JSON of :func:`to_json_dict` (schema ``linecal.policy_bench/1``)::
 
     {
       "schema": "linecal.policy_bench/1",
@@ -541,13 +541,6 @@ def to_json_dict(result: BenchResult) -> dict:
         "comparison": result.comparison,
         "episodes": [asdict(r) for r in result.episodes],
     })
-
-
-def write_json(result: BenchResult, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_json_dict(result), indent=1))
-    return path
 
 
 def _fmt(value: float, spec: str) -> str:

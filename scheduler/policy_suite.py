@@ -211,13 +211,6 @@ def to_json_dict(result: SuiteResult) -> dict:
     })
 
 
-def write_json(result: SuiteResult, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_json_dict(result), indent=1))
-    return path
-
-
 def _num(value: float, spec: str) -> str:
     return "–" if value != value else format(value, spec)  # NaN: no accepted point
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import scheduler.cli as cli
+from linecal_env.atomic_files import write_json_document
 from linecal_env.policies.base import PolicyContext
 from linecal_env.policies.jacobian import geometric_sensitivity
 from linecal_env.start_states import OffsetSpec, begin_episode, sample_start_states
@@ -141,7 +142,7 @@ def test_summary_and_comparison_statistics():
 
 def test_json_document_follows_the_documented_schema():
     result = run_bench(SHORT, ["jacobian"], episodes=2, seed=4)
-    doc = json.loads(json.dumps(to_json_dict(result)))  # strictly JSON (no NaN)
+    doc = json.loads(json.dumps(to_json_dict(result), allow_nan=False))  # strictly JSON (no NaN)
     assert doc["schema"] == SCHEMA
     assert set(doc) == {"schema", "config", "run", "starts", "summary", "comparison", "episodes"}
     assert {"cell", "readings", "threshold_px", "points", "rolls_deg", "offset", "max_steps"} <= set(doc["config"])
@@ -156,6 +157,15 @@ def test_json_document_follows_the_documented_schema():
             "start_obs", "final_obs", "start_moves", "start_sim_time_s"} <= set(episode)
     assert len(episode["start_obs"]) == 6 and doc["comparison"] == {}
     assert "jacobian" in format_table(result)
+
+
+def test_json_documents_are_strict_and_written_into_new_folders(tmp_path):
+    path = write_json_document({"moves_median": 3.5, "episodes": [1, 2]}, tmp_path / "new" / "bench.json")
+    assert path == tmp_path / "new" / "bench.json"
+    assert json.loads(path.read_text()) == {"moves_median": 3.5, "episodes": [1, 2]}
+    with pytest.raises(ValueError):
+        write_json_document({"moves_median": math.nan}, tmp_path / "nan.json")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new"]  # no file, no temp file
 
 
 def test_parse_policies_rejects_bad_lists():

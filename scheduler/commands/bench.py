@@ -30,12 +30,21 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from drivers.sim.cell_config import check_image_size
+from linecal_env.atomic_files import write_json_document
 from linecal_env.policies import POLICY_NAMES, PolicySpecError
 from linecal_env.start_states import OffsetSpec
 from scheduler import exit_codes, policy_suite
 from scheduler.commands.options import MAX_SEED, check_count, check_number, parse_rolls
 from scheduler.errors import CliError
-from scheduler.policy_bench import ENGINES, BenchConfig, format_table, parse_policies, plot_bench, run_bench, write_json
+from scheduler.policy_bench import (
+    ENGINES,
+    BenchConfig,
+    format_table,
+    parse_policies,
+    plot_bench,
+    run_bench,
+    to_json_dict,
+)
 
 MAX_EPISODES = 100_000
 MAX_POINTS = 500  # like a run config's line
@@ -186,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"a worker process died ({exc}); try --workers 1 to see its error") from None
     print(format_table(result))
     if args.json:
-        print(f"json: {write_json(result, args.json)}")
+        print(f"json: {write_json_document(to_json_dict(result), args.json)}")
     if args.plot:
         print(f"plot: {plot_bench(result, args.plot)}")
     return 0
@@ -197,7 +206,7 @@ def _run_suite(args: argparse.Namespace, policies: list[str], progress) -> int:
                                     args.engine, progress, args.image_size, args.model)
     print(policy_suite.format_markdown(result))
     if args.json:
-        print(f"json: {policy_suite.write_json(result, args.json)}")
+        print(f"json: {write_json_document(policy_suite.to_json_dict(result), args.json)}")
     if args.markdown:
         print(f"markdown: {policy_suite.write_markdown(result, args.markdown)}")
     return 0
