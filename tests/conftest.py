@@ -1,7 +1,9 @@
-"""Shared fixtures: the shipped robots, nominal and with the thesis's Table 4.2 errors."""
+"""Shared fixtures: the shipped robots, nominal and with the thesis's Table 4.2 errors; the two
+controllers' emulators (FANUC RMI, Yaskawa HSES) on 127.0.0.1 over a kinematic arm."""
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import threading
 import time
@@ -10,6 +12,9 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+from drivers.fanuc.emulator import RmiEmulator
+from drivers.motoman.emulator import HsesEmulator
+from drivers.sim.kinematic_backend import KinematicBackend
 from linecal_env import KinematicErrors, load_robot
 from linecal_env.thesis_scenario import table_4_2_errors
 
@@ -20,6 +25,9 @@ settings.register_profile("explore", deadline=None)
 settings.load_profile("repeatable")
 
 ROBOTS = ("motoman_mh180", "fanuc_s420if")
+EMULATOR_Q0 = np.radians([10.0, 20.0, -10.0, 30.0, -40.0, 50.0])  # rad: the emulated arms' start joints
+HSES_PULSES_PER_DEGREE = np.array([1434.3, 1434.3, 1434.3, 910.2, 910.2, 568.9])  # test values, S..T
+
 
 @pytest.fixture(params=ROBOTS)
 def robot(request):
@@ -48,3 +56,49 @@ def random_joints(robot, n: int, seed: int = 0, margin: float = 0.0) -> np.ndarr
     lo, hi = robot.joint_limits.T
     lo, hi = np.maximum(lo, -2 * np.pi) + margin, np.minimum(hi, 2 * np.pi) - margin
     return np.random.default_rng(seed).uniform(lo, hi, (n, 6))
+
+
+# -- the controllers' emulators (tests/test_fanuc_rmi*.py, tests/test_motoman_hses*.py) ------------
+@pytest.fixture
+def no_leaked_rmi_threads():
+    yield
+    assert_no_threads_left("rmi-")
+
+
+@pytest.fixture
+def no_leaked_hses_threads():
+    yield
+    assert_no_threads_left("hses-")
+
+
+@pytest.fixture(scope="module")
+def fanuc():
+    return load_robot("fanuc_s420if")
+
+
+@pytest.fixture
+def fanuc_backend(fanuc):
+    return KinematicBackend(fanuc, EMULATOR_Q0)
+
+
+@pytest.fixture
+def rmi_emulator(fanuc_backend):
+    with RmiEmulator(fanuc_backend) as emu:
+        yield emu
+
+
+@pytest.fixture(scope="module")
+def motoman():
+    """The nominal MH180 with encoder pulses (HSES exchanges joint angles as pulses)."""
+    return dataclasses.replace(load_robot("motoman_mh180"), pulses_per_degree=HSES_PULSES_PER_DEGREE)
+
+
+@pytest.fixture
+def motoman_backend(motoman):
+    return KinematicBackend(motoman, EMULATOR_Q0)
+
+
+@pytest.fixture
+def hses_emulator(motoman_backend):
+    with HsesEmulator(motoman_backend, move_duration_s=0.02) as emu:  # a move takes time, as on a controller
+        yield emu

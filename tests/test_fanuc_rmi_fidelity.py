@@ -13,23 +13,22 @@ import time
 
 import numpy as np
 import pytest
-from conftest import assert_no_threads_left
+from conftest import EMULATOR_Q0
 
 from drivers.fanuc.driver import FanucRmiRobot
 from drivers.fanuc.emulator import EmulatorPortError, RmiEmulator
 from drivers.fanuc.protocol import RMIT_ERROR_BASE, controller_float
 from drivers.sim.kinematic_backend import KinematicBackend
 from drivers.tool_jog import pose_difference
-from linecal_env import load_robot
 from linecal_env.backend import UnreachableError
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.rotations import pose_to_matrix
 
-pytestmark = pytest.mark.filterwarnings(
-    "error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"
-)
+pytestmark = [
+    pytest.mark.filterwarnings("error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"),
+    pytest.mark.usefixtures("no_leaked_rmi_threads"),
+]
 
-Q0 = np.radians([10.0, 20.0, -10.0, 30.0, -40.0, 50.0])
 MOTION = {"SpeedType": "Percent", "Speed": 10, "TermType": "FINE", "TermValue": 0}
 CONFIG = {"UToolNumber": 1, "UFrameNumber": 0, "Front": 1, "Up": 1, "Left": 0, "Flip": 0, "Turn4": 0, "Turn5": 0,
           "Turn6": 0}
@@ -80,31 +79,9 @@ class RawRmi:
             self.sock.close()
 
 
-@pytest.fixture(autouse=True)
-def no_leaked_threads():
-    yield
-    assert_no_threads_left("rmi-")
-
-
-@pytest.fixture(scope="module")
-def fanuc():
-    return load_robot("fanuc_s420if")
-
-
 @pytest.fixture
-def backend(fanuc):
-    return KinematicBackend(fanuc, Q0)
-
-
-@pytest.fixture
-def emulator(backend):
-    with RmiEmulator(backend) as emu:
-        yield emu
-
-
-@pytest.fixture
-def rmi(emulator):
-    client = RawRmi(emulator.connect_port)
+def rmi(rmi_emulator):
+    client = RawRmi(rmi_emulator.connect_port)
     assert client.ask({"Command": "FRC_Initialize"})["ErrorID"] == 0
     yield client
     client.close()
@@ -192,21 +169,21 @@ def test_cartesian_position_is_reported_in_the_active_uframe_and_utool(rmi):
 
 
 # -- instructions --------------------------------------------------------------------------
-def test_joint_relative_jrep_adds_degrees_and_answers_with_its_sequence_id(rmi, backend):
+def test_joint_relative_jrep_adds_degrees_and_answers_with_its_sequence_id(rmi, fanuc_backend):
     reply = rmi.ask(joint_instruction("FRC_JointRelativeJRep", 1, [1.0, -2.0, 0.5, 0, 0, 3.0]))
     assert reply == {"Instruction": "FRC_JointRelativeJRep", "ErrorID": 0, "SequenceID": 1}
-    np.testing.assert_allclose(np.degrees(backend.joints()), np.degrees(Q0) + [1.0, -2.0, 0.5, 0, 0, 3.0],
-                               atol=1e-9)
+    np.testing.assert_allclose(np.degrees(fanuc_backend.joints()),
+                               np.degrees(EMULATOR_Q0) + [1.0, -2.0, 0.5, 0, 0, 3.0], atol=1e-9)
 
 
-def test_a_refused_instruction_uses_up_its_sequence_id(rmi, backend):
+def test_a_refused_instruction_uses_up_its_sequence_id(rmi, fanuc_backend):
     """Module rule: a content refusal consumes the ID (the next one must be n + 1)."""
     bad = rmi.ask(joint_instruction("FRC_JointRelativeJRep", 1, [1, 0, 0, 0, 0, 0], Speed=0))
     assert bad == {"Instruction": "Unknown", "SequenceID": 1, "ErrorID": rmit(31)}  # 2.4.19
     assert rmi.ask({"Command": "FRC_GetStatus"})["NextSequenceID"] == 2
     good = rmi.ask(joint_instruction("FRC_JointRelativeJRep", 2, [1, 0, 0, 0, 0, 0]))
     assert good["ErrorID"] == 0 and good["SequenceID"] == 2
-    np.testing.assert_allclose(backend.joints()[0], Q0[0] + np.radians(1.0), atol=1e-12)
+    np.testing.assert_allclose(fanuc_backend.joints()[0], EMULATOR_Q0[0] + np.radians(1.0), atol=1e-12)
     unknown = rmi.ask({"Instruction": "FRC_Teleport", "SequenceID": 3})
     assert unknown == {"Instruction": "Unknown", "SequenceID": 3, "ErrorID": rmit(20)}
     assert rmi.ask({"Command": "FRC_GetStatus"})["NextSequenceID"] == 4
@@ -227,7 +204,7 @@ def test_a_wrong_sequence_id_consumes_nothing_and_holds_until_reset(rmi):
     ({"TermType": "CNT", "TermValue": 0}, 33), ({"ACC": 150}, 35),
 ])
 def test_motion_field_errors_follow_the_rmit_table(rmi, change, code):
-    reply = rmi.ask(joint_instruction("FRC_JointMotionJRep", 1, np.degrees(Q0), **change))
+    reply = rmi.ask(joint_instruction("FRC_JointMotionJRep", 1, np.degrees(EMULATOR_Q0), **change))
     assert reply["ErrorID"] == rmit(code) and reply["SequenceID"] == 1
 
 
@@ -277,16 +254,16 @@ def test_wait_time_waits_seconds(rmi):
     assert rmi.ask({"Instruction": "FRC_WaitTime", "SequenceID": 2, "Time": -1})["ErrorID"] == rmit(21)
 
 
-def test_pause_holds_execution_until_continue(rmi, backend):
+def test_pause_holds_execution_until_continue(rmi, fanuc_backend):
     assert rmi.ask({"Command": "FRC_Continue"})["ErrorID"] == rmit(10)  # not paused
     assert rmi.ask({"Command": "FRC_Pause"}) == {"Command": "FRC_Pause", "ErrorID": 0}
     assert rmi.ask({"Command": "FRC_GetStatus"})["ProgramStatus"] == 1
     rmi.send(joint_instruction("FRC_JointRelativeJRep", 1, [2.0, 0, 0, 0, 0, 0]))
     time.sleep(0.1)
-    np.testing.assert_allclose(backend.joints(), Q0)  # queued, not executed
+    np.testing.assert_allclose(fanuc_backend.joints(), EMULATOR_Q0)  # queued, not executed
     assert rmi.ask({"Command": "FRC_Continue"}) == {"Command": "FRC_Continue", "ErrorID": 0}
     assert rmi.receive()["SequenceID"] == 1
-    assert backend.joints()[0] == pytest.approx(Q0[0] + np.radians(2.0))
+    assert fanuc_backend.joints()[0] == pytest.approx(EMULATOR_Q0[0] + np.radians(2.0))
 
 
 def test_read_error_count_and_range(rmi):
@@ -330,12 +307,12 @@ def test_positions_and_angles_go_out_as_float32_decimals(fanuc):
     assert all(significant_digits(repr(pose["Position"][k])) <= 7 for k in "XYZWPR")
 
 
-def test_full_precision_can_be_asked_for(backend):
-    with RmiEmulator(backend, wire_digits=None) as emu:
+def test_full_precision_can_be_asked_for(fanuc_backend):
+    with RmiEmulator(fanuc_backend, wire_digits=None) as emu:
         rmi = RawRmi(emu.connect_port)
         value = rmi.ask({"Command": "FRC_ReadJointAngles"})["JointAngle"]["J1"]
         rmi.close()
-    assert value == float(np.degrees(Q0[0]))
+    assert value == float(np.degrees(EMULATOR_Q0[0]))
 
 
 # -- ports ---------------------------------------------------------------------------------
@@ -345,33 +322,33 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_the_emulator_binds_the_ports_it_is_given(backend):
+def test_the_emulator_binds_the_ports_it_is_given(fanuc_backend):
     connect, session = free_port(), free_port()
-    with RmiEmulator(backend, port=connect, session_port=session) as emu:
+    with RmiEmulator(fanuc_backend, port=connect, session_port=session) as emu:
         assert (emu.connect_port, emu.port, emu.session_port) == (connect, connect, session)
         rmi = RawRmi(connect)
         assert rmi.connect_reply["PortNumber"] == session
         rmi.close()
 
 
-def test_a_busy_port_is_a_clear_error(backend):
+def test_a_busy_port_is_a_clear_error(fanuc_backend):
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen(1)
         port = taken.getsockname()[1]
-        emu = RmiEmulator(backend, port=port)
+        emu = RmiEmulator(fanuc_backend, port=port)
         with pytest.raises(EmulatorPortError, match=f"connect port {port} .*already in use"):
             emu.start()
         emu.stop()
-        other = RmiEmulator(backend, session_port=port)
+        other = RmiEmulator(fanuc_backend, session_port=port)
         with pytest.raises(EmulatorPortError, match="session port"):
             other.start()
         other.stop()
 
 
 # -- our driver on top ---------------------------------------------------------------------
-def test_driver_selects_its_frames_and_reports_controller_errors(fanuc, backend):
-    with RmiEmulator(backend) as emu:
+def test_driver_selects_its_frames_and_reports_controller_errors(fanuc, fanuc_backend):
+    with RmiEmulator(fanuc_backend) as emu:
         driver = FanucRmiRobot(fanuc, "127.0.0.1", emu.connect_port, uframe=2, utool=1, keepalive_s=None)
         driver.connect()
         sent = [p for p in emu.received if p.get("Command") == "FRC_SetUFrameUTool"]

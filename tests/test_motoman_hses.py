@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import socket
 import struct
 import time
 
 import numpy as np
 import pytest
-from conftest import assert_no_threads_left
+from conftest import EMULATOR_Q0, HSES_PULSES_PER_DEGREE
 
 from drivers.motoman.client import HsesClient
 from drivers.motoman.driver import MotomanHsesRobot
@@ -38,47 +37,23 @@ from drivers.motoman.protocol import (
     pack_request,
     unpack_reply,
 )
-from drivers.sim.kinematic_backend import KinematicBackend
 from drivers.tool_jog import jog_transform, pose_difference
 from linecal_env import load_robot
 from linecal_env.backend import ConnectionLostError, RobotFaultError, UnreachableError
 
-pytestmark = pytest.mark.filterwarnings(
-    "error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"
-)
+pytestmark = [
+    pytest.mark.filterwarnings("error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"),
+    pytest.mark.usefixtures("no_leaked_hses_threads"),
+]
 
-PULSES_PER_DEGREE = np.array([1434.3, 1434.3, 1434.3, 910.2, 910.2, 568.9])  # test values
-Q0 = np.radians([10.0, 20.0, -10.0, 30.0, -40.0, 50.0])
 JOG = np.array([1.0, -2.0, 0.5, 0.01, -0.02, 0.015])
 # pose tolerance: the packets carry 0.001 mm and 0.0001 deg
 MM_TOL, RAD_TOL = 5e-3, np.radians(3e-4)
 
 
-@pytest.fixture(autouse=True)
-def no_leaked_threads():
-    yield
-    assert_no_threads_left("hses-")
-
-
-@pytest.fixture(scope="module")
-def motoman():
-    return dataclasses.replace(load_robot("motoman_mh180"), pulses_per_degree=PULSES_PER_DEGREE)
-
-
 @pytest.fixture
-def backend(motoman):
-    return KinematicBackend(motoman, Q0)
-
-
-@pytest.fixture
-def emulator(backend):
-    with HsesEmulator(backend, move_duration_s=0.02) as emu:
-        yield emu
-
-
-@pytest.fixture
-def driver(motoman, emulator):
-    d = MotomanHsesRobot(motoman, "127.0.0.1", emulator.port, timeout_s=0.1, retries=3, poll_s=0.005)
+def driver(motoman, hses_emulator):
+    d = MotomanHsesRobot(motoman, "127.0.0.1", hses_emulator.port, timeout_s=0.1, retries=3, poll_s=0.005)
     d.connect()
     yield d
     d.close()
@@ -141,27 +116,27 @@ def test_reads_status_pulses_and_cartesian(driver, motoman):
     status = driver.status()
     assert status.ready and status.raw["servo_on"] and status.raw["command_remote"]
     pulses = driver.read_pulses()
-    np.testing.assert_array_equal(pulses[:6], np.rint(np.degrees(Q0) * PULSES_PER_DEGREE))
-    np.testing.assert_allclose(driver.read_joints(), Q0, atol=np.radians(0.5 / PULSES_PER_DEGREE.min()))
-    mm, rad = pose_difference(driver.read_tool_pose(), motoman.fk(Q0))
+    np.testing.assert_array_equal(pulses[:6], np.rint(np.degrees(EMULATOR_Q0) * HSES_PULSES_PER_DEGREE))
+    np.testing.assert_allclose(driver.read_joints(), EMULATOR_Q0, atol=np.radians(0.5 / HSES_PULSES_PER_DEGREE.min()))
+    mm, rad = pose_difference(driver.read_tool_pose(), motoman.fk(EMULATOR_Q0))
     assert mm < MM_TOL and rad < RAD_TOL
 
 
-def test_request_ids_increase_and_wrap(driver, emulator):
+def test_request_ids_increase_and_wrap(driver, hses_emulator):
     for _ in range(260):
         driver.client.request(CMD_STATUS, 1, 0, 0x01)
-    ids = [r.request_id for r in sent(emulator, CMD_STATUS)]
+    ids = [r.request_id for r in sent(hses_emulator, CMD_STATUS)]
     steps = np.diff(ids) % 256
     assert np.all(steps == 1) and max(ids) == 255 and 0 in ids
 
 
 # -- motion ------------------------------------------------------------------------------
-def test_tool_jog_is_a_linear_increment_in_tool_coordinates(driver, emulator):
+def test_tool_jog_is_a_linear_increment_in_tool_coordinates(driver, hses_emulator):
     before = driver.read_tool_pose()
     driver.jog_tool(JOG)
     mm, rad = pose_difference(driver.read_tool_pose(), before @ jog_transform(JOG))
     assert mm < MM_TOL and rad < RAD_TOL
-    move = sent(emulator, CMD_MOVE_CARTESIAN)[-1]
+    move = sent(hses_emulator, CMD_MOVE_CARTESIAN)[-1]
     assert (move.instance, move.attribute, move.service) == (MOVE_LINEAR_INCREMENTAL, 1, 0x02)
     words = struct.unpack("<5I6i6I9i", move.payload)
     assert words[0] == 1 and words[2] == SPEED_V and words[3] == 500 and words[4] == COORD_TOOL
@@ -169,24 +144,24 @@ def test_tool_jog_is_a_linear_increment_in_tool_coordinates(driver, emulator):
     assert words[8:11] == tuple(int(round(np.degrees(a) * 1e4)) for a in JOG[3:])  # 0.0001 deg
 
 
-def test_pure_rotation_uses_angular_speed_and_the_override_scales_it(driver, emulator):
+def test_pure_rotation_uses_angular_speed_and_the_override_scales_it(driver, hses_emulator):
     driver.set_speed_override(50)
     driver.jog_tool(np.array([0, 0, 0, 0.0, 0.0, 0.01]))
-    words = struct.unpack("<5I6i6I9i", sent(emulator, CMD_MOVE_CARTESIAN)[-1].payload)
+    words = struct.unpack("<5I6i6I9i", sent(hses_emulator, CMD_MOVE_CARTESIAN)[-1].payload)
     assert words[2] == SPEED_VR and words[3] == 50  # 10 deg/s at 50 % in 0.1 deg/s
 
 
-def test_move_joints_is_a_pulse_move(driver, backend, emulator):
-    target = Q0 + np.radians([1, -2, 3, -4, 5, -6])
+def test_move_joints_is_a_pulse_move(driver, motoman_backend, hses_emulator):
+    target = EMULATOR_Q0 + np.radians([1, -2, 3, -4, 5, -6])
     driver.move_joints(target)
-    np.testing.assert_allclose(backend.joints(), target, atol=np.radians(0.5 / PULSES_PER_DEGREE.min()))
-    words = struct.unpack("<4I8iI9i", sent(emulator, CMD_MOVE_PULSE)[-1].payload)
+    np.testing.assert_allclose(motoman_backend.joints(), target, atol=np.radians(0.5 / HSES_PULSES_PER_DEGREE.min()))
+    words = struct.unpack("<4I8iI9i", sent(hses_emulator, CMD_MOVE_PULSE)[-1].payload)
     assert words[2] == 0 and words[3] == 1000  # 10 % in 0.01 %
-    assert words[4:10] == tuple(np.rint(np.degrees(target) * PULSES_PER_DEGREE).astype(int))
+    assert words[4:10] == tuple(np.rint(np.degrees(target) * HSES_PULSES_PER_DEGREE).astype(int))
 
 
-def test_the_driver_waits_until_the_robot_stopped(motoman, backend):
-    with HsesEmulator(backend, move_duration_s=0.15) as emu:
+def test_the_driver_waits_until_the_robot_stopped(motoman, motoman_backend):
+    with HsesEmulator(motoman_backend, move_duration_s=0.15) as emu:
         d = MotomanHsesRobot(motoman, "127.0.0.1", emu.port, timeout_s=0.1, poll_s=0.005)
         d.connect()
         t0 = time.monotonic()
@@ -196,52 +171,52 @@ def test_the_driver_waits_until_the_robot_stopped(motoman, backend):
 
 
 # -- lost packets ------------------------------------------------------------------------
-def test_lost_requests_are_retried(driver, emulator):
-    emulator.faults.drop_requests = 2
-    np.testing.assert_allclose(driver.read_joints(), Q0, atol=1e-3)
+def test_lost_requests_are_retried(driver, hses_emulator):
+    hses_emulator.faults.drop_requests = 2
+    np.testing.assert_allclose(driver.read_joints(), EMULATOR_Q0, atol=1e-3)
     assert driver.client.retransmissions == 2
 
 
-def test_too_many_lost_requests_time_out(driver, emulator):
-    emulator.faults.drop_requests = 10
+def test_too_many_lost_requests_time_out(driver, hses_emulator):
+    hses_emulator.faults.drop_requests = 10
     with pytest.raises(HsesTimeoutError, match="after 4 attempt") as err:
         driver.read_joints()
     assert isinstance(err.value, ConnectionLostError)
 
 
-def test_a_lost_move_reply_does_not_move_twice(driver, emulator):
+def test_a_lost_move_reply_does_not_move_twice(driver, hses_emulator):
     before = driver.read_tool_pose()
-    emulator.faults.drop_replies = 1
+    hses_emulator.faults.drop_replies = 1
     driver.jog_tool(JOG)
-    assert emulator.moves_started == 1
+    assert hses_emulator.moves_started == 1
     mm, rad = pose_difference(driver.read_tool_pose(), before @ jog_transform(JOG))
     assert mm < MM_TOL and rad < RAD_TOL
 
 
-def test_a_lost_move_request_is_resent_once_it_is_clear_nothing_moved(driver, emulator):
+def test_a_lost_move_request_is_resent_once_it_is_clear_nothing_moved(driver, hses_emulator):
     before = driver.read_tool_pose()
-    emulator.faults.drop_commands[CMD_MOVE_CARTESIAN] = 1
+    hses_emulator.faults.drop_commands[CMD_MOVE_CARTESIAN] = 1
     driver.jog_tool(JOG)
     # the lost request never reached the controller; the resent one did, and ran once
-    assert emulator.moves_started == 1 and len(sent(emulator, CMD_MOVE_CARTESIAN)) == 1
+    assert hses_emulator.moves_started == 1 and len(sent(hses_emulator, CMD_MOVE_CARTESIAN)) == 1
     mm, rad = pose_difference(driver.read_tool_pose(), before @ jog_transform(JOG))
     assert mm < MM_TOL and rad < RAD_TOL
 
 
-def test_stale_and_corrupt_replies_are_ignored(driver, emulator):
-    emulator.faults.stale_reply_first = True
-    np.testing.assert_allclose(driver.read_joints(), Q0, atol=1e-3)
+def test_stale_and_corrupt_replies_are_ignored(driver, hses_emulator):
+    hses_emulator.faults.stale_reply_first = True
+    np.testing.assert_allclose(driver.read_joints(), EMULATOR_Q0, atol=1e-3)
     for kind in ("identifier", "short", "size", "ack", "request_id"):
-        emulator.faults.corrupt_next_reply = kind
-        np.testing.assert_allclose(driver.read_joints(), Q0, atol=1e-3)
+        hses_emulator.faults.corrupt_next_reply = kind
+        np.testing.assert_allclose(driver.read_joints(), EMULATOR_Q0, atol=1e-3)
     assert driver.client.retransmissions == 5  # each corrupt reply cost one resend
 
 
-def test_silence_mid_move_is_a_lost_connection(driver, emulator, backend):
-    emulator.faults.silent_after_next_move = True
+def test_silence_mid_move_is_a_lost_connection(driver, hses_emulator, motoman_backend):
+    hses_emulator.faults.silent_after_next_move = True
     with pytest.raises(ConnectionLostError):
         driver.jog_tool(JOG)
-    assert emulator.moves_started == 1
+    assert hses_emulator.moves_started == 1
 
 
 def test_nobody_listening_times_out(motoman):
@@ -277,26 +252,26 @@ def test_status_without_added_status_is_explained():
     assert "not defined" in str(hses_error(0x99, 0x08, 0))
 
 
-def test_remote_off_refuses_motion_with_2100(driver, emulator, backend):
-    emulator.faults.remote_off = True
+def test_remote_off_refuses_motion_with_2100(driver, hses_emulator, motoman_backend):
+    hses_emulator.faults.remote_off = True
     with pytest.raises(HsesRemoteNotSetError, match="command remote not set"):
         driver.jog_tool(JOG)
-    assert emulator.moves_started == 0
+    assert hses_emulator.moves_started == 0
     assert any("remote" in p for p in driver.status().problems)
 
 
-def test_servo_off_refuses_motion_and_cannot_be_switched_on(driver, emulator):
-    emulator.faults.servo_off = True
+def test_servo_off_refuses_motion_and_cannot_be_switched_on(driver, hses_emulator):
+    hses_emulator.faults.servo_off = True
     with pytest.raises(HsesServoOffError, match="2070"):
         driver.jog_tool(JOG)
     with pytest.raises(HsesServoOffError, match="3450"):
         driver.clear_fault()
-    emulator.faults.servo_off = False
+    hses_emulator.faults.servo_off = False
     driver.clear_fault()
     driver.jog_tool(JOG)
 
 
-def test_hold_refuses_motion_until_cleared(driver, emulator):
+def test_hold_refuses_motion_until_cleared(driver, hses_emulator):
     driver.set_hold(True)
     with pytest.raises(HsesHoldError, match="2050"):
         driver.jog_tool(JOG)
@@ -304,18 +279,18 @@ def test_hold_refuses_motion_until_cleared(driver, emulator):
     driver.jog_tool(JOG)
 
 
-def test_an_alarm_during_the_move_is_a_robot_fault(driver, emulator, backend):
+def test_an_alarm_during_the_move_is_a_robot_fault(driver, hses_emulator, motoman_backend):
     with pytest.raises(RobotFaultError, match="alarm"):
         driver.jog_tool(np.array([0.0, 9000.0, 0.0, 0.0, 0.0, 0.0]))  # out of reach
-    np.testing.assert_allclose(backend.joints(), Q0)
+    np.testing.assert_allclose(motoman_backend.joints(), EMULATOR_Q0)
     with pytest.raises(HsesAlarmError):
         driver.jog_tool(JOG)
     driver.clear_fault()
     driver.jog_tool(JOG)
 
 
-def test_injected_added_status_is_raised(driver, emulator):
-    emulator.faults.added_status[CMD_POSITION] = [0xB004]
+def test_injected_added_status_is_raised(driver, hses_emulator):
+    hses_emulator.faults.added_status[CMD_POSITION] = [0xB004]
     with pytest.raises(HsesRangeError):
         driver.read_joints()
 
@@ -331,17 +306,17 @@ def test_injected_added_status_is_raised(driver, emulator):
         (lambda p: p[:9] + b"\x02" + p[10:], 0xE4A3),
     ],
 )
-def test_the_emulator_answers_malformed_requests_with_format_errors(emulator, mangle, code):
+def test_the_emulator_answers_malformed_requests_with_format_errors(hses_emulator, mangle, code):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.settimeout(1.0)
-        s.sendto(mangle(pack_request(9, CMD_STATUS, 1, 0, 0x01)), ("127.0.0.1", emulator.port))
+        s.sendto(mangle(pack_request(9, CMD_STATUS, 1, 0, 0x01)), ("127.0.0.1", hses_emulator.port))
         reply = unpack_reply(s.recv(2048))
     assert (reply.request_id, reply.status, reply.added_status) == (9, 0x1F, code)
-    assert emulator.violations
+    assert hses_emulator.violations
 
 
-def test_the_emulator_answers_unknown_commands_and_instances(emulator):
-    client = HsesClient("127.0.0.1", emulator.port, timeout_s=0.2, retries=0)
+def test_the_emulator_answers_unknown_commands_and_instances(hses_emulator):
+    client = HsesClient("127.0.0.1", hses_emulator.port, timeout_s=0.2, retries=0)
     client.open()
     try:
         with pytest.raises(HsesCommandError, match="0x08"):
@@ -354,10 +329,10 @@ def test_the_emulator_answers_unknown_commands_and_instances(emulator):
         client.close()
 
 
-def test_the_emulator_records_wrong_reserved_fields(emulator):
+def test_the_emulator_records_wrong_reserved_fields(hses_emulator):
     packet = pack_request(4, CMD_STATUS, 1, 0, 0x01)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.settimeout(1.0)
-        s.sendto(packet[:16] + b"12345678" + packet[24:], ("127.0.0.1", emulator.port))
+        s.sendto(packet[:16] + b"12345678" + packet[24:], ("127.0.0.1", hses_emulator.port))
         reply = unpack_reply(s.recv(2048))
-    assert reply.status == 0 and any("99999999" in v for v in emulator.violations)
+    assert reply.status == 0 and any("99999999" in v for v in hses_emulator.violations)

@@ -7,53 +7,28 @@ protocol module, as a third-party client (fs100, moto-hses) does.
 
 from __future__ import annotations
 
-import dataclasses
 import socket
 import struct
 import time
 
 import numpy as np
 import pytest
-from conftest import assert_no_threads_left
+from conftest import EMULATOR_Q0, HSES_PULSES_PER_DEGREE
 
 from drivers.motoman.driver import MotomanHsesRobot
 from drivers.motoman.emulator import MOTION_FAILURE_ALARM, EmulatorPortError, HsesEmulator
 from drivers.motoman.protocol import HsesAlarm
 from drivers.sim.kinematic_backend import KinematicBackend
-from linecal_env import load_robot
 from linecal_env.backend import RobotFaultError
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.rotations import matrix_to_pose
 
-pytestmark = pytest.mark.filterwarnings(
-    "error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"
-)
+pytestmark = [
+    pytest.mark.filterwarnings("error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"),
+    pytest.mark.usefixtures("no_leaked_hses_threads"),
+]
 
-PPD = np.array([1434.3, 1434.3, 1434.3, 910.2, 910.2, 568.9])
-Q0 = np.radians([10.0, 20.0, -10.0, 30.0, -40.0, 50.0])
 GET_ALL, GET_SINGLE, SET_ALL = 0x01, 0x0E, 0x02
-
-
-@pytest.fixture(autouse=True)
-def no_leaked_threads():
-    yield
-    assert_no_threads_left("hses-")
-
-
-@pytest.fixture(scope="module")
-def motoman():
-    return dataclasses.replace(load_robot("motoman_mh180"), pulses_per_degree=PPD)
-
-
-@pytest.fixture
-def backend(motoman):
-    return KinematicBackend(motoman, Q0)
-
-
-@pytest.fixture
-def emulator(backend):
-    with HsesEmulator(backend) as emu:
-        yield emu
 
 
 class RawHses:
@@ -80,8 +55,8 @@ class RawHses:
 
 
 @pytest.fixture
-def hses(emulator):
-    raw = RawHses(emulator.port)
+def hses(hses_emulator):
+    raw = RawHses(hses_emulator.port)
     yield raw
     raw.close()
 
@@ -96,9 +71,9 @@ def test_alarm_data_is_a_zero_record_without_an_alarm(hses):
     assert (status, added, data) == (0, 0, bytes(60))
 
 
-def test_alarm_data_and_history_records(hses, emulator):
-    emulator.raise_alarm(HsesAlarm(4107, 3, 1, "2024/05/06 07:08", "OUT OF RANGE (ABSO DATA)"))
-    emulator.raise_alarm(HsesAlarm(1234, 0, 0, "2024/05/06 07:09", "SECOND"))
+def test_alarm_data_and_history_records(hses, hses_emulator):
+    hses_emulator.raise_alarm(HsesAlarm(4107, 3, 1, "2024/05/06 07:08", "OUT OF RANGE (ABSO DATA)"))
+    hses_emulator.raise_alarm(HsesAlarm(1234, 0, 0, "2024/05/06 07:09", "SECOND"))
     status, _, data = hses.ask(0x70, 2, 0, GET_ALL)
     assert status == 0 and len(data) == 60
     code, sub, kind = struct.unpack_from("<III", data)
@@ -119,8 +94,8 @@ def test_alarm_data_and_history_records(hses, emulator):
     assert hses.ask(0x71, 500, 0, GET_ALL)[0] == 0x28
 
 
-def test_a_failed_move_posts_an_alarm_the_driver_reads(motoman, backend):
-    with HsesEmulator(backend) as emu:
+def test_a_failed_move_posts_an_alarm_the_driver_reads(motoman, motoman_backend):
+    with HsesEmulator(motoman_backend) as emu:
         driver = MotomanHsesRobot(motoman, "127.0.0.1", emu.port, timeout_s=0.5, poll_s=0.005)
         driver.connect()
         assert driver.alarms() == []
@@ -221,17 +196,17 @@ def wait_still(emulator):
         time.sleep(0.002)
 
 
-def test_linear_absolute_in_base_coordinates(hses, emulator, backend):
+def test_linear_absolute_in_base_coordinates(hses, hses_emulator, motoman_backend):
     _, axes = position(hses)
     target = axes[:6].copy()
     target[:3] += [10000, -5000, 2500]  # µm
     assert move(hses, 2, 16, target[:3], target[3:6])[:2] == (0, 0)
-    wait_still(emulator)
+    wait_still(hses_emulator)
     _, after = position(hses)
     assert np.max(np.abs(after[:3] - target[:3])) <= 2 and np.max(np.abs(after[3:6] - target[3:6])) <= 2
     # joint ("link") absolute: the same target with a % speed
     assert move(hses, 1, 17, axes[:3], axes[3:6], speed_class=0, speed=1000)[:2] == (0, 0)
-    wait_still(emulator)
+    wait_still(hses_emulator)
     assert np.max(np.abs(position(hses)[1][:3] - axes[:3])) <= 2
 
 
@@ -239,7 +214,7 @@ def test_linear_incremental_in_base_and_user_coordinates(motoman):
     user = np.eye(4)
     user[:3, :3] = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # rotated 90 deg about Z
     user[:3, 3] = [500.0, 0.0, 100.0]
-    backend = KinematicBackend(motoman, Q0)
+    backend = KinematicBackend(motoman, EMULATOR_Q0)
     with HsesEmulator(backend, user_frames={3: user}) as emu:
         raw = RawHses(emu.port)
         before = matrix_to_pose(backend.tool_pose())
@@ -272,15 +247,15 @@ def test_cartesian_move_refusals(hses, kwargs, expected):
 
 
 # -- ports and resolution ------------------------------------------------------------------
-def test_the_emulator_binds_a_given_port_and_a_busy_one_is_a_clear_error(backend):
+def test_the_emulator_binds_a_given_port_and_a_busy_one_is_a_clear_error(motoman_backend):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-        busy = HsesEmulator(backend, port=port)
+        busy = HsesEmulator(motoman_backend, port=port)
         with pytest.raises(EmulatorPortError, match=f"UDP port {port} .*already in use"):
             busy.start()
         busy.stop()
-    with HsesEmulator(backend, port=port) as emu:
+    with HsesEmulator(motoman_backend, port=port) as emu:
         assert emu.port == port
         raw = RawHses(port)
         assert raw.ask(0x72, 1, 0, GET_ALL)[0] == 0
@@ -289,7 +264,7 @@ def test_the_emulator_binds_a_given_port_and_a_busy_one_is_a_clear_error(backend
 
 def test_driver_resolution_is_one_pulse(motoman):
     driver = MotomanHsesRobot(motoman, "127.0.0.1", 1)
-    np.testing.assert_allclose(driver.joint_resolution_rad(), np.radians(1.0 / PPD))
+    np.testing.assert_allclose(driver.joint_resolution_rad(), np.radians(1.0 / HSES_PULSES_PER_DEGREE))
     noise = NoiseModel().with_joint_quantization(driver.joint_resolution_rad())
     assert noise.joint_rad == pytest.approx(np.radians(1.0 / 568.9) / np.sqrt(12))  # the coarsest axis (T)
     driver.close()

@@ -7,6 +7,7 @@ import gc
 import cv2
 import numpy as np
 import pytest
+from conftest import EMULATOR_Q0
 
 from drivers.cameras import ReplayCamera
 from drivers.fanuc.driver import FanucRmiRobot
@@ -15,14 +16,11 @@ from drivers.real_backend import RealBackend
 from drivers.safety import SafeBackend, SafetyEnvelope
 from drivers.sim.kinematic_backend import KinematicBackend
 from drivers.tool_jog import jog_transform, pose_difference
-from linecal_env import load_robot
 from linecal_env.backend import RobotFaultError, SafetyError
 
 pytestmark = pytest.mark.filterwarnings(
     "error::ResourceWarning", "error::pytest.PytestUnraisableExceptionWarning"
 )
-
-Q0 = np.radians([10.0, 20.0, -10.0, 30.0, -40.0, 50.0])
 
 
 class BaseFrameJogController(KinematicBackend):
@@ -48,11 +46,6 @@ def collect():
     gc.collect()
 
 
-@pytest.fixture(scope="module")
-def fanuc():
-    return load_robot("fanuc_s420if")
-
-
 @pytest.fixture
 def frames(tmp_path):
     for slot in (1, 2):
@@ -69,20 +62,20 @@ def real_backend(fanuc, emulator, frames) -> RealBackend:
 
 
 def test_jog_and_joint_move_are_checked_against_the_controller(fanuc, frames):
-    with RmiEmulator(KinematicBackend(fanuc, Q0)) as emu:
+    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
         backend = real_backend(fanuc, emu, frames)
         before = backend.controller_pose()
         delta = np.array([2.0, -1.0, 0.5, 0.01, 0.0, -0.01])
         backend.jog_tool(delta)
         mm, rad = pose_difference(backend.controller_pose(), before @ jog_transform(delta))
         assert mm < 2e-3 and rad < 1e-5  # RMI sends poses as float32 decimals (7 digits)
-        backend.move_joints(Q0)
-        np.testing.assert_allclose(backend.joints(), Q0, atol=1e-9)
+        backend.move_joints(EMULATOR_Q0)
+        np.testing.assert_allclose(backend.joints(), EMULATOR_Q0, atol=1e-9)
         backend.close()
 
 
 def test_a_controller_that_jogs_in_the_wrong_frame_is_caught(fanuc, frames):
-    with RmiEmulator(BaseFrameJogController(fanuc, Q0)) as emu:
+    with RmiEmulator(BaseFrameJogController(fanuc, EMULATOR_Q0)) as emu:
         backend = real_backend(fanuc, emu, frames)
         with pytest.raises(RobotFaultError, match="moved differently than commanded"):
             backend.jog_tool(np.array([3.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
@@ -90,15 +83,15 @@ def test_a_controller_that_jogs_in_the_wrong_frame_is_caught(fanuc, frames):
 
 
 def test_a_joint_move_that_stops_short_is_caught(fanuc, frames):
-    with RmiEmulator(ShortJointMoves(fanuc, Q0)) as emu:
+    with RmiEmulator(ShortJointMoves(fanuc, EMULATOR_Q0)) as emu:
         backend = real_backend(fanuc, emu, frames)
         with pytest.raises(RobotFaultError, match="from the target on joint"):
-            backend.move_joints(Q0 + np.radians(10.0))
+            backend.move_joints(EMULATOR_Q0 + np.radians(10.0))
         backend.close()
 
 
 def test_captures_come_from_the_camera_of_each_slot(fanuc, frames):
-    with RmiEmulator(KinematicBackend(fanuc, Q0)) as emu:
+    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
         backend = real_backend(fanuc, emu, frames)
         one, two = backend.capture(1), backend.capture(2)
         assert (one.camera, int(one.image[0, 0]), two.camera, int(two.image[0, 0])) == (1, 10, 2, 20)
@@ -116,7 +109,7 @@ def test_two_cameras_in_slots_one_and_two_are_required(fanuc, frames):
 
 
 def test_nothing_refused_reaches_the_controller(fanuc, frames):
-    with RmiEmulator(KinematicBackend(fanuc, Q0)) as emu:
+    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
         safe = SafeBackend(real_backend(fanuc, emu, frames), SafetyEnvelope(allow_motion=True))
         for delta in (np.array([6.0, 0, 0, 0, 0, 0]), np.array([0, 0, 0, 0, 0.1, 0])):
             with pytest.raises(SafetyError):
@@ -141,7 +134,7 @@ def test_the_controllers_joint_resolution_weights_the_campaigns_fit(fanuc, frame
     config = RunConfig.model_validate({"name": "q", "backend": {"kind": "fanuc_rmi", "hardware": "x.yaml"},
                                        "lines": [{"points": 3}], "clock": "wall", "output": "out"})
     repeatability = 1e-5
-    with RmiEmulator(KinematicBackend(fanuc, Q0)) as emu:
+    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
         real = real_backend(fanuc, emu, frames)
         real._joint_repeatability = repeatability
         safe = SafeBackend(real, SafetyEnvelope(allow_motion=True))
@@ -154,4 +147,4 @@ def test_the_controllers_joint_resolution_weights_the_campaigns_fit(fanuc, frame
         real.driver.joint_resolution_rad = lambda: np.zeros(6)
         assert campaign_noise(config, safe).joint_rad == repeatability
         safe.close()
-    assert capability(KinematicBackend(fanuc, Q0), JointResolution) is None
+    assert capability(KinematicBackend(fanuc, EMULATOR_Q0), JointResolution) is None
