@@ -40,6 +40,7 @@ from scheduler.run_config import load_run_config
 
 REPO = Path(__file__).resolve().parent.parent
 SECONDS_PER_CASE = 15.0  # "within seconds"; the slowest good path here is well under it
+SECONDS_PER_REAL_PROCESS = 30.0  # the same, plus starting Python and importing linecal
 BANNERS = ("pybullet build time",)  # printed by the pybullet import itself
 
 
@@ -387,6 +388,13 @@ def _run_in_process(argv: list[str], capsys) -> tuple[int, str, str]:
     return code, captured.out, captured.err
 
 
+def _run_in_subprocess(argv: list[str], cwd: Path) -> tuple[int, str, str]:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.run([sys.executable, "-m", "scheduler.cli", *argv], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=60)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
 def _error_line(err: str) -> str:
     lines = [line for line in err.splitlines() if line.strip() and not line.startswith(BANNERS)]
     assert len(lines) == 1, f"expected one line on stderr, got {len(lines)}:\n{err}"
@@ -401,12 +409,20 @@ def test_the_table_covers_every_command_of_the_readme():
     assert commands - {"robots"} <= covered, commands - covered  # robots takes no input (below)
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_bad_input_is_one_line_names_the_input_and_changes_nothing(case: Case, ws: Path, capsys):
+# The former hangs and memory blow-ups run once more as real processes: a real timeout, the
+# process's own memory, the real stderr.
+FORMER_HANGS = ("run-alias-bomb-in-cell-overrides", "plan-points-200000", "csv-too-many-bytes", "export-nested-json")
+RUNS = [pytest.param(case, False, id=case.id) for case in CASES] + [
+    pytest.param(next(c for c in CASES if c.id == name), True, id=f"{name}-in-a-real-process") for name in FORMER_HANGS
+]
+
+
+@pytest.mark.parametrize("case, real_process", RUNS)
+def test_bad_input_is_one_line_names_the_input_and_changes_nothing(case: Case, real_process: bool, ws: Path, capsys):
     argv = _materialise(case, ws)
     before = _snapshot(ws)
     t0 = time.monotonic()
-    code, _, err = _run_in_process(argv, capsys)
+    code, _, err = _run_in_subprocess(argv, ws) if real_process else _run_in_process(argv, capsys)
     elapsed = time.monotonic() - t0
     assert code != 0, f"exit 0 for bad input; stderr: {err}"
     if case.exit_code is not None:
@@ -416,7 +432,8 @@ def test_bad_input_is_one_line_names_the_input_and_changes_nothing(case: Case, w
     assert len(line) < 450, line
     for part in case.expect:
         assert part in line, f"{part!r} not in {line!r}"
-    assert elapsed < SECONDS_PER_CASE, f"took {elapsed:.1f} s"
+    limit = SECONDS_PER_REAL_PROCESS if real_process else SECONDS_PER_CASE
+    assert elapsed < limit, f"took {elapsed:.1f} s"
     assert _snapshot(ws) == before, "a failing command changed or created files"
 
 
@@ -461,29 +478,6 @@ def test_yaml_anchors_within_the_limit_still_work():
 def test_recursive_yaml_aliases_are_refused():
     with pytest.raises(YamlError, match=r"t\.yaml:1: a recursive alias"):
         parse_yaml("x: &a [1, *a]\n", "t.yaml")
-
-
-# -- real processes: the former hangs and memory blow-ups finish fast --------------------------
-def _subprocess(argv: list[str], cwd: Path) -> tuple[int, str, float]:
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "scheduler.cli", *argv], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=60)
-    return proc.returncode, proc.stderr, time.monotonic() - t0
-
-
-@pytest.mark.parametrize("name", ["run-alias-bomb-in-cell-overrides", "plan-points-200000", "csv-too-many-bytes",
-                                  "export-nested-json"])
-def test_former_hangs_fail_fast_in_a_real_process(name, ws):
-    case = next(c for c in CASES if c.id == name)
-    argv = _materialise(case, ws)
-    before = _snapshot(ws)
-    code, err, elapsed = _subprocess(argv, ws)
-    assert code != 0 and "Traceback" not in err
-    line = _error_line(err)
-    assert all(part in line for part in case.expect), line
-    assert elapsed < 30, f"took {elapsed:.0f} s"
-    assert _snapshot(ws) == before
 
 
 # -- hypothesis: parsers and option checks never raise anything but their one-line error ------
