@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +52,12 @@ def write_config(tmp_path: Path, sets: int = 2) -> Path:
     return path
 
 
-def run_campaign(path: Path, stop_after_sets: int | None = None) -> Path:
-    """Run (or resume) the campaign in process; with ``stop_after_sets`` ask it to stop once
-    that many sets are identified (as Ctrl-C would). Returns the output folder."""
+def run_campaign(path: Path, stop_after_sets: int | None = None,
+                 before_identify: Callable[[CampaignStore, int], None] | None = None) -> Path:
+    """Run (or resume) the campaign in process with the real store, factories and per-set
+    identification. ``before_identify(store, set_id)`` runs before each set is identified (to
+    corrupt its data); with ``stop_after_sets`` ask it to stop once that many sets are identified
+    (as Ctrl-C would). Returns the output folder."""
     config, base = load_run_config(path)
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -62,6 +66,8 @@ def run_campaign(path: Path, stop_after_sets: int | None = None) -> Path:
         per_set = identify_set(config, base)
 
         def identify(store_, set_id, backend):
+            if before_identify is not None:
+                before_identify(store_, set_id)
             result = per_set(store_, set_id, backend)
             if stop_after_sets is not None and set_id >= stop_after_sets:
                 campaign.request_stop()
@@ -259,24 +265,13 @@ def bumped_night(tmp_path_factory) -> Path:
     fit sees a dtheta4 several sigma from the other sets'. Campaign, store and factories are the
     real ones. (A reading shift within a group is mostly taken up by the group's nominal and the
     set's own variance factor; a joint offset is what the χ² test is sure to see in 8 poses.)"""
-    home = tmp_path_factory.mktemp("bumped")
-    path = write_config(home, sets=3)
-    config, base = load_run_config(path)
-    out = Path(config.output)
-    out.mkdir(parents=True, exist_ok=True)
-    with CampaignStore(out / "campaign.sqlite") as store:
-        store.bind_config(config.model_dump_json(), config.digest(base))
-        per_set = identify_set(config, base)
 
-        def identify(store_, set_id, backend):
-            if set_id == BUMPED_SET:
-                with store_._tx():
-                    store_._db.execute("UPDATE poses SET q4 = q4 + ? WHERE set_id=?", (np.radians(1.0), set_id))
-            return per_set(store_, set_id, backend)
+    def slip_j4(store: CampaignStore, set_id: int) -> None:
+        if set_id == BUMPED_SET:
+            with store._tx():
+                store._db.execute("UPDATE poses SET q4 = q4 + ? WHERE set_id=?", (np.radians(1.0), set_id))
 
-        Campaign(config, store, backend_factory(config, base), policy_factory(config, base),
-                 identify, progress=False).run()
-    return out
+    return run_campaign(write_config(tmp_path_factory.mktemp("bumped"), sets=3), before_identify=slip_j4)
 
 
 def test_a_set_the_chi2_test_rejects_is_left_out_of_the_calibration(bumped_night, monkeypatch, capsys):
