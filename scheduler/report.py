@@ -416,6 +416,13 @@ def _img(title: str, b64: str | None, narrow: str | None = None) -> str:
             f"{img}</picture>")
 
 
+def _plot_section(heading: str, title: str, b64: str | None, narrow: str | None = None) -> list[str]:
+    """An ``<h3>`` with its plot, or nothing when there is no plot (e.g. no length parameter fitted)."""
+    if b64 is None:
+        return []
+    return [f"<h3>{_e(heading)}</h3>", _img(title, b64, narrow)]
+
+
 def _headline(summary: dict) -> str:
     facts = summary["headline"]
     trust = facts["trust"]
@@ -591,6 +598,13 @@ def render_html(store: CampaignStore, summary: dict) -> str:
         "moves": plot_moves(poses),
         "timeline": plot_timeline(store, summary),
     }
+    parameter_plots = [
+        *_plot_section("Angles (deg)", "angular parameters per set (deg)", plots["angles"], plots["angles_narrow"]),
+        *_plot_section("Lengths (mm)", "length parameters per set (mm)", plots["lengths"], plots["lengths_narrow"]),
+    ]
+    if parameter_plots:  # the note explains the panels, so only with panels
+        parameter_plots.insert(0, '<p class="info">Every set with its own ±1 std, beside the night\'s combined value; '
+                                  "each panel has its own scale.</p>")
     body = [
         f"<h1>LineCal calibration night: {_e(config.get('name', ''))}</h1>",
         f'<p class="sub">{_e(robot)} · {len(sets)} set(s), {summary["poses"]} accepted poses, '
@@ -598,9 +612,7 @@ def render_html(store: CampaignStore, summary: dict) -> str:
         _headline(summary),
         "<h2>Sets: consistent or not</h2>", _sets_table(summary),
         "<h2>Parameters</h2>",
-        '<p class="info">Every set with its own ±1 std, beside the night\'s combined value; each panel has its own scale.</p>',
-        "<h3>Angles (deg)</h3>", _img("angular parameters per set (deg)", plots["angles"], plots["angles_narrow"]),
-        "<h3>Lengths (mm)</h3>", _img("length parameters per set (mm)", plots["lengths"], plots["lengths_narrow"]),
+        *parameter_plots,
         "<h3>All estimates</h3>", _parameters_table(rows), _held_table(summary),
         "<h2>Residual readings</h2>",
         _img("residual readings over the night", plots["night"]),

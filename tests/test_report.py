@@ -44,7 +44,8 @@ SETS, ROLLS, POINTS = 3, [0, 90, 180, 270], 10
 BUMP_DEG = 0.05  # set 3's J3 readings shifted by this: the robot was knocked between sets
 
 
-def _run_night(folder: Path) -> Path:
+def _run_night(folder: Path, **changes) -> Path:
+    """Run the night (``changes`` replace top-level keys of its run config); its database."""
     config = {
         "name": "report-test",
         "backend": {"kind": "sim", "cell": str(shipped_config("cells", "default")),
@@ -57,7 +58,7 @@ def _run_night(folder: Path) -> Path:
         "start_time": "2026-12-14T20:00",
         "identification": {"method": "constraint"},
         "output": str(folder / "out"),
-    }
+    } | changes
     path = folder / "run.yaml"
     path.write_text(yaml.safe_dump(config))
     assert main(["run", str(path), "--no-progress", "--no-report"]) == 0
@@ -140,6 +141,17 @@ def test_angles_and_lengths_are_separate_plots_in_a_self_contained_page(good):
     assert 'name="viewport"' in page and "overflow-x:auto" in page and "max-width:100%" in page
     names = {r for r in doc["per_set"]["1"]["estimates"]}
     assert {"dtheta2", "da2"} <= names  # both units are identified, so both plots exist
+
+
+def test_a_night_that_fitted_no_length_shows_no_lengths_section(tmp_path):
+    angles = ["dtheta2", "dtheta3", "dtheta4", "dtheta5"]
+    db = _run_night(tmp_path, sets=2, lines=[{"points": 4, "spacing_mm": -100, "rolls": [0, 90]}],
+                    identification={"method": "constraint", "params": angles})
+    page, doc = _report(db, tmp_path / "report")
+    assert set(doc["per_set"]["1"]["estimates"]) == set(angles)
+    assert "<h3>Angles (deg)</h3>" in page and 'alt="angular parameters per set (deg)"' in page
+    assert "Lengths (mm)" not in page and 'alt="length parameters' not in page
+    assert page.count("<img ") == 5  # angles, 2 × residuals, moves, timeline
 
 
 def test_rejected_set_and_point_are_listed_the_same_way_everywhere(bumped, bumped_db):
