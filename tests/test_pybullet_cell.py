@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
+import tempfile
 
 import numpy as np
 import pybullet
@@ -317,7 +319,17 @@ def test_close_twice_and_use_after_close():
         cell.jog_tool([1, 0, 0, 0, 0, 0])
 
 
-def _rss_mb() -> float:
+_MALLOC_TRIM = getattr(ctypes.CDLL(None), "malloc_trim", None)  # glibc only
+
+
+def _memory_in_use_mb() -> float:
+    """Resident memory (MB) once garbage is collected and glibc has handed its free heap pages
+    back: what the process holds. Plain RSS also counts the free pages glibc keeps for reuse
+    (~35 MB after this file's other tests); whether the cycles reuse them or grow the heap
+    decided the old check: +0.3 MB over 200 cycles in most runs, +3.5 MB (over its 3 MB
+    bound) in 1 of 12 runs of this file."""
+    gc.collect()
+    _MALLOC_TRIM(0)
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
@@ -326,9 +338,11 @@ def _open_fds() -> int:
     return len(os.listdir("/proc/self/fd"))
 
 
-@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs /proc (Linux)")
-def test_no_leaks_over_many_cycles(tmp_path):
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd") or _MALLOC_TRIM is None,
+                    reason="needs /proc and glibc's malloc_trim (Linux, glibc)")
+def test_no_leaks_over_many_cycles(tmp_path, monkeypatch):
     config = merged(SMALL, {"readings": {"mode": "analytic"}})
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the cells' URDFs; no other process writes here
 
     def cycle() -> None:
         cell = PyBulletCell("default", config)
@@ -339,13 +353,11 @@ def test_no_leaks_over_many_cycles(tmp_path):
 
     for _ in range(20):  # warm up allocator pools and caches
         cycle()
-    gc.collect()
-    rss, fds = _rss_mb(), _open_fds()
-    urdfs = set(os.listdir(os.environ.get("TMPDIR", "/tmp")))
+    memory, fds = _memory_in_use_mb(), _open_fds()
     for _ in range(200):
         cycle()
-    gc.collect()
     assert _open_fds() == fds
-    assert _rss_mb() - rss < 3.0  # a leak of one body's mesh per cycle alone would be ~8 MB
-    new_files = set(os.listdir(os.environ.get("TMPDIR", "/tmp"))) - urdfs
-    assert not [f for f in new_files if f.startswith("linecal_") and f.endswith(".urdf")]
+    # Leak-free: +0.34 to +0.44 MB over the 200 cycles (27 runs). PyBullet keeping every cell's box meshes
+    # (physics._MESH_ARGUMENTS cleared each cycle) is +5.2 MB; a leaked cell is ~30 MB each.
+    assert _memory_in_use_mb() - memory < 2.0
+    assert not list(tmp_path.iterdir())  # every URDF written was deleted
