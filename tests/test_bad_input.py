@@ -481,39 +481,32 @@ def test_recursive_yaml_aliases_are_refused():
 
 
 # -- hypothesis: parsers and option checks never raise anything but their one-line error ------
-@settings(max_examples=150)
-@given(st.text(alphabet=st.sampled_from(list("q123456,.-e \n#:abnixf\ufeff")), max_size=300))
-def test_parse_csv_raises_only_dataset_errors(text):
-    try:
-        parse_csv(text, "fuzz.csv")
-    except DataSetError as exc:
-        assert "\n" not in str(exc) and str(exc).startswith("fuzz.csv")
-
-
-@settings(max_examples=150)
-@given(st.text(alphabet=st.sampled_from(list("ab:&*[]{}-,\n '\"!|>%@12")), max_size=200))
-def test_parse_yaml_raises_only_yaml_errors(text):
-    try:
-        parse_yaml(text, "fuzz.yaml")
-    except YamlError as exc:
-        assert "\n" not in str(exc) and str(exc).startswith("fuzz.yaml")
-
-
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.floats(allow_nan=False) | st.integers() | st.text(max_size=8),
     lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
     max_leaves=20,
 )
+# parser, its error, the file name it is given, the texts to feed it
+PARSERS = {
+    "csv": (parse_csv, DataSetError, "fuzz.csv",
+            st.text(alphabet=st.sampled_from(list("q123456,.-e \n#:abnixf\ufeff")), max_size=300)),
+    "yaml": (parse_yaml, YamlError, "fuzz.yaml",
+             st.text(alphabet=st.sampled_from(list("ab:&*[]{}-,\n '\"!|>%@12")), max_size=200)),
+    "result": (load_result_json_text, ResultFileError, "fuzz.json",
+               st.dictionaries(st.sampled_from(["method", "robot", "estimates", "fixed", "fixed_reasons", "correlation"]),
+                               JSON_VALUES, max_size=6).map(json.dumps)),
+}
 
 
-@settings(max_examples=100)
-@given(st.dictionaries(st.sampled_from(["method", "robot", "estimates", "fixed", "fixed_reasons", "correlation"]),
-                       JSON_VALUES, max_size=6))
-def test_result_files_raise_only_result_file_errors(doc):
+@pytest.mark.parametrize("kind", PARSERS)
+@settings(max_examples=150)
+@given(data=st.data())
+def test_parsers_raise_only_their_one_line_error(kind, data):
+    parse, error, name, texts = PARSERS[kind]
     try:
-        load_result_json_text(json.dumps(doc), "fuzz.json")
-    except ResultFileError as exc:
-        assert "\n" not in str(exc) and str(exc).startswith("fuzz.json")
+        parse(data.draw(texts, label="text"), name)
+    except error as exc:
+        assert "\n" not in str(exc) and str(exc).startswith(name)
 
 
 BAD_FLOATS = st.one_of(st.just(float("nan")), st.just(float("inf")), st.just(-float("inf")),
