@@ -61,17 +61,16 @@ def real_backend(fanuc, emulator, frames) -> RealBackend:
     return backend
 
 
-def test_jog_and_joint_move_are_checked_against_the_controller(fanuc, frames):
-    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
-        backend = real_backend(fanuc, emu, frames)
-        before = backend.controller_pose()
-        delta = np.array([2.0, -1.0, 0.5, 0.01, 0.0, -0.01])
-        backend.jog_tool(delta)
-        mm, rad = pose_difference(backend.controller_pose(), before @ jog_transform(delta))
-        assert mm < 2e-3 and rad < 1e-5  # RMI sends poses as float32 decimals (7 digits)
-        backend.move_joints(EMULATOR_Q0)
-        np.testing.assert_allclose(backend.joints(), EMULATOR_Q0, atol=1e-9)
-        backend.close()
+def test_jog_and_joint_move_are_checked_against_the_controller(fanuc, rmi_emulator, frames):
+    backend = real_backend(fanuc, rmi_emulator, frames)
+    before = backend.controller_pose()
+    delta = np.array([2.0, -1.0, 0.5, 0.01, 0.0, -0.01])
+    backend.jog_tool(delta)
+    mm, rad = pose_difference(backend.controller_pose(), before @ jog_transform(delta))
+    assert mm < 2e-3 and rad < 1e-5  # RMI sends poses as float32 decimals (7 digits)
+    backend.move_joints(EMULATOR_Q0)
+    np.testing.assert_allclose(backend.joints(), EMULATOR_Q0, atol=1e-9)
+    backend.close()
 
 
 def test_a_controller_that_jogs_in_the_wrong_frame_is_caught(fanuc, frames):
@@ -90,16 +89,15 @@ def test_a_joint_move_that_stops_short_is_caught(fanuc, frames):
         backend.close()
 
 
-def test_captures_come_from_the_camera_of_each_slot(fanuc, frames):
-    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
-        backend = real_backend(fanuc, emu, frames)
-        one, two = backend.capture(1), backend.capture(2)
-        assert (one.camera, int(one.image[0, 0]), two.camera, int(two.image[0, 0])) == (1, 10, 2, 20)
-        with pytest.raises(ValueError):
-            backend.capture(3)
-        with pytest.raises(NotImplementedError, match="calibration"):
-            backend.camera_calibration(1)
-        backend.close()
+def test_captures_come_from_the_camera_of_each_slot(fanuc, rmi_emulator, frames):
+    backend = real_backend(fanuc, rmi_emulator, frames)
+    one, two = backend.capture(1), backend.capture(2)
+    assert (one.camera, int(one.image[0, 0]), two.camera, int(two.image[0, 0])) == (1, 10, 2, 20)
+    with pytest.raises(ValueError):
+        backend.capture(3)
+    with pytest.raises(NotImplementedError, match="calibration"):
+        backend.camera_calibration(1)
+    backend.close()
 
 
 def test_two_cameras_in_slots_one_and_two_are_required(fanuc, frames):
@@ -108,22 +106,21 @@ def test_two_cameras_in_slots_one_and_two_are_required(fanuc, frames):
         RealBackend(driver, (ReplayCamera(2, frames / "cam2"), ReplayCamera(1, frames / "cam1")))
 
 
-def test_nothing_refused_reaches_the_controller(fanuc, frames):
-    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
-        safe = SafeBackend(real_backend(fanuc, emu, frames), SafetyEnvelope(allow_motion=True))
-        for delta in (np.array([6.0, 0, 0, 0, 0, 0]), np.array([0, 0, 0, 0, 0.1, 0])):
-            with pytest.raises(SafetyError):
-                safe.jog_tool(delta)
+def test_nothing_refused_reaches_the_controller(fanuc, rmi_emulator, frames):
+    safe = SafeBackend(real_backend(fanuc, rmi_emulator, frames), SafetyEnvelope(allow_motion=True))
+    for delta in (np.array([6.0, 0, 0, 0, 0, 0]), np.array([0, 0, 0, 0, 0.1, 0])):
         with pytest.raises(SafetyError):
-            safe.set_speed_override(90)
-        sent = [p for p in emu.received if "Instruction" in p or p.get("Command") == "FRC_SetOverRide"]
-        assert sent == []
-        safe.jog_tool(np.array([1.0, 0, 0, 0, 0, 0]))
-        assert [p["Instruction"] for p in emu.received if "Instruction" in p] == ["FRC_LinearRelative"]
-        safe.close()
+            safe.jog_tool(delta)
+    with pytest.raises(SafetyError):
+        safe.set_speed_override(90)
+    sent = [p for p in rmi_emulator.received if "Instruction" in p or p.get("Command") == "FRC_SetOverRide"]
+    assert sent == []
+    safe.jog_tool(np.array([1.0, 0, 0, 0, 0, 0]))
+    assert [p["Instruction"] for p in rmi_emulator.received if "Instruction" in p] == ["FRC_LinearRelative"]
+    safe.close()
 
 
-def test_the_controllers_joint_resolution_weights_the_campaigns_fit(fanuc, frames):
+def test_the_controllers_joint_resolution_weights_the_campaigns_fit(fanuc, rmi_emulator, frames):
     """JointResolution: RealBackend forwards its driver's step, found through the safety
     envelope; the campaign's noise model adds step²/12 per joint. A driver that cannot tell
     (the RobotDriver default: zeros) keeps the one figure."""
@@ -134,17 +131,16 @@ def test_the_controllers_joint_resolution_weights_the_campaigns_fit(fanuc, frame
     config = RunConfig.model_validate({"name": "q", "backend": {"kind": "fanuc_rmi", "hardware": "x.yaml"},
                                        "lines": [{"points": 3}], "clock": "wall", "output": "out"})
     repeatability = 1e-5
-    with RmiEmulator(KinematicBackend(fanuc, EMULATOR_Q0)) as emu:
-        real = real_backend(fanuc, emu, frames)
-        real._joint_repeatability = repeatability
-        safe = SafeBackend(real, SafetyEnvelope(allow_motion=True))
-        assert capability(safe, JointResolution) is real
-        steps = real.joint_resolution_rad()
-        np.testing.assert_allclose(steps, real.driver.joint_resolution_rad())
-        assert np.all(steps > 0) and np.degrees(steps.max()) == pytest.approx(1e-4)  # limits of 100-999 deg
-        noise = campaign_noise(config, safe)
-        np.testing.assert_allclose(noise.joint_sigmas(), np.hypot(repeatability, steps / np.sqrt(12.0)))
-        real.driver.joint_resolution_rad = lambda: np.zeros(6)
-        assert campaign_noise(config, safe).joint_rad == repeatability
-        safe.close()
+    real = real_backend(fanuc, rmi_emulator, frames)
+    real._joint_repeatability = repeatability
+    safe = SafeBackend(real, SafetyEnvelope(allow_motion=True))
+    assert capability(safe, JointResolution) is real
+    steps = real.joint_resolution_rad()
+    np.testing.assert_allclose(steps, real.driver.joint_resolution_rad())
+    assert np.all(steps > 0) and np.degrees(steps.max()) == pytest.approx(1e-4)  # limits of 100-999 deg
+    noise = campaign_noise(config, safe)
+    np.testing.assert_allclose(noise.joint_sigmas(), np.hypot(repeatability, steps / np.sqrt(12.0)))
+    real.driver.joint_resolution_rad = lambda: np.zeros(6)
+    assert campaign_noise(config, safe).joint_rad == repeatability
+    safe.close()
     assert capability(KinematicBackend(fanuc, EMULATOR_Q0), JointResolution) is None
