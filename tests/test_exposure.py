@@ -64,3 +64,45 @@ def test_a_burst_is_traced_instant_by_instant(cell):
     assert (rot > exposure.LINEAR_MAX_RAD).all()
     np.testing.assert_array_equal(fast.mean, exact.mean)  # the same code path: bit for bit
     np.testing.assert_array_equal(fast.smear_mm, exact.smear_mm)
+
+
+@pytest.mark.parametrize("order", [[1] * 4 + [2] * 4, [1, 2] * 4], ids=["in-a-row", "in-turn"])
+def test_cameras_exposing_apart_take_their_frames_from_batches(monkeypatch, order):
+    """Auto-exposure set the cameras apart: a fused reading's frames (one camera in a row) and
+    frames taken in turn still come from one batch per camera and step, and they are what each
+    frame computed alone gives (to the batch arithmetic's rounding, ~1e-13 mm)."""
+    from drivers.sim import pybullet_cell
+
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(args[0].shape[1])
+        return exposure.expose(*args, **kwargs)
+
+    monkeypatch.setattr(pybullet_cell, "expose", counted)
+
+    def frames(batch: int) -> list:
+        monkeypatch.setattr(pybullet_cell, "FRAME_BATCH", batch)
+        cell = PyBulletCell("default", {"readings": {"mode": "analytic"}, "seed": 4})
+        try:
+            cell.set_exposure_s(2, 0.6 * cell.exposure_s(1))
+            out = []
+            for step in range(3):
+                cell.jog_tool([0.3 * (-1) ** step, 0.1, 0, 0, 2e-4, 0])
+                for camera in order:
+                    f = cell.capture(camera)
+                    out.append((camera, f.time, f.reading, f.truth, f.info["smear_mm"], f.info["shake_peak"]))
+            return out
+        finally:
+            cell.close()
+
+    alone = frames(1)
+    assert len(calls) == 3 * len(order)
+    calls.clear()
+    batched = frames(exposure.FRAME_BATCH)
+    assert len(calls) == 3 * 2  # one batch per camera and step
+    assert any(peak > 0 for *_, peak in batched)  # the ringing after each stop shakes some frames
+    for a, b in zip(alone, batched, strict=True):
+        assert a[:2] == b[:2]
+        for x, y in zip(a[2:], b[2:]):
+            np.testing.assert_allclose(x, y, atol=1e-9, rtol=0)

@@ -213,7 +213,8 @@ class PyBulletCell(Backend):
         self._laser_block: int | None = None
         self._transmission = 1.0  # of the laser light that reaches the screens (dim_laser)
         self._q_true = self.controller.joints
-        self._exposures: dict[float, tuple[FrameView, FrameView]] | None = None  # frames computed ahead, by start
+        # Frames computed ahead, by exposure time and then start (both cameras' views of each).
+        self._exposures: dict[float, dict[float, tuple[FrameView, FrameView]]] = {}
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
         self._exposure_s = [float(self.config.cameras.exposure_s)] * 2
@@ -265,7 +266,7 @@ class PyBulletCell(Backend):
         self.clock.restore(float(state["time_s"]))
         self.controller.commit(joints)
         self._q_true = np.asarray(state.get("true_joints", joints), dtype=float).copy()
-        self._exposures = None
+        self._exposures.clear()
         self.backlash.set_offset(np.asarray(state.get("backlash", np.zeros(6)), dtype=float))
         last = state.get("last_stop_s")
         self._last_stop = -np.inf if last is None else float(last)
@@ -308,7 +309,7 @@ class PyBulletCell(Backend):
         self.controller.commit(q_target)
         self._last_stop = self.clock.now
         self.vibration.stopped(self._last_stop, self._streams["robot"])
-        self._exposures = None
+        self._exposures.clear()
         self.moves += 1
 
     # -- Backend: cameras ---------------------------------------------------------------------
@@ -347,22 +348,33 @@ class PyBulletCell(Backend):
 
     def _exposure(self, t0: float, camera: int, exposure_s: float) -> FrameView:
         """What ``camera``'s frame starting at ``t0`` and lasting ``exposure_s`` sees: from the
-        frames computed ahead if they have that start, else from a new batch of the frames from
-        ``t0``. Frames are computed ahead only while both cameras expose equally (auto-exposure
-        may set them apart; then each frame is computed alone)."""
+        frames computed ahead for that exposure time if they have that start, else from a new
+        batch of frames of that exposure time from ``t0``. A batch's starts are those of frames
+        one after the other (of either camera while both expose equally, else of this camera: a
+        fused reading) and, when the cameras expose differently, those of this camera's frames
+        taken in turn with the other's (auto-exposure may set the two apart)."""
         cam = self.config.cameras
-        same = self._exposure_s[0] == self._exposure_s[1]
-        ahead = self._exposures
-        if ahead is None or t0 not in ahead or not same:
+        ahead = self._exposures.get(exposure_s)
+        if ahead is None or t0 not in ahead:
             # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
             # are traced in numpy.
             tracer = self.tracer if self.bodies.obstacles else self.box_tracer
-            starts = frame_starts(t0, FRAME_BATCH if same else 1, exposure_s, cam.transfer_s)
+            starts = frame_starts(t0, FRAME_BATCH, exposure_s, cam.transfer_s)
+            other_s = self._exposure_s[2 - camera]
+            if other_s != exposure_s:
+                # In turn: the clock adds this frame's exposure and transfer, then the other's.
+                t = t0
+                for _ in range(FRAME_BATCH // 2 - 1):
+                    t = (((t + exposure_s) + cam.transfer_s) + other_s) + cam.transfer_s
+                    starts.append(t)
+                starts = sorted(set(starts))  # frame_shakes takes them in time order
             twist, meets = frame_shakes(starts, exposure_s, self.vibration)
             batch = expose(np.array([starts]), self.true_robot.laser_pose(self._q_true)[None],
                            Shakes(meets[None], twist[None]), tracer, self.cameras,
                            self.config.readings.edge_margin_fraction)
-            ahead = self._exposures = dict(zip(starts, batch.views(0)))
+            for old in [e for e in self._exposures if e not in self._exposure_s]:
+                del self._exposures[old]  # for an exposure time no camera has any more
+            ahead = self._exposures[exposure_s] = dict(zip(starts, batch.views(0)))
         return ahead[t0][camera - 1]
 
     # -- ExposureControl ------------------------------------------------------------------------
@@ -382,7 +394,6 @@ class PyBulletCell(Backend):
             raise ValueError(f"camera must be 1 or 2, got {camera!r}")
         low, high = self.config.cameras.exposure_limits_s
         self._exposure_s[camera - 1] = float(np.clip(check_exposure_s(seconds), low, high))
-        self._exposures = None  # the frames computed ahead were for the old time
         return self._exposure_s[camera - 1]
 
     @_serialised
@@ -469,7 +480,7 @@ class PyBulletCell(Backend):
         elif not blocked and self._laser_block is not None:
             self.bodies.remove_obstacle(self._laser_block)
             self._laser_block = None
-        self._exposures = None
+        self._exposures.clear()
 
     @_serialised
     def dim_laser(self, transmission: float = 1.0) -> None:
@@ -494,13 +505,13 @@ class PyBulletCell(Backend):
     def add_obstacle(self, pose: np.ndarray, half_extents_mm: np.ndarray) -> int:
         """A box obstacle at ``pose`` (4, 4, robot base frame, mm); returns its id."""
         self._check_open()
-        self._exposures = None
+        self._exposures.clear()
         return self.bodies.add_obstacle(self.world_from_base @ np.asarray(pose, dtype=float), half_extents_mm)
 
     @_serialised
     def remove_obstacle(self, body: int) -> None:
         self._check_open()
-        self._exposures = None
+        self._exposures.clear()
         self.bodies.remove_obstacle(body)
 
     @_serialised
@@ -508,7 +519,7 @@ class PyBulletCell(Backend):
                         amplitude_mm: float | None = None, amplitude_mrad: float | None = None) -> None:
         """A vibration burst from ``start`` (default: now) with the config's size unless given."""
         self._check_open()
-        self._exposures = None
+        self._exposures.clear()
         self.vibration.force_burst(self.clock.now if start is None else start, duration_s, amplitude_mm, amplitude_mrad)
 
     # -- looking at it --------------------------------------------------------------------------

@@ -34,6 +34,7 @@ but OpenCV's global RNG state is changed).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import overload
 
@@ -45,6 +46,9 @@ from scipy.special import erfc
 _PIXEL_APERTURE_VARIANCE = 1.0 / 12.0
 # The band rendered around a line reaches this many profile sigmas from its centre line.
 _BAND_SIGMAS = 5.5
+# erfc(-x) for x >= this is 2 to within float32 rounding (erfc(4.5) = 2e-10), so a soft end
+# is only evaluated within this many sqrt(2)-softness units of the end.
+_ERFC_FLAT = 4.5
 
 
 def wrap_cross_angle_deg(angle_deg: float) -> float:
@@ -253,15 +257,32 @@ def _speckle_modulation(
     return (1.0 - c) + c * field
 
 
-def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec, rng: np.random.Generator) -> None:
-    """Add one stripe of light (electrons) to ``electrons`` in place, near the stripe only."""
+def _soft_ends(along: np.ndarray, seg: _LineSegment) -> np.ndarray:
+    """The stripe's ends at positions ``along`` (px, float32): ``erfc((along - s_end) / k) *
+    erfc((s_start - along) / k) / 4`` with ``k = sqrt(2) softness``, so 1 inside, 1/2 at
+    ``s_start`` and ``s_end``, 0 beyond. Each erfc is evaluated only near its end: elsewhere it
+    is 2 in float32 (and halving or doubling is exact, so the product is the same)."""
+    f32 = np.float32
+    scale = f32(1.0 / (math.sqrt(2.0) * seg.softness))
+    ends = np.ones_like(along)
+    flat_along, flat_ends = along.reshape(-1), ends.reshape(-1)
+    reach = _ERFC_FLAT / float(scale)
+    for near, sign, end in ((along > f32(seg.s_end - reach), 1, seg.s_end), (along < f32(seg.s_start + reach), -1, seg.s_start)):
+        index = np.flatnonzero(near)
+        flat_ends[index] *= f32(0.5) * erfc((flat_along[index] - f32(end)) * scale * f32(sign))
+    return ends
+
+
+def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Add one stripe of light (electrons) to ``electrons`` in place, near the stripe only;
+    returns the (rows, cols) of the pixels changed."""
     height, width = electrons.shape
     reach = max(abs(seg.s_start), abs(seg.s_end))
     sigma_far = float(_effective_sigma(seg.line_sigma + seg.sigma_slope * reach, spec.blur_sigma_px))
     half_width = _BAND_SIGMAS * sigma_far
     rows, cols, inside = _band_pixels(seg, half_width, width, height)
     if not inside.any():
-        return
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     f32 = np.float32
     c, s = f32(math.cos(seg.phi)), f32(math.sin(seg.phi))
     du = cols.astype(f32) - f32(seg.centre_u)
@@ -273,13 +294,16 @@ def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec,
     # Power per unit length is kept as the line widens, so the peak drops as 1/sigma.
     amplitude = f32(seg.peak_e * seg.sigma_at_centre) / sigma
     amplitude *= 1.0 - f32(seg.falloff) * np.square(np.minimum(abs_along * f32(1.0 / seg.falloff_length), f32(1.0)))
-    scale = f32(1.0 / (math.sqrt(2.0) * seg.softness))
-    ends = f32(0.25) * erfc((along - f32(seg.s_end)) * scale) * erfc((f32(seg.s_start) - along) * scale)
-    value = amplitude * ends * np.exp(f32(-0.5) * np.square(across / sigma))
+    value = amplitude * _soft_ends(along, seg) * np.exp(f32(-0.5) * np.square(across / sigma))
     if spec.speckle_contrast > 0:
         s_range = (seg.s_start - 4 * seg.softness, seg.s_end + 4 * seg.softness)
         value *= _speckle_modulation(along, across, s_range, half_width, spec, rng)
-    electrons[rows[inside], cols[inside]] += value[inside]
+    if inside.all():
+        rows, cols = rows.reshape(-1), cols.reshape(-1)
+    else:
+        rows, cols, value = rows[inside], cols[inside], value[inside]
+    electrons[rows, cols] += value.reshape(-1)
+    return rows, cols
 
 
 def _cross_segments(spec: CrossImageSpec, u0: float, v0: float, angle_deg: float) -> list[_LineSegment]:
@@ -321,10 +345,11 @@ def _dust_centres(spec: CrossImageSpec, u0: float, v0: float, angle_deg: float, 
     return np.column_stack([u, v])
 
 
-def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec) -> None:
-    """Add bright or multiply in dark blurred Gaussian spots at ``centres`` (u, v px)."""
+def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Add bright or multiply in dark blurred Gaussian spots at ``centres`` (u, v px); returns
+    the (rows, cols) of the pixels changed."""
     if len(centres) == 0 or spec.dust_amplitude == 0:
-        return
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     height, width = electrons.shape
     sigma = float(_effective_sigma(spec.dust_sigma_px, spec.blur_sigma_px))
     # Blur spreads a spot's light (or shadow) without changing its total.
@@ -344,47 +369,139 @@ def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec
         np.add.at(flat, flat_index, (peak * spec.full_well_e * profile[inside]).astype(np.float32))
     else:
         np.multiply.at(flat, flat_index, (1.0 - peak * profile[inside]).astype(np.float32))
+    return rows[inside], cols[inside]
 
 
-def _ambient(spec: CrossImageSpec) -> np.ndarray:
-    """Ambient light (electrons, float32, H x W): a level plus a linear gradient (>= 0)."""
-    psi = math.radians(spec.ambient_gradient_deg)
-    half_diag = 0.5 * math.hypot(spec.width, spec.height)
-    slope = spec.ambient_gradient_fraction * spec.full_well_e / half_diag
-    # Separable: a column term plus a row term (gradient direction as displayed, v down).
-    col_term = spec.ambient_fraction * spec.full_well_e + slope * math.cos(psi) * (np.arange(spec.width) - (spec.width - 1) / 2)
-    row_term = -slope * math.sin(psi) * (np.arange(spec.height) - (spec.height - 1) / 2)
-    electrons = np.empty((spec.height, spec.width), np.float32)
-    np.add(row_term.astype(np.float32)[:, None], col_term.astype(np.float32)[None, :], out=electrons)
-    return electrons
+# Ambient light fields kept per thread and frame size: one per camera of a cell.
+_AMBIENT_FIELDS = 2
 
 
-def _sensor_readout(electrons: np.ndarray, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, int]:
-    """Noise, gain, black level and saturation: electrons (float32, >= 0) -> DN image, #saturated.
+@dataclass
+class _AmbientField:
+    """A full frame (float32 H x W, electrons) that holds the ambient light of ``key`` between
+    renders: a render adds its light into it, reads it out, then puts the ambient back at the
+    pixels it changed (:meth:`restore`), so the field is computed once per exposure setting."""
 
-    ``electrons`` is overwritten. Full-frame passes are OpenCV calls writing into existing
-    buffers: at 2560x1920 they dominate the render time.
+    key: tuple[float, ...]
+    row_term: np.ndarray  # (H,) float32
+    col_term: np.ndarray  # (W,) float32
+    electrons: np.ndarray
+
+    @staticmethod
+    def key_of(spec: CrossImageSpec) -> tuple[float, ...]:
+        return (spec.ambient_fraction, spec.ambient_gradient_fraction, spec.ambient_gradient_deg, spec.full_well_e)
+
+    def fill(self, spec: CrossImageSpec) -> None:
+        """Set the field to ``spec``'s ambient light: a level plus a linear gradient (>= 0)."""
+        psi = math.radians(spec.ambient_gradient_deg)
+        half_diag = 0.5 * math.hypot(spec.width, spec.height)
+        slope = spec.ambient_gradient_fraction * spec.full_well_e / half_diag
+        # Separable: a column term plus a row term (gradient direction as displayed, v down).
+        col_term = spec.ambient_fraction * spec.full_well_e + slope * math.cos(psi) * (np.arange(spec.width) - (spec.width - 1) / 2)
+        row_term = -slope * math.sin(psi) * (np.arange(spec.height) - (spec.height - 1) / 2)
+        self.key, self.row_term, self.col_term = self.key_of(spec), row_term.astype(np.float32), col_term.astype(np.float32)
+        np.add(self.row_term[:, None], self.col_term[None, :], out=self.electrons)
+
+    def restore(self, changed: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Put the ambient light back at the pixels ``changed`` ((rows, cols) index arrays; the
+        same float32 sums as :meth:`fill`)."""
+        for rows, cols in changed:
+            self.electrons[rows, cols] = self.row_term[rows] + self.col_term[cols]
+
+
+# Rows of a frame read out at once: ~80k pixels keep the read-out's work arrays in the L2 cache.
+_READOUT_TILE_PIXELS = 81920
+
+
+@dataclass
+class _FrameBuffers:
+    """Work arrays of one frame size, reused from frame to frame (the first write to a freshly
+    allocated multi-MB array page-faults on every page, which cost more than all the arithmetic
+    of a frame): ``noise``, ``std`` (float32) and ``mask`` (uint8), one read-out tile of rows
+    each; ``ambient``: the latest ambient fields, most recent last."""
+
+    height: int
+    width: int
+    noise: np.ndarray
+    std: np.ndarray
+    mask: np.ndarray
+    ambient: list[_AmbientField] = field(default_factory=list)
+
+    @classmethod
+    def of_size(cls, height: int, width: int) -> _FrameBuffers:
+        rows = min(height, max(1, _READOUT_TILE_PIXELS // width))
+        tile = (rows, width)
+        return cls(height, width, np.zeros(tile, np.float32), np.zeros(tile, np.float32), np.zeros(tile, np.uint8))
+
+    def take_ambient(self, spec: CrossImageSpec) -> _AmbientField:
+        """The ambient field of ``spec``, taken out of the kept ones (the least recent one is
+        refilled if none fits); give it back with :meth:`keep_ambient` once restored (a render
+        that fails doesn't, so its half-drawn field is never reused)."""
+        key = _AmbientField.key_of(spec)
+        for i, ambient in enumerate(self.ambient):
+            if ambient.key == key:
+                return self.ambient.pop(i)
+        if len(self.ambient) >= _AMBIENT_FIELDS:
+            ambient = self.ambient.pop(0)
+        else:
+            ambient = _AmbientField(key, np.zeros(0, np.float32), np.zeros(0, np.float32),
+                                    np.empty((self.height, self.width), np.float32))
+        ambient.fill(spec)
+        return ambient
+
+    def keep_ambient(self, ambient: _AmbientField) -> None:
+        self.ambient.append(ambient)
+
+
+_thread_buffers = threading.local()  # one set per thread (renders may run in several threads)
+
+
+def _frame_buffers(height: int, width: int) -> _FrameBuffers:
+    """This thread's work arrays for ``height`` x ``width`` frames (only the latest size is kept)."""
+    buffers: _FrameBuffers | None = getattr(_thread_buffers, "buffers", None)
+    if buffers is None or (buffers.height, buffers.width) != (height, width):
+        buffers = _thread_buffers.buffers = _FrameBuffers.of_size(height, width)
+    return buffers
+
+
+def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """Noise, gain, black level and saturation: ``electrons`` (float32, >= 0, left as it is) ->
+    a new DN image, #saturated.
+
+    Shot noise (Gaussian, variance = the electrons) and read noise add in quadrature: the
+    noise is ``sqrt(electrons + read_noise_e**2)`` times standard normal draws from OpenCV's
+    generator, seeded from ``rng``. Runs in tiles of rows through OpenCV calls writing into
+    the work arrays (the draws continue from tile to tile, so the result is that of one pass).
     """
-    noise = np.empty_like(electrons)
-    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-    cv2.randn(noise, 0.0, 1.0)
-    std = np.empty_like(electrons)
-    if spec.shot_noise:
-        cv2.add(electrons, spec.read_noise_e**2, dst=std)
-        cv2.sqrt(std, dst=std)
-    else:
-        std.fill(spec.read_noise_e)
-    cv2.multiply(noise, std, dst=noise)
+    height, width = electrons.shape
+    noise_tile, std_tile, mask_tile = buffers.noise, buffers.std, buffers.mask
+    tile = noise_tile.shape[0]
     dn_per_e = spec.gain * spec.full_scale / spec.full_well_e
     offset = spec.black_level_fraction * spec.full_scale
-    # One pass: scale, offset, round and saturate to the container type.
     depth = cv2.CV_8U if spec.bit_depth <= 8 else cv2.CV_16U
-    image = cv2.addWeighted(noise, dn_per_e, electrons, dn_per_e, offset, dtype=depth)
+    image = np.empty((height, width), np.uint8 if spec.bit_depth <= 8 else np.uint16)
     # The lower of the ADC's full scale and the full well (after gain and offset) clips.
     clip_dn = min(spec.full_scale, math.floor(spec.full_well_e * dn_per_e + offset))
-    if clip_dn < np.iinfo(image.dtype).max:
-        cv2.min(image, clip_dn, dst=image)
-    saturated = int(np.count_nonzero(image >= clip_dn))
+    clips = clip_dn < np.iinfo(image.dtype).max
+    saturated = 0
+    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+    for top in range(0, height, tile):
+        e = electrons[top : top + tile]
+        rows = e.shape[0]
+        noise, std, mask, out = noise_tile[:rows], std_tile[:rows], mask_tile[:rows], image[top : top + tile]
+        cv2.randn(noise, 0.0, 1.0)
+        if spec.shot_noise:
+            cv2.add(e, spec.read_noise_e**2, dst=std)
+            cv2.sqrt(std, dst=std)
+            cv2.multiply(noise, std, dst=noise)
+        else:
+            cv2.multiply(noise, spec.read_noise_e, dst=noise)
+        # One pass: scale, offset, round and saturate to the container type.
+        cv2.addWeighted(noise, dn_per_e, e, dn_per_e, offset, dst=out, dtype=depth)
+        if clips:
+            cv2.min(out, clip_dn, dst=out)
+        cv2.compare(out, clip_dn, cv2.CMP_GE, dst=mask)
+        saturated += cv2.countNonZero(mask)
     return image, saturated
 
 
@@ -396,16 +513,19 @@ def render_cross(spec: CrossImageSpec, rng: np.random.Generator | int | None = N
     (u, v px) and angle (deg, (-45, 45]) in the returned image's frame.
     """
     rng = np.random.default_rng(rng)
-    electrons = _ambient(spec)
+    buffers = _frame_buffers(spec.height, spec.width)
+    ambient = buffers.take_ambient(spec)
+    electrons = ambient.electrons
     u0, v0, angle = spec.u0, spec.v0, float(spec.angle_deg)
-    for segment in _cross_segments(spec, u0, v0, angle):
-        _add_segment(electrons, segment, spec, rng)
+    changed = [_add_segment(electrons, segment, spec, rng) for segment in _cross_segments(spec, u0, v0, angle)]
     if spec.dust_count > 0:
-        _apply_dust(electrons, _dust_centres(spec, u0, v0, angle, rng), spec)
-    image, saturated = _sensor_readout(electrons, spec, rng)
+        changed.append(_apply_dust(electrons, _dust_centres(spec, u0, v0, angle, rng), spec))
+    image, saturated = _sensor_readout(electrons, buffers, spec, rng)
+    ambient.restore(changed)
+    buffers.keep_ambient(ambient)
     sigma = float(_effective_sigma(spec.line_sigma_px, spec.blur_sigma_px))
     if spec.mirror:
-        image = np.ascontiguousarray(image[:, ::-1])
+        image = cv2.flip(image, 1)
         u0, angle = spec.width - 1 - u0, -angle
     truth = CrossTruth(u0, v0, wrap_cross_angle_deg(angle), spec.mirror, sigma, spec.full_scale, saturated)
     return image, truth
