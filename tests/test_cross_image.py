@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
 
 import numpy as np
@@ -154,6 +155,68 @@ def test_noise_level_matches_the_sensor_model():
     dn_per_e = spec.full_scale / spec.full_well_e
     assert corner.std() == pytest.approx(20.0 * dn_per_e, rel=0.1)
     assert corner.mean() == pytest.approx(0.1 * spec.full_scale, rel=0.01)
+
+
+@pytest.mark.parametrize("light_fraction", [0.0, 0.01, 0.1, 0.4, 0.8])
+def test_pixel_mean_and_variance_follow_the_photon_transfer_curve(light_fraction):
+    """Flat light of e electrons: DN mean = offset + g e and variance = g^2 (e + read^2) + 1/12
+    (rounding), g the DN per electron; neighbours, tiles of rows and frames are uncorrelated."""
+    flat = CrossImageSpec(width=1280, height=256, peak_fraction=0.0, speckle_contrast=0.0, ambient_fraction=light_fraction,
+                          ambient_gradient_fraction=0.0, read_noise_e=12.0, bit_depth=16, black_level_fraction=0.05)
+    image, truth = render_cross(flat, 11)
+    other, _ = render_cross(flat, 12)
+    dn = image.astype(float)
+    g = flat.full_scale / flat.full_well_e
+    e = light_fraction * flat.full_well_e
+    variance = g * g * (e + flat.read_noise_e**2) + 1.0 / 12.0
+    # to 4 standard errors of the mean and 3 % of the variance (its standard error is 0.25 %)
+    assert dn.mean() == pytest.approx(flat.black_level_fraction * flat.full_scale + g * e, abs=4 * math.sqrt(variance / dn.size))
+    assert dn.var() == pytest.approx(variance, rel=0.03)
+    z = (dn - dn.mean()).ravel()
+    assert abs(np.corrcoef(z[:-1], z[1:])[0, 1]) < 0.02  # along a row
+    rows = (dn - dn.mean())
+    assert abs(np.corrcoef(rows[:-1].ravel(), rows[1:].ravel())[0, 1]) < 0.02  # down a column
+    assert abs(np.corrcoef(rows[:64].ravel(), rows[64:128].ravel())[0, 1]) < 0.02  # one block of rows to the next
+    assert abs(np.corrcoef(z, other.astype(float).ravel())[0, 1]) < 0.02  # frame to frame
+    assert truth.saturated_pixels == 0
+
+
+def test_shot_noise_follows_the_light_across_a_frame_with_the_cross():
+    """On the line the variance grows with the signal; the read noise is everywhere."""
+    spec = dataclasses.replace(SMALL, bit_depth=16, speckle_contrast=0.0, read_noise_e=10.0, ambient_gradient_fraction=0.0)
+    expected, _ = render_cross(dataclasses.replace(spec, shot_noise=False, read_noise_e=0.0), 0)  # the mean image (+-0.5 DN)
+    g = spec.full_scale / spec.full_well_e
+    offset = spec.black_level_fraction * spec.full_scale
+    signal_e = (expected.astype(float) - offset) / g
+    residual = np.stack([render_cross(spec, seed)[0].astype(float) for seed in range(6)]) - expected
+    for low, high in ((150, 250), (2000, 3000), (3500, 4500)):  # electrons: the background, the line's flanks and core
+        where = (signal_e > low) & (signal_e < high)
+        assert where.sum() > 300
+        model = g * g * (signal_e[where] + spec.read_noise_e**2)
+        assert residual[:, where].var() == pytest.approx(model.mean() + 2.0 / 12.0, rel=0.08)
+        assert abs(residual[:, where].mean()) < 0.05 * math.sqrt(model.mean())
+
+
+def test_work_arrays_reused_between_frames_leave_nothing_behind():
+    """A frame is the same whatever this thread rendered before (crosses, other exposures, dust)."""
+    dusty = dataclasses.replace(SMALL, dust_count=6, dust_amplitude=-0.6, side_shapes=True, angle_deg=30.0)
+    blank = dataclasses.replace(SMALL, peak_fraction=0.0, speckle_contrast=0.0, centre_u=-3000.0)
+    sequence = [(dusty, 1), (blank, 2), (dataclasses.replace(SMALL, ambient_fraction=0.05), 3),
+                (dataclasses.replace(SMALL, ambient_fraction=0.04, mirror=True), 4), (blank, 5), (dusty, 6),
+                (dataclasses.replace(SMALL, width=200, height=100), 7), (blank, 8)]
+    in_turn = [render_cross(spec, seed) for spec, seed in sequence]
+    for (spec, seed), (image, truth) in zip(sequence, in_turn):
+        fresh: list = []
+        worker = threading.Thread(target=lambda: fresh.append(render_cross(spec, seed)))  # a new thread: new arrays
+        worker.start()
+        worker.join()
+        assert np.array_equal(image, fresh[0][0]) and truth == fresh[0][1]
+
+
+def test_saturated_pixels_are_counted_over_the_whole_frame():
+    spec = dataclasses.replace(SMALL, width=1280, height=300, peak_fraction=1.6, arm_half_length_px=400.0)
+    image, truth = render_cross(spec, 3)
+    assert truth.saturated_pixels == np.count_nonzero(image == spec.full_scale) > 1000
 
 
 def test_speckle_makes_the_line_lumpy_and_blur_smooths_it():
