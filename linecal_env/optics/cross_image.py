@@ -190,8 +190,15 @@ def _effective_sigma(line_sigma: np.ndarray | float, blur_sigma: float) -> np.nd
     return np.sqrt(np.square(line_sigma) + blur_sigma**2 + _PIXEL_APERTURE_VARIANCE)
 
 
-def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixels within ``half_width`` (px, across) of a segment: 2-D ``rows``, ``cols``, ``inside``.
+# Pixels a render changed: flat indices into the frame and their rows and columns (int64 index
+# arrays that broadcast to the flat indices' shape).
+_Changed = tuple[np.ndarray, np.ndarray, np.ndarray]
+_NOTHING_CHANGED: _Changed = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+
+def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Pixels within ``half_width`` (px, across) of a segment: ``rows``, ``cols`` (int64,
+    broadcastable to one 2-D shape) and ``inside`` (bool of that shape; None: all inside).
 
     Walks the segment along whichever image axis it is closer to, taking a fixed-length run
     of pixels across it at every step, so every pixel appears at most once. Indices outside
@@ -203,25 +210,26 @@ def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) 
     # Centre-line points at the two ends of the band.
     ends_u = seg.centre_u + s_ends * c + seg.lateral_offset * s
     ends_v = seg.centre_v - s_ends * s + seg.lateral_offset * c
-    if abs(c) >= abs(s):  # near-horizontal: one run of rows per column
+    horizontal = abs(c) >= abs(s)
+    if horizontal:  # near-horizontal: one run of rows per column
         steps = np.arange(max(0, math.ceil(ends_u.min())), min(width - 1, math.floor(ends_u.max())) + 1)
         s_of_step = (steps - seg.centre_u - seg.lateral_offset * s) / c
         line = seg.centre_v - s_of_step * s + seg.lateral_offset * c
         half = math.ceil(half_width / abs(c))
-        across_axis_size, step_axis_size = height, width
+        across_axis_size = height
     else:  # near-vertical: one run of columns per row
         steps = np.arange(max(0, math.ceil(ends_v.min())), min(height - 1, math.floor(ends_v.max())) + 1)
         s_of_step = -(steps - seg.centre_v - seg.lateral_offset * c) / s
         line = seg.centre_u + s_of_step * c + seg.lateral_offset * s
         half = math.ceil(half_width / abs(s))
-        across_axis_size, step_axis_size = width, height
+        across_axis_size = width
     run = np.rint(line).astype(np.int64)[:, None] + np.arange(-half, half + 1)[None, :]
-    inside = (run >= 0) & (run < across_axis_size)
-    run = np.clip(run, 0, across_axis_size - 1)
-    steps2d = np.broadcast_to(np.clip(steps, 0, step_axis_size - 1)[:, None], run.shape)
-    if abs(c) >= abs(s):
-        return run, steps2d, inside
-    return steps2d, run, inside
+    inside = None
+    if len(run) == 0 or run[:, 0].min() < 0 or run[:, -1].max() >= across_axis_size:
+        inside = (run >= 0) & (run < across_axis_size)
+        run = np.minimum(np.maximum(run, 0), across_axis_size - 1)
+    along_steps = steps[:, None]  # within the image by construction
+    return (run, along_steps, inside) if horizontal else (along_steps, run, inside)
 
 
 def _speckle_modulation(
@@ -242,19 +250,27 @@ def _speckle_modulation(
     dd = rng.uniform(0.0, n_d - 1.0, n_dots)
     i0, j0 = np.floor(ds).astype(np.int64), np.floor(dd).astype(np.int64)
     fs, fd = ds - i0, dd - j0
-    i1, j1 = np.minimum(i0 + 1, n_s - 1), np.minimum(j0 + 1, n_d - 1)
-    flat = np.concatenate([i0 * n_d + j0, i1 * n_d + j0, i0 * n_d + j1, i1 * n_d + j1])
-    weights = np.concatenate([(1 - fs) * (1 - fd), fs * (1 - fd), (1 - fs) * fd, fs * fd])
-    grid = np.bincount(flat, weights, minlength=n_s * n_d).reshape(n_s, n_d).astype(np.float32)
+    gs, gd = 1 - fs, 1 - fd
+    # Splat onto a grid one row and column larger (i0 + 1, j0 + 1 stay on it), cut off after.
+    stride = n_d + 1
+    base = i0 * stride + j0
+    flat = np.empty(4 * n_dots, np.int64)
+    weights = np.empty(4 * n_dots)
+    for k, (offset, w_s, w_d) in enumerate(((0, gs, gd), (stride, fs, gd), (1, gs, fd), (stride + 1, fs, fd))):
+        np.add(base, offset, out=flat[k * n_dots : (k + 1) * n_dots])
+        np.multiply(w_s, w_d, out=weights[k * n_dots : (k + 1) * n_dots])
+    grid = np.bincount(flat, weights, minlength=(n_s + 1) * stride).reshape(n_s + 1, stride)[:n_s, :n_d].astype(np.float32)
     sigma = math.sqrt(spec.speckle_dot_sigma_px**2 + spec.blur_sigma_px**2)
     grid = cv2.GaussianBlur(grid, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
     grid *= np.float32(1.0 / density)
     # Bilinear sampling at the pixels' line coordinates (grid rows = along, columns = across).
-    map_x = (across - np.float32(d0)).astype(np.float32)
-    map_y = (along - np.float32(s0)).astype(np.float32)
+    map_x = across - np.float32(d0)
+    map_y = along - np.float32(s0)
     field = cv2.remap(grid, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     c = np.float32(spec.speckle_contrast)
-    return (1.0 - c) + c * field
+    field *= c
+    field += 1.0 - c
+    return field
 
 
 def _soft_ends(along: np.ndarray, seg: _LineSegment) -> np.ndarray:
@@ -273,16 +289,16 @@ def _soft_ends(along: np.ndarray, seg: _LineSegment) -> np.ndarray:
     return ends
 
 
-def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec, rng: np.random.Generator) -> _Changed:
     """Add one stripe of light (electrons) to ``electrons`` in place, near the stripe only;
-    returns the (rows, cols) of the pixels changed."""
+    returns the pixels changed."""
     height, width = electrons.shape
     reach = max(abs(seg.s_start), abs(seg.s_end))
     sigma_far = float(_effective_sigma(seg.line_sigma + seg.sigma_slope * reach, spec.blur_sigma_px))
     half_width = _BAND_SIGMAS * sigma_far
     rows, cols, inside = _band_pixels(seg, half_width, width, height)
-    if not inside.any():
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if inside is not None and not inside.any():
+        return _NOTHING_CHANGED
     f32 = np.float32
     c, s = f32(math.cos(seg.phi)), f32(math.sin(seg.phi))
     du = cols.astype(f32) - f32(seg.centre_u)
@@ -290,20 +306,24 @@ def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec,
     along = du * c - dv * s
     across = du * s + dv * c - f32(seg.lateral_offset)
     abs_along = np.abs(along)
-    sigma = _effective_sigma(f32(seg.line_sigma) + f32(seg.sigma_slope) * abs_along, spec.blur_sigma_px).astype(f32)
+    sigma = _effective_sigma(f32(seg.line_sigma) + f32(seg.sigma_slope) * abs_along, spec.blur_sigma_px).astype(f32, copy=False)
     # Power per unit length is kept as the line widens, so the peak drops as 1/sigma.
     amplitude = f32(seg.peak_e * seg.sigma_at_centre) / sigma
     amplitude *= 1.0 - f32(seg.falloff) * np.square(np.minimum(abs_along * f32(1.0 / seg.falloff_length), f32(1.0)))
-    value = amplitude * _soft_ends(along, seg) * np.exp(f32(-0.5) * np.square(across / sigma))
+    profile = np.divide(across, sigma)
+    np.square(profile, out=profile)
+    profile *= f32(-0.5)
+    np.exp(profile, out=profile)
+    value = amplitude * _soft_ends(along, seg)
+    value *= profile
     if spec.speckle_contrast > 0:
         s_range = (seg.s_start - 4 * seg.softness, seg.s_end + 4 * seg.softness)
         value *= _speckle_modulation(along, across, s_range, half_width, spec, rng)
-    if inside.all():
-        rows, cols = rows.reshape(-1), cols.reshape(-1)
-    else:
-        rows, cols, value = rows[inside], cols[inside], value[inside]
-    electrons[rows, cols] += value.reshape(-1)
-    return rows, cols
+    if inside is not None:
+        rows, cols, value = np.broadcast_to(rows, inside.shape)[inside], np.broadcast_to(cols, inside.shape)[inside], value[inside]
+    flat_index = rows * width + cols
+    electrons.reshape(-1)[flat_index] += value
+    return flat_index, rows, cols
 
 
 def _cross_segments(spec: CrossImageSpec, u0: float, v0: float, angle_deg: float) -> list[_LineSegment]:
@@ -345,11 +365,11 @@ def _dust_centres(spec: CrossImageSpec, u0: float, v0: float, angle_deg: float, 
     return np.column_stack([u, v])
 
 
-def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec) -> tuple[np.ndarray, np.ndarray]:
+def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec) -> _Changed:
     """Add bright or multiply in dark blurred Gaussian spots at ``centres`` (u, v px); returns
-    the (rows, cols) of the pixels changed."""
+    the pixels changed."""
     if len(centres) == 0 or spec.dust_amplitude == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return _NOTHING_CHANGED
     height, width = electrons.shape
     sigma = float(_effective_sigma(spec.dust_sigma_px, spec.blur_sigma_px))
     # Blur spreads a spot's light (or shadow) without changing its total.
@@ -369,7 +389,7 @@ def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec
         np.add.at(flat, flat_index, (peak * spec.full_well_e * profile[inside]).astype(np.float32))
     else:
         np.multiply.at(flat, flat_index, (1.0 - peak * profile[inside]).astype(np.float32))
-    return rows[inside], cols[inside]
+    return flat_index, rows[inside], cols[inside]
 
 
 # Ambient light fields kept per thread and frame size: one per camera of a cell.
@@ -402,11 +422,11 @@ class _AmbientField:
         self.key, self.row_term, self.col_term = self.key_of(spec), row_term.astype(np.float32), col_term.astype(np.float32)
         np.add(self.row_term[:, None], self.col_term[None, :], out=self.electrons)
 
-    def restore(self, changed: list[tuple[np.ndarray, np.ndarray]]) -> None:
-        """Put the ambient light back at the pixels ``changed`` ((rows, cols) index arrays; the
-        same float32 sums as :meth:`fill`)."""
-        for rows, cols in changed:
-            self.electrons[rows, cols] = self.row_term[rows] + self.col_term[cols]
+    def restore(self, changed: list[_Changed]) -> None:
+        """Put the ambient light back at the pixels ``changed`` (the same float32 sums as :meth:`fill`)."""
+        flat = self.electrons.reshape(-1)
+        for flat_index, rows, cols in changed:
+            flat[flat_index] = self.row_term[rows] + self.col_term[cols]
 
 
 # Rows of a frame read out at once: ~80k pixels keep the read-out's work arrays in the L2 cache.
