@@ -8,7 +8,9 @@ Usage::
 
 Timing: a tool jog (emulated controller: nominal FK, IK, backlash, clock) followed by one
 frame of each camera (ray casts through the box, cross rendering with every image effect
-of the default cell). Wall-clock per step: median and 90th percentile.
+of the default cell). Wall clock per step (median and 90th percentile) and the process's CPU
+time per step (median; OpenCV may use a second thread), with the load average: on a shared
+machine the wall clock includes waiting for a core.
 
 Leak check: ``--cycles`` times create a cell, jog, capture, ``reset()``, ``close()``;
 resident memory and open file descriptors are compared after a warm-up of 20 cycles.
@@ -27,7 +29,7 @@ import numpy as np
 
 from drivers.sim.pybullet_cell import PyBulletCell
 
-TARGET_MS_1280 = 50.0
+TARGET_MS_1280 = 20.0  # one jog + two 1280x960 frames (issue 16 item 3)
 
 
 def rss_mb() -> float:
@@ -39,13 +41,15 @@ def open_fds() -> int:
     return len(os.listdir("/proc/self/fd"))
 
 
-def time_jog_and_frames(width: int, height: int, repeats: int) -> np.ndarray:
-    """Seconds (repeats, 3) for jog, capture(1), capture(2) of ``repeats`` steps after 3 warm-ups."""
+def time_jog_and_frames(width: int, height: int, repeats: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wall-clock seconds (repeats, 3) for jog, capture(1), capture(2) and the process's CPU
+    seconds (repeats,) of the whole step, for ``repeats`` steps after 3 warm-ups."""
     cell = PyBulletCell("default", {"cameras": {"width": width, "height": height}})
     try:
-        times = []
+        times, cpu = [], []
         for i in range(repeats + 3):
             jog = np.array([0.2, -0.1, 0.15, 2e-4, -1e-4, 3e-4]) * (-1) ** i
+            c0 = time.process_time()
             t0 = time.perf_counter()
             cell.jog_tool(jog)
             t1 = time.perf_counter()
@@ -53,7 +57,8 @@ def time_jog_and_frames(width: int, height: int, repeats: int) -> np.ndarray:
             t2 = time.perf_counter()
             cell.capture(2)
             times.append([t1 - t0, t2 - t1, time.perf_counter() - t2])
-        return np.array(times[3:])
+            cpu.append(time.process_time() - c0)
+        return np.array(times[3:]), np.array(cpu[3:])
     finally:
         cell.close()
 
@@ -155,16 +160,20 @@ def main() -> None:
     parser.add_argument("--no-accuracy", dest="accuracy", action="store_false",
                         help="skip the jog / ray-cast / detection accuracy figures")
     args = parser.parse_args()
-    print("| frame size | jog + 2 frames, median ms | p90 ms | jog ms | frame ms (cam 1, cam 2) | steps |")
-    print("|---|---|---|---|---|---|")
+    print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
+    print("| frame size | jog + 2 frames, median ms | p90 ms | CPU ms, median | jog ms | frame ms (cam 1, cam 2) | steps |")
+    print("|---|---|---|---|---|---|---|")
     for width, height in ((1280, 960), (2560, 1920)):
-        parts = 1e3 * time_jog_and_frames(width, height, args.repeats)
+        wall, cpu = time_jog_and_frames(width, height, args.repeats)
+        parts, cpu = 1e3 * wall, 1e3 * cpu
         t = parts.sum(axis=1)
         jog, cam1, cam2 = np.median(parts, axis=0)
-        print(f"| {width}x{height} | {np.median(t):.1f} | {np.percentile(t, 90):.1f} | {jog:.2f} | {cam1:.1f}, {cam2:.1f} | {len(t)} |")
+        print(f"| {width}x{height} | {np.median(t):.1f} | {np.percentile(t, 90):.1f} | {np.median(cpu):.1f} | {jog:.2f} | "
+              f"{cam1:.1f}, {cam2:.1f} | {len(t)} |")
         if width == 1280:
-            status = "met" if np.median(t) <= TARGET_MS_1280 else "MISSED"
-            print(f"target <= {TARGET_MS_1280:g} ms at 1280x960: {status}")
+            met = {name: "met" if np.median(x) <= TARGET_MS_1280 else "MISSED" for name, x in (("wall", t), ("CPU", cpu))}
+            print(f"target <= {TARGET_MS_1280:g} ms at 1280x960: {met['wall']} on the wall clock, {met['CPU']} on CPU time")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.accuracy:
         report_accuracy()
     if args.images is not None:

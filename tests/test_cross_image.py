@@ -207,8 +207,8 @@ def test_work_arrays_reused_between_frames_leave_nothing_behind():
     in_turn = [render_cross(spec, seed) for spec, seed in sequence]
     for (spec, seed), (image, truth) in zip(sequence, in_turn):
         fresh: list = []
-        worker = threading.Thread(target=lambda: fresh.append(render_cross(spec, seed)))  # a new thread: new arrays
-        worker.start()
+        worker = threading.Thread(target=lambda out, s, n: out.append(render_cross(s, n)), args=(fresh, spec, seed))
+        worker.start()  # a new thread: new work arrays
         worker.join()
         assert np.array_equal(image, fresh[0][0]) and truth == fresh[0][1]
 

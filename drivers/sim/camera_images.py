@@ -19,10 +19,19 @@ what it must draw from where the beam is and how far it has travelled (thesis 3.
 - camera 2's frame is mirrored (:attr:`ScreenCamera.mirrored`).
 
 Lengths are configured on the screen in mm and converted with the camera's mm per pixel.
+
+Memory: rendering a frame allocates and frees a few MB of numpy temporaries (the bands around
+the arms, their speckle grids, the frame returned). glibc gives the freed top of its heap back
+to the system after each such burst, so the next frame touches fresh pages again: ~1,000 page
+faults per step of two 1280x960 frames, several ms on a virtual machine. The first imager of a
+process therefore asks glibc (``mallopt(M_TOP_PAD)``, process-wide) to keep
+:data:`HEAP_TOP_PAD_MB` of freed heap for reuse; elsewhere (not glibc) nothing changes.
 """
 
 from __future__ import annotations
 
+import ctypes
+import platform
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +43,20 @@ from linecal_env.optics.cross_image import CrossImageSpec, CrossTruth, render_cr
 
 ARM_END_SOFTNESS_MM = 0.4
 DUST_SIZE_MM = 0.04
+HEAP_TOP_PAD_MB = 16  # freed heap glibc keeps for reuse (a 2560x1920 step's temporaries)
+_M_TOP_PAD = -2  # glibc's mallopt parameter number (malloc.h)
+_heap_pad_set = False
+
+
+def _keep_freed_heap() -> None:
+    """Once per process: let glibc keep :data:`HEAP_TOP_PAD_MB` of freed heap (see the module
+    docstring); a no-op without glibc."""
+    global _heap_pad_set
+    if _heap_pad_set:
+        return
+    _heap_pad_set = True
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        ctypes.CDLL(None).mallopt(_M_TOP_PAD, HEAP_TOP_PAD_MB << 20)
 
 
 @dataclass(frozen=True)
@@ -57,6 +80,7 @@ class CrossImager:
     def __init__(self, camera: ScreenCamera, optics: OpticsSection):
         self.camera = camera
         self.optics = optics
+        _keep_freed_heap()
 
     def spec(self, view: CrossView, light: float = 1.0) -> CrossImageSpec:
         """The renderer's description of one frame; ``light`` is the exposure over the

@@ -437,21 +437,24 @@ _READOUT_TILE_PIXELS = 81920
 class _FrameBuffers:
     """Work arrays of one frame size, reused from frame to frame (the first write to a freshly
     allocated multi-MB array page-faults on every page, which cost more than all the arithmetic
-    of a frame): ``noise``, ``std`` (float32) and ``mask`` (uint8), one read-out tile of rows
-    each; ``ambient``: the latest ambient fields, most recent last."""
+    of a frame): ``noise``, ``std`` (float32), ``mask`` (uint8) and ``dn`` (a mirrored frame's
+    DN before the flip, by dtype), one read-out tile of rows each; ``ambient``: the latest
+    ambient fields, most recent last."""
 
     height: int
     width: int
     noise: np.ndarray
     std: np.ndarray
     mask: np.ndarray
+    dn: dict[type, np.ndarray]
     ambient: list[_AmbientField] = field(default_factory=list)
 
     @classmethod
     def of_size(cls, height: int, width: int) -> _FrameBuffers:
         rows = min(height, max(1, _READOUT_TILE_PIXELS // width))
         tile = (rows, width)
-        return cls(height, width, np.zeros(tile, np.float32), np.zeros(tile, np.float32), np.zeros(tile, np.uint8))
+        return cls(height, width, np.zeros(tile, np.float32), np.zeros(tile, np.float32), np.zeros(tile, np.uint8),
+                   {np.uint8: np.zeros(tile, np.uint8), np.uint16: np.zeros(tile, np.uint16)})
 
     def take_ambient(self, spec: CrossImageSpec) -> _AmbientField:
         """The ambient field of ``spec``, taken out of the kept ones (the least recent one is
@@ -486,12 +489,13 @@ def _frame_buffers(height: int, width: int) -> _FrameBuffers:
 
 def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, int]:
     """Noise, gain, black level and saturation: ``electrons`` (float32, >= 0, left as it is) ->
-    a new DN image, #saturated.
+    a new DN image (flipped left-right if ``spec.mirror``), #saturated.
 
     Shot noise (Gaussian, variance = the electrons) and read noise add in quadrature: the
     noise is ``sqrt(electrons + read_noise_e**2)`` times standard normal draws from OpenCV's
     generator, seeded from ``rng``. Runs in tiles of rows through OpenCV calls writing into
-    the work arrays (the draws continue from tile to tile, so the result is that of one pass).
+    the work arrays (the draws continue from tile to tile, so the result is that of one pass)
+    and into the one new array returned (fresh memory costs a page fault per page).
     """
     height, width = electrons.shape
     noise_tile, std_tile, mask_tile = buffers.noise, buffers.std, buffers.mask
@@ -499,7 +503,8 @@ def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossIm
     dn_per_e = spec.gain * spec.full_scale / spec.full_well_e
     offset = spec.black_level_fraction * spec.full_scale
     depth = cv2.CV_8U if spec.bit_depth <= 8 else cv2.CV_16U
-    image = np.empty((height, width), np.uint8 if spec.bit_depth <= 8 else np.uint16)
+    dtype = np.uint8 if spec.bit_depth <= 8 else np.uint16
+    image = np.empty((height, width), dtype)
     # The lower of the ADC's full scale and the full well (after gain and offset) clips.
     clip_dn = min(spec.full_scale, math.floor(spec.full_well_e * dn_per_e + offset))
     clips = clip_dn < np.iinfo(image.dtype).max
@@ -508,7 +513,8 @@ def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossIm
     for top in range(0, height, tile):
         e = electrons[top : top + tile]
         rows = e.shape[0]
-        noise, std, mask, out = noise_tile[:rows], std_tile[:rows], mask_tile[:rows], image[top : top + tile]
+        noise, std, mask = noise_tile[:rows], std_tile[:rows], mask_tile[:rows]
+        out = buffers.dn[dtype][:rows] if spec.mirror else image[top : top + tile]
         cv2.randn(noise, 0.0, 1.0)
         if spec.shot_noise:
             cv2.add(e, spec.read_noise_e**2, dst=std)
@@ -522,6 +528,8 @@ def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossIm
             cv2.min(out, clip_dn, dst=out)
         cv2.compare(out, clip_dn, cv2.CMP_GE, dst=mask)
         saturated += cv2.countNonZero(mask)
+        if spec.mirror:
+            cv2.flip(out, 1, dst=image[top : top + tile])
     return image, saturated
 
 
@@ -545,7 +553,6 @@ def render_cross(spec: CrossImageSpec, rng: np.random.Generator | int | None = N
     buffers.keep_ambient(ambient)
     sigma = float(_effective_sigma(spec.line_sigma_px, spec.blur_sigma_px))
     if spec.mirror:
-        image = cv2.flip(image, 1)
         u0, angle = spec.width - 1 - u0, -angle
     truth = CrossTruth(u0, v0, wrap_cross_angle_deg(angle), spec.mirror, sigma, spec.full_scale, saturated)
     return image, truth
