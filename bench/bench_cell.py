@@ -26,6 +26,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from machine_info import machine
 
 from drivers.sim.pybullet_cell import PyBulletCell
 
@@ -160,7 +161,8 @@ def main() -> None:
     parser.add_argument("--no-accuracy", dest="accuracy", action="store_false",
                         help="skip the jog / ray-cast / detection accuracy figures")
     args = parser.parse_args()
-    print(f"load average before: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
+    print(f"machine: {machine('OpenCV ' + cv2.__version__)}")
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
     print("| frame size | jog + 2 frames, median ms | p90 ms | CPU ms, median | jog ms | frame ms (cam 1, cam 2) | steps |")
     print("|---|---|---|---|---|---|---|")
     for width, height in ((1280, 960), (2560, 1920)):

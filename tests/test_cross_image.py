@@ -242,7 +242,7 @@ def test_bad_specs_are_refused(change):
 
 
 def test_full_frame_renders_quickly():
-    """Regression guard only (the benchmark records the real time, ~45 ms on 2 cores)."""
+    """Regression guard only (bench/bench_cell.py records the real time; this frame ~25 ms CPU on 2 cores)."""
     spec = CrossImageSpec(dust_count=10, side_shapes=True)
     render_cross(spec, 0)
     times = []

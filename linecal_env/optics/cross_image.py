@@ -29,6 +29,13 @@ as camera 2 sees the cross via the beam splitter.
 Random numbers: geometry comes from the numpy ``rng``; the full-frame noise uses OpenCV's
 fast normal generator, seeded from ``rng`` (so results are reproducible for a given seed,
 but OpenCV's global RNG state is changed).
+
+Speed: only the bands around the lines are computed; the full-frame passes are the ambient
+light, the noise and the read-out. Each thread keeps its work arrays for the latest frame size
+between renders, among them the ambient light of its latest two exposure settings (one per
+camera), which a render draws into and restores at the pixels it drew; the read-out runs in
+tiles of rows that stay in the CPU cache. A frame is the same whatever was rendered before
+(tests/test_cross_image.py).
 """
 
 from __future__ import annotations
@@ -400,12 +407,15 @@ _AMBIENT_FIELDS = 2
 class _AmbientField:
     """A full frame (float32 H x W, electrons) that holds the ambient light of ``key`` between
     renders: a render adds its light into it, reads it out, then puts the ambient back at the
-    pixels it changed (:meth:`restore`), so the field is computed once per exposure setting."""
+    pixels it changed (:meth:`restore`), so the field is computed once per exposure setting.
+    So is the noise's standard deviation ``sqrt(electrons + read_noise**2)`` (:meth:`noise_std`)."""
 
     key: tuple[float, ...]
     row_term: np.ndarray  # (H,) float32
     col_term: np.ndarray  # (W,) float32
     electrons: np.ndarray
+    std: np.ndarray | None = None  # noise std (e, float32 H x W) for ``std_read_noise_e``
+    std_read_noise_e: float | None = None  # None: ``std`` is not the field's
 
     @staticmethod
     def key_of(spec: CrossImageSpec) -> tuple[float, ...]:
@@ -421,12 +431,35 @@ class _AmbientField:
         row_term = -slope * math.sin(psi) * (np.arange(spec.height) - (spec.height - 1) / 2)
         self.key, self.row_term, self.col_term = self.key_of(spec), row_term.astype(np.float32), col_term.astype(np.float32)
         np.add(self.row_term[:, None], self.col_term[None, :], out=self.electrons)
+        self.std_read_noise_e = None
+
+    def noise_std(self, read_noise_e: float, changed: list[_Changed]) -> np.ndarray:
+        """Shot and read noise's standard deviation ``sqrt(electrons + read_noise_e**2)`` (e,
+        float32 H x W) of the field as drawn now: over the whole frame once per read noise,
+        then only at the pixels ``changed`` since the ambient light alone."""
+        r2 = np.float32(read_noise_e**2)
+        if self.std is None or self.std_read_noise_e != read_noise_e:
+            self.std = self.std if self.std is not None else np.empty_like(self.electrons)
+            cv2.add(self.electrons, float(r2), dst=self.std)
+            cv2.sqrt(self.std, dst=self.std)
+            self.std_read_noise_e = read_noise_e
+        else:
+            electrons, std = self.electrons.reshape(-1), self.std.reshape(-1)
+            for flat_index, _, _ in changed:
+                std[flat_index] = np.sqrt(electrons[flat_index] + r2)
+        return self.std
 
     def restore(self, changed: list[_Changed]) -> None:
-        """Put the ambient light back at the pixels ``changed`` (the same float32 sums as :meth:`fill`)."""
-        flat = self.electrons.reshape(-1)
+        """Put the ambient light (and its noise std) back at the pixels ``changed`` (the same
+        float32 arithmetic as :meth:`fill` and :meth:`noise_std`)."""
+        electrons = self.electrons.reshape(-1)
+        std = None if self.std is None or self.std_read_noise_e is None else self.std.reshape(-1)
+        r2 = np.float32((self.std_read_noise_e or 0.0) ** 2)
         for flat_index, rows, cols in changed:
-            flat[flat_index] = self.row_term[rows] + self.col_term[cols]
+            ambient = self.row_term[rows] + self.col_term[cols]
+            electrons[flat_index] = ambient
+            if std is not None:
+                std[flat_index] = np.sqrt(ambient + r2)
 
 
 # Rows of a frame read out at once: ~80k pixels keep the read-out's work arrays in the L2 cache.
@@ -437,14 +470,13 @@ _READOUT_TILE_PIXELS = 81920
 class _FrameBuffers:
     """Work arrays of one frame size, reused from frame to frame (the first write to a freshly
     allocated multi-MB array page-faults on every page, which cost more than all the arithmetic
-    of a frame): ``noise``, ``std`` (float32), ``mask`` (uint8) and ``dn`` (a mirrored frame's
-    DN before the flip, by dtype), one read-out tile of rows each; ``ambient``: the latest
-    ambient fields, most recent last."""
+    of a frame): ``noise`` (float32), ``mask`` (uint8) and ``dn`` (a mirrored frame's DN before
+    the flip, by dtype), one read-out tile of rows each; ``ambient``: the latest ambient
+    fields, most recent last."""
 
     height: int
     width: int
     noise: np.ndarray
-    std: np.ndarray
     mask: np.ndarray
     dn: dict[type, np.ndarray]
     ambient: list[_AmbientField] = field(default_factory=list)
@@ -453,7 +485,7 @@ class _FrameBuffers:
     def of_size(cls, height: int, width: int) -> _FrameBuffers:
         rows = min(height, max(1, _READOUT_TILE_PIXELS // width))
         tile = (rows, width)
-        return cls(height, width, np.zeros(tile, np.float32), np.zeros(tile, np.float32), np.zeros(tile, np.uint8),
+        return cls(height, width, np.zeros(tile, np.float32), np.zeros(tile, np.uint8),
                    {np.uint8: np.zeros(tile, np.uint8), np.uint16: np.zeros(tile, np.uint16)})
 
     def take_ambient(self, spec: CrossImageSpec) -> _AmbientField:
@@ -487,18 +519,20 @@ def _frame_buffers(height: int, width: int) -> _FrameBuffers:
     return buffers
 
 
-def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+def _sensor_readout(electrons: np.ndarray, std: np.ndarray | None, buffers: _FrameBuffers, spec: CrossImageSpec,
+                    rng: np.random.Generator) -> tuple[np.ndarray, int]:
     """Noise, gain, black level and saturation: ``electrons`` (float32, >= 0, left as it is) ->
     a new DN image (flipped left-right if ``spec.mirror``), #saturated.
 
     Shot noise (Gaussian, variance = the electrons) and read noise add in quadrature: the
-    noise is ``sqrt(electrons + read_noise_e**2)`` times standard normal draws from OpenCV's
-    generator, seeded from ``rng``. Runs in tiles of rows through OpenCV calls writing into
+    noise is ``std`` (``sqrt(electrons + read_noise_e**2)``, float32 like ``electrons``; None:
+    no shot noise, ``read_noise_e``) times standard normal draws from OpenCV's generator,
+    seeded from ``rng``. Runs in tiles of rows through OpenCV calls writing into
     the work arrays (the draws continue from tile to tile, so the result is that of one pass)
     and into the one new array returned (fresh memory costs a page fault per page).
     """
     height, width = electrons.shape
-    noise_tile, std_tile, mask_tile = buffers.noise, buffers.std, buffers.mask
+    noise_tile, mask_tile = buffers.noise, buffers.mask
     tile = noise_tile.shape[0]
     dn_per_e = spec.gain * spec.full_scale / spec.full_well_e
     offset = spec.black_level_fraction * spec.full_scale
@@ -513,13 +547,11 @@ def _sensor_readout(electrons: np.ndarray, buffers: _FrameBuffers, spec: CrossIm
     for top in range(0, height, tile):
         e = electrons[top : top + tile]
         rows = e.shape[0]
-        noise, std, mask = noise_tile[:rows], std_tile[:rows], mask_tile[:rows]
+        noise, mask = noise_tile[:rows], mask_tile[:rows]
         out = buffers.dn[dtype][:rows] if spec.mirror else image[top : top + tile]
         cv2.randn(noise, 0.0, 1.0)
-        if spec.shot_noise:
-            cv2.add(e, spec.read_noise_e**2, dst=std)
-            cv2.sqrt(std, dst=std)
-            cv2.multiply(noise, std, dst=noise)
+        if std is not None:
+            cv2.multiply(noise, std[top : top + tile], dst=noise)
         else:
             cv2.multiply(noise, spec.read_noise_e, dst=noise)
         # One pass: scale, offset, round and saturate to the container type.
@@ -548,7 +580,8 @@ def render_cross(spec: CrossImageSpec, rng: np.random.Generator | int | None = N
     changed = [_add_segment(electrons, segment, spec, rng) for segment in _cross_segments(spec, u0, v0, angle)]
     if spec.dust_count > 0:
         changed.append(_apply_dust(electrons, _dust_centres(spec, u0, v0, angle, rng), spec))
-    image, saturated = _sensor_readout(electrons, buffers, spec, rng)
+    std = ambient.noise_std(spec.read_noise_e, changed) if spec.shot_noise else None
+    image, saturated = _sensor_readout(electrons, std, buffers, spec, rng)
     ambient.restore(changed)
     buffers.keep_ambient(ambient)
     sigma = float(_effective_sigma(spec.line_sigma_px, spec.blur_sigma_px))
