@@ -29,11 +29,19 @@ as camera 2 sees the cross via the beam splitter.
 Random numbers: geometry comes from the numpy ``rng``; the full-frame noise uses OpenCV's
 fast normal generator, seeded from ``rng`` (so results are reproducible for a given seed,
 but OpenCV's global RNG state is changed).
+
+Speed: only the bands around the lines are computed; the full-frame passes are the ambient
+light, the noise and the read-out. Each thread keeps its work arrays for the latest frame size
+between renders, among them the ambient light of its latest two exposure settings (one per
+camera), which a render draws into and restores at the pixels it drew; the read-out runs in
+tiles of rows that stay in the CPU cache. A frame is the same whatever was rendered before
+(tests/test_cross_image.py).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import overload
 
@@ -45,6 +53,9 @@ from scipy.special import erfc
 _PIXEL_APERTURE_VARIANCE = 1.0 / 12.0
 # The band rendered around a line reaches this many profile sigmas from its centre line.
 _BAND_SIGMAS = 5.5
+# erfc(-x) for x >= this is 2 to within float32 rounding (erfc(4.5) = 2e-10), so a soft end
+# is only evaluated within this many sqrt(2)-softness units of the end.
+_ERFC_FLAT = 4.5
 
 
 def wrap_cross_angle_deg(angle_deg: float) -> float:
@@ -186,8 +197,15 @@ def _effective_sigma(line_sigma: np.ndarray | float, blur_sigma: float) -> np.nd
     return np.sqrt(np.square(line_sigma) + blur_sigma**2 + _PIXEL_APERTURE_VARIANCE)
 
 
-def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixels within ``half_width`` (px, across) of a segment: 2-D ``rows``, ``cols``, ``inside``.
+# Pixels a render changed: flat indices into the frame and their rows and columns (int64 index
+# arrays that broadcast to the flat indices' shape).
+_Changed = tuple[np.ndarray, np.ndarray, np.ndarray]
+_NOTHING_CHANGED: _Changed = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+
+def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Pixels within ``half_width`` (px, across) of a segment: ``rows``, ``cols`` (int64,
+    broadcastable to one 2-D shape) and ``inside`` (bool of that shape; None: all inside).
 
     Walks the segment along whichever image axis it is closer to, taking a fixed-length run
     of pixels across it at every step, so every pixel appears at most once. Indices outside
@@ -199,25 +217,26 @@ def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) 
     # Centre-line points at the two ends of the band.
     ends_u = seg.centre_u + s_ends * c + seg.lateral_offset * s
     ends_v = seg.centre_v - s_ends * s + seg.lateral_offset * c
-    if abs(c) >= abs(s):  # near-horizontal: one run of rows per column
+    horizontal = abs(c) >= abs(s)
+    if horizontal:  # near-horizontal: one run of rows per column
         steps = np.arange(max(0, math.ceil(ends_u.min())), min(width - 1, math.floor(ends_u.max())) + 1)
         s_of_step = (steps - seg.centre_u - seg.lateral_offset * s) / c
         line = seg.centre_v - s_of_step * s + seg.lateral_offset * c
         half = math.ceil(half_width / abs(c))
-        across_axis_size, step_axis_size = height, width
+        across_axis_size = height
     else:  # near-vertical: one run of columns per row
         steps = np.arange(max(0, math.ceil(ends_v.min())), min(height - 1, math.floor(ends_v.max())) + 1)
         s_of_step = -(steps - seg.centre_v - seg.lateral_offset * c) / s
         line = seg.centre_u + s_of_step * c + seg.lateral_offset * s
         half = math.ceil(half_width / abs(s))
-        across_axis_size, step_axis_size = width, height
+        across_axis_size = width
     run = np.rint(line).astype(np.int64)[:, None] + np.arange(-half, half + 1)[None, :]
-    inside = (run >= 0) & (run < across_axis_size)
-    run = np.clip(run, 0, across_axis_size - 1)
-    steps2d = np.broadcast_to(np.clip(steps, 0, step_axis_size - 1)[:, None], run.shape)
-    if abs(c) >= abs(s):
-        return run, steps2d, inside
-    return steps2d, run, inside
+    inside = None
+    if len(run) == 0 or run[:, 0].min() < 0 or run[:, -1].max() >= across_axis_size:
+        inside = (run >= 0) & (run < across_axis_size)
+        run = np.minimum(np.maximum(run, 0), across_axis_size - 1)
+    along_steps = steps[:, None]  # within the image by construction
+    return (run, along_steps, inside) if horizontal else (along_steps, run, inside)
 
 
 def _speckle_modulation(
@@ -238,30 +257,55 @@ def _speckle_modulation(
     dd = rng.uniform(0.0, n_d - 1.0, n_dots)
     i0, j0 = np.floor(ds).astype(np.int64), np.floor(dd).astype(np.int64)
     fs, fd = ds - i0, dd - j0
-    i1, j1 = np.minimum(i0 + 1, n_s - 1), np.minimum(j0 + 1, n_d - 1)
-    flat = np.concatenate([i0 * n_d + j0, i1 * n_d + j0, i0 * n_d + j1, i1 * n_d + j1])
-    weights = np.concatenate([(1 - fs) * (1 - fd), fs * (1 - fd), (1 - fs) * fd, fs * fd])
-    grid = np.bincount(flat, weights, minlength=n_s * n_d).reshape(n_s, n_d).astype(np.float32)
+    gs, gd = 1 - fs, 1 - fd
+    # Splat onto a grid one row and column larger (i0 + 1, j0 + 1 stay on it), cut off after.
+    stride = n_d + 1
+    base = i0 * stride + j0
+    flat = np.empty(4 * n_dots, np.int64)
+    weights = np.empty(4 * n_dots)
+    for k, (offset, w_s, w_d) in enumerate(((0, gs, gd), (stride, fs, gd), (1, gs, fd), (stride + 1, fs, fd))):
+        np.add(base, offset, out=flat[k * n_dots : (k + 1) * n_dots])
+        np.multiply(w_s, w_d, out=weights[k * n_dots : (k + 1) * n_dots])
+    grid = np.bincount(flat, weights, minlength=(n_s + 1) * stride).reshape(n_s + 1, stride)[:n_s, :n_d].astype(np.float32)
     sigma = math.sqrt(spec.speckle_dot_sigma_px**2 + spec.blur_sigma_px**2)
     grid = cv2.GaussianBlur(grid, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
     grid *= np.float32(1.0 / density)
     # Bilinear sampling at the pixels' line coordinates (grid rows = along, columns = across).
-    map_x = (across - np.float32(d0)).astype(np.float32)
-    map_y = (along - np.float32(s0)).astype(np.float32)
+    map_x = across - np.float32(d0)
+    map_y = along - np.float32(s0)
     field = cv2.remap(grid, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     c = np.float32(spec.speckle_contrast)
-    return (1.0 - c) + c * field
+    field *= c
+    field += 1.0 - c
+    return field
 
 
-def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec, rng: np.random.Generator) -> None:
-    """Add one stripe of light (electrons) to ``electrons`` in place, near the stripe only."""
+def _soft_ends(along: np.ndarray, seg: _LineSegment) -> np.ndarray:
+    """The stripe's ends at positions ``along`` (px, float32): ``erfc((along - s_end) / k) *
+    erfc((s_start - along) / k) / 4`` with ``k = sqrt(2) softness``, so 1 inside, 1/2 at
+    ``s_start`` and ``s_end``, 0 beyond. Each erfc is evaluated only near its end: elsewhere it
+    is 2 in float32 (and halving or doubling is exact, so the product is the same)."""
+    f32 = np.float32
+    scale = f32(1.0 / (math.sqrt(2.0) * seg.softness))
+    ends = np.ones_like(along)
+    flat_along, flat_ends = along.reshape(-1), ends.reshape(-1)
+    reach = _ERFC_FLAT / float(scale)
+    for near, sign, end in ((along > f32(seg.s_end - reach), 1, seg.s_end), (along < f32(seg.s_start + reach), -1, seg.s_start)):
+        index = np.flatnonzero(near)
+        flat_ends[index] *= f32(0.5) * erfc((flat_along[index] - f32(end)) * scale * f32(sign))
+    return ends
+
+
+def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec, rng: np.random.Generator) -> _Changed:
+    """Add one stripe of light (electrons) to ``electrons`` in place, near the stripe only;
+    returns the pixels changed."""
     height, width = electrons.shape
     reach = max(abs(seg.s_start), abs(seg.s_end))
     sigma_far = float(_effective_sigma(seg.line_sigma + seg.sigma_slope * reach, spec.blur_sigma_px))
     half_width = _BAND_SIGMAS * sigma_far
     rows, cols, inside = _band_pixels(seg, half_width, width, height)
-    if not inside.any():
-        return
+    if inside is not None and not inside.any():
+        return _NOTHING_CHANGED
     f32 = np.float32
     c, s = f32(math.cos(seg.phi)), f32(math.sin(seg.phi))
     du = cols.astype(f32) - f32(seg.centre_u)
@@ -269,17 +313,24 @@ def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec,
     along = du * c - dv * s
     across = du * s + dv * c - f32(seg.lateral_offset)
     abs_along = np.abs(along)
-    sigma = _effective_sigma(f32(seg.line_sigma) + f32(seg.sigma_slope) * abs_along, spec.blur_sigma_px).astype(f32)
+    sigma = _effective_sigma(f32(seg.line_sigma) + f32(seg.sigma_slope) * abs_along, spec.blur_sigma_px).astype(f32, copy=False)
     # Power per unit length is kept as the line widens, so the peak drops as 1/sigma.
     amplitude = f32(seg.peak_e * seg.sigma_at_centre) / sigma
     amplitude *= 1.0 - f32(seg.falloff) * np.square(np.minimum(abs_along * f32(1.0 / seg.falloff_length), f32(1.0)))
-    scale = f32(1.0 / (math.sqrt(2.0) * seg.softness))
-    ends = f32(0.25) * erfc((along - f32(seg.s_end)) * scale) * erfc((f32(seg.s_start) - along) * scale)
-    value = amplitude * ends * np.exp(f32(-0.5) * np.square(across / sigma))
+    profile = np.divide(across, sigma)
+    np.square(profile, out=profile)
+    profile *= f32(-0.5)
+    np.exp(profile, out=profile)
+    value = amplitude * _soft_ends(along, seg)
+    value *= profile
     if spec.speckle_contrast > 0:
         s_range = (seg.s_start - 4 * seg.softness, seg.s_end + 4 * seg.softness)
         value *= _speckle_modulation(along, across, s_range, half_width, spec, rng)
-    electrons[rows[inside], cols[inside]] += value[inside]
+    if inside is not None:
+        rows, cols, value = np.broadcast_to(rows, inside.shape)[inside], np.broadcast_to(cols, inside.shape)[inside], value[inside]
+    flat_index = rows * width + cols
+    electrons.reshape(-1)[flat_index] += value
+    return flat_index, rows, cols
 
 
 def _cross_segments(spec: CrossImageSpec, u0: float, v0: float, angle_deg: float) -> list[_LineSegment]:
@@ -321,10 +372,11 @@ def _dust_centres(spec: CrossImageSpec, u0: float, v0: float, angle_deg: float, 
     return np.column_stack([u, v])
 
 
-def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec) -> None:
-    """Add bright or multiply in dark blurred Gaussian spots at ``centres`` (u, v px)."""
+def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec) -> _Changed:
+    """Add bright or multiply in dark blurred Gaussian spots at ``centres`` (u, v px); returns
+    the pixels changed."""
     if len(centres) == 0 or spec.dust_amplitude == 0:
-        return
+        return _NOTHING_CHANGED
     height, width = electrons.shape
     sigma = float(_effective_sigma(spec.dust_sigma_px, spec.blur_sigma_px))
     # Blur spreads a spot's light (or shadow) without changing its total.
@@ -344,47 +396,172 @@ def _apply_dust(electrons: np.ndarray, centres: np.ndarray, spec: CrossImageSpec
         np.add.at(flat, flat_index, (peak * spec.full_well_e * profile[inside]).astype(np.float32))
     else:
         np.multiply.at(flat, flat_index, (1.0 - peak * profile[inside]).astype(np.float32))
+    return flat_index, rows[inside], cols[inside]
 
 
-def _ambient(spec: CrossImageSpec) -> np.ndarray:
-    """Ambient light (electrons, float32, H x W): a level plus a linear gradient (>= 0)."""
-    psi = math.radians(spec.ambient_gradient_deg)
-    half_diag = 0.5 * math.hypot(spec.width, spec.height)
-    slope = spec.ambient_gradient_fraction * spec.full_well_e / half_diag
-    # Separable: a column term plus a row term (gradient direction as displayed, v down).
-    col_term = spec.ambient_fraction * spec.full_well_e + slope * math.cos(psi) * (np.arange(spec.width) - (spec.width - 1) / 2)
-    row_term = -slope * math.sin(psi) * (np.arange(spec.height) - (spec.height - 1) / 2)
-    electrons = np.empty((spec.height, spec.width), np.float32)
-    np.add(row_term.astype(np.float32)[:, None], col_term.astype(np.float32)[None, :], out=electrons)
-    return electrons
+# Ambient light fields kept per thread and frame size: one per camera of a cell.
+_AMBIENT_FIELDS = 2
 
 
-def _sensor_readout(electrons: np.ndarray, spec: CrossImageSpec, rng: np.random.Generator) -> tuple[np.ndarray, int]:
-    """Noise, gain, black level and saturation: electrons (float32, >= 0) -> DN image, #saturated.
+@dataclass
+class _AmbientField:
+    """A full frame (float32 H x W, electrons) that holds the ambient light of ``key`` between
+    renders: a render adds its light into it, reads it out, then puts the ambient back at the
+    pixels it changed (:meth:`restore`), so the field is computed once per exposure setting.
+    So is the noise's standard deviation ``sqrt(electrons + read_noise**2)`` (:meth:`noise_std`)."""
 
-    ``electrons`` is overwritten. Full-frame passes are OpenCV calls writing into existing
-    buffers: at 2560x1920 they dominate the render time.
+    key: tuple[float, ...]
+    row_term: np.ndarray  # (H,) float32
+    col_term: np.ndarray  # (W,) float32
+    electrons: np.ndarray
+    std: np.ndarray | None = None  # noise std (e, float32 H x W) for ``std_read_noise_e``
+    std_read_noise_e: float | None = None  # None: ``std`` is not the field's
+
+    @staticmethod
+    def key_of(spec: CrossImageSpec) -> tuple[float, ...]:
+        return (spec.ambient_fraction, spec.ambient_gradient_fraction, spec.ambient_gradient_deg, spec.full_well_e)
+
+    def fill(self, spec: CrossImageSpec) -> None:
+        """Set the field to ``spec``'s ambient light: a level plus a linear gradient (>= 0)."""
+        psi = math.radians(spec.ambient_gradient_deg)
+        half_diag = 0.5 * math.hypot(spec.width, spec.height)
+        slope = spec.ambient_gradient_fraction * spec.full_well_e / half_diag
+        # Separable: a column term plus a row term (gradient direction as displayed, v down).
+        col_term = spec.ambient_fraction * spec.full_well_e + slope * math.cos(psi) * (np.arange(spec.width) - (spec.width - 1) / 2)
+        row_term = -slope * math.sin(psi) * (np.arange(spec.height) - (spec.height - 1) / 2)
+        self.key, self.row_term, self.col_term = self.key_of(spec), row_term.astype(np.float32), col_term.astype(np.float32)
+        np.add(self.row_term[:, None], self.col_term[None, :], out=self.electrons)
+        self.std_read_noise_e = None
+
+    def noise_std(self, read_noise_e: float, changed: list[_Changed]) -> np.ndarray:
+        """Shot and read noise's standard deviation ``sqrt(electrons + read_noise_e**2)`` (e,
+        float32 H x W) of the field as drawn now: over the whole frame once per read noise,
+        then only at the pixels ``changed`` since the ambient light alone."""
+        r2 = np.float32(read_noise_e**2)
+        if self.std is None or self.std_read_noise_e != read_noise_e:
+            self.std = self.std if self.std is not None else np.empty_like(self.electrons)
+            cv2.add(self.electrons, float(r2), dst=self.std)
+            cv2.sqrt(self.std, dst=self.std)
+            self.std_read_noise_e = read_noise_e
+        else:
+            electrons, std = self.electrons.reshape(-1), self.std.reshape(-1)
+            for flat_index, _, _ in changed:
+                std[flat_index] = np.sqrt(electrons[flat_index] + r2)
+        return self.std
+
+    def restore(self, changed: list[_Changed]) -> None:
+        """Put the ambient light (and its noise std) back at the pixels ``changed`` (the same
+        float32 arithmetic as :meth:`fill` and :meth:`noise_std`)."""
+        electrons = self.electrons.reshape(-1)
+        std = None if self.std is None or self.std_read_noise_e is None else self.std.reshape(-1)
+        r2 = np.float32((self.std_read_noise_e or 0.0) ** 2)
+        for flat_index, rows, cols in changed:
+            ambient = self.row_term[rows] + self.col_term[cols]
+            electrons[flat_index] = ambient
+            if std is not None:
+                std[flat_index] = np.sqrt(ambient + r2)
+
+
+# Rows of a frame read out at once: ~80k pixels keep the read-out's work arrays in the L2 cache.
+_READOUT_TILE_PIXELS = 81920
+
+
+@dataclass
+class _FrameBuffers:
+    """Work arrays of one frame size, reused from frame to frame (the first write to a freshly
+    allocated multi-MB array page-faults on every page, which cost more than all the arithmetic
+    of a frame): ``noise`` (float32), ``mask`` (uint8) and ``dn`` (a mirrored frame's DN before
+    the flip, by dtype), one read-out tile of rows each; ``ambient``: the latest ambient
+    fields, most recent last."""
+
+    height: int
+    width: int
+    noise: np.ndarray
+    mask: np.ndarray
+    dn: dict[type, np.ndarray]
+    ambient: list[_AmbientField] = field(default_factory=list)
+
+    @classmethod
+    def of_size(cls, height: int, width: int) -> _FrameBuffers:
+        rows = min(height, max(1, _READOUT_TILE_PIXELS // width))
+        tile = (rows, width)
+        return cls(height, width, np.zeros(tile, np.float32), np.zeros(tile, np.uint8),
+                   {np.uint8: np.zeros(tile, np.uint8), np.uint16: np.zeros(tile, np.uint16)})
+
+    def take_ambient(self, spec: CrossImageSpec) -> _AmbientField:
+        """The ambient field of ``spec``, taken out of the kept ones (the least recent one is
+        refilled if none fits); give it back with :meth:`keep_ambient` once restored (a render
+        that fails doesn't, so its half-drawn field is never reused)."""
+        key = _AmbientField.key_of(spec)
+        for i, ambient in enumerate(self.ambient):
+            if ambient.key == key:
+                return self.ambient.pop(i)
+        if len(self.ambient) >= _AMBIENT_FIELDS:
+            ambient = self.ambient.pop(0)
+        else:
+            ambient = _AmbientField(key, np.zeros(0, np.float32), np.zeros(0, np.float32),
+                                    np.empty((self.height, self.width), np.float32))
+        ambient.fill(spec)
+        return ambient
+
+    def keep_ambient(self, ambient: _AmbientField) -> None:
+        self.ambient.append(ambient)
+
+
+_thread_buffers = threading.local()  # one set per thread (renders may run in several threads)
+
+
+def _frame_buffers(height: int, width: int) -> _FrameBuffers:
+    """This thread's work arrays for ``height`` x ``width`` frames (only the latest size is kept)."""
+    buffers: _FrameBuffers | None = getattr(_thread_buffers, "buffers", None)
+    if buffers is None or (buffers.height, buffers.width) != (height, width):
+        buffers = _thread_buffers.buffers = _FrameBuffers.of_size(height, width)
+    return buffers
+
+
+def _sensor_readout(electrons: np.ndarray, std: np.ndarray | None, buffers: _FrameBuffers, spec: CrossImageSpec,
+                    rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """Noise, gain, black level and saturation: ``electrons`` (float32, >= 0, left as it is) ->
+    a new DN image (flipped left-right if ``spec.mirror``), #saturated.
+
+    Shot noise (Gaussian, variance = the electrons) and read noise add in quadrature: the
+    noise is ``std`` (``sqrt(electrons + read_noise_e**2)``, float32 like ``electrons``; None:
+    no shot noise, ``read_noise_e``) times standard normal draws from OpenCV's generator,
+    seeded from ``rng``. Runs in tiles of rows through OpenCV calls writing into
+    the work arrays (the draws continue from tile to tile, so the result is that of one pass)
+    and into the one new array returned (fresh memory costs a page fault per page).
     """
-    noise = np.empty_like(electrons)
-    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-    cv2.randn(noise, 0.0, 1.0)
-    std = np.empty_like(electrons)
-    if spec.shot_noise:
-        cv2.add(electrons, spec.read_noise_e**2, dst=std)
-        cv2.sqrt(std, dst=std)
-    else:
-        std.fill(spec.read_noise_e)
-    cv2.multiply(noise, std, dst=noise)
+    height, width = electrons.shape
+    noise_tile, mask_tile = buffers.noise, buffers.mask
+    tile = noise_tile.shape[0]
     dn_per_e = spec.gain * spec.full_scale / spec.full_well_e
     offset = spec.black_level_fraction * spec.full_scale
-    # One pass: scale, offset, round and saturate to the container type.
     depth = cv2.CV_8U if spec.bit_depth <= 8 else cv2.CV_16U
-    image = cv2.addWeighted(noise, dn_per_e, electrons, dn_per_e, offset, dtype=depth)
+    dtype = np.uint8 if spec.bit_depth <= 8 else np.uint16
+    image = np.empty((height, width), dtype)
     # The lower of the ADC's full scale and the full well (after gain and offset) clips.
     clip_dn = min(spec.full_scale, math.floor(spec.full_well_e * dn_per_e + offset))
-    if clip_dn < np.iinfo(image.dtype).max:
-        cv2.min(image, clip_dn, dst=image)
-    saturated = int(np.count_nonzero(image >= clip_dn))
+    clips = clip_dn < np.iinfo(image.dtype).max
+    saturated = 0
+    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+    for top in range(0, height, tile):
+        e = electrons[top : top + tile]
+        rows = e.shape[0]
+        noise, mask = noise_tile[:rows], mask_tile[:rows]
+        out = buffers.dn[dtype][:rows] if spec.mirror else image[top : top + tile]
+        cv2.randn(noise, 0.0, 1.0)
+        if std is not None:
+            cv2.multiply(noise, std[top : top + tile], dst=noise)
+        else:
+            cv2.multiply(noise, spec.read_noise_e, dst=noise)
+        # One pass: scale, offset, round and saturate to the container type.
+        cv2.addWeighted(noise, dn_per_e, e, dn_per_e, offset, dst=out, dtype=depth)
+        if clips:
+            cv2.min(out, clip_dn, dst=out)
+        cv2.compare(out, clip_dn, cv2.CMP_GE, dst=mask)
+        saturated += cv2.countNonZero(mask)
+        if spec.mirror:
+            cv2.flip(out, 1, dst=image[top : top + tile])
     return image, saturated
 
 
@@ -396,16 +573,19 @@ def render_cross(spec: CrossImageSpec, rng: np.random.Generator | int | None = N
     (u, v px) and angle (deg, (-45, 45]) in the returned image's frame.
     """
     rng = np.random.default_rng(rng)
-    electrons = _ambient(spec)
+    buffers = _frame_buffers(spec.height, spec.width)
+    ambient = buffers.take_ambient(spec)
+    electrons = ambient.electrons
     u0, v0, angle = spec.u0, spec.v0, float(spec.angle_deg)
-    for segment in _cross_segments(spec, u0, v0, angle):
-        _add_segment(electrons, segment, spec, rng)
+    changed = [_add_segment(electrons, segment, spec, rng) for segment in _cross_segments(spec, u0, v0, angle)]
     if spec.dust_count > 0:
-        _apply_dust(electrons, _dust_centres(spec, u0, v0, angle, rng), spec)
-    image, saturated = _sensor_readout(electrons, spec, rng)
+        changed.append(_apply_dust(electrons, _dust_centres(spec, u0, v0, angle, rng), spec))
+    std = ambient.noise_std(spec.read_noise_e, changed) if spec.shot_noise else None
+    image, saturated = _sensor_readout(electrons, std, buffers, spec, rng)
+    ambient.restore(changed)
+    buffers.keep_ambient(ambient)
     sigma = float(_effective_sigma(spec.line_sigma_px, spec.blur_sigma_px))
     if spec.mirror:
-        image = np.ascontiguousarray(image[:, ::-1])
         u0, angle = spec.width - 1 - u0, -angle
     truth = CrossTruth(u0, v0, wrap_cross_angle_deg(angle), spec.mirror, sigma, spec.full_scale, saturated)
     return image, truth
