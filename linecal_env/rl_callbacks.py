@@ -13,14 +13,14 @@ from typing import TextIO
 from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
-from linecal_env.rl_training import AgentTrainingEnv
+from linecal_env.rl_vec_env import AgentVecEnv
 
 
 class ProgressBar(BaseCallback):
     """A tqdm bar of agent steps out of ``total`` (starting at the steps already done when
     resuming), with the finished episodes and how many of the last 100 were accepted."""
 
-    def __init__(self, total: int, training_env: AgentTrainingEnv, file: TextIO | None = None):
+    def __init__(self, total: int, training_env: AgentVecEnv, file: TextIO | None = None):
         super().__init__()
         self.total = total
         self.training_env_ = training_env
@@ -52,16 +52,16 @@ class ProgressBar(BaseCallback):
 
 class PeriodicCheckpoint(BaseCallback):
     """Calls ``save()`` once ``every`` agent steps have passed since the last checkpoint, at the
-    start of the next rollout (the last step's transition stored and trained on) and, for an
-    off-policy algorithm, at an episode boundary, so a resumed run replays the next episode from
-    its seeded start and goes on exactly as the uninterrupted one. PPO checkpoints at its next
-    rollout start (its rollout buffer is empty then), mid-episode as that may be."""
+    start of the next rollout (the last step's transition stored and trained on) and, with
+    ``at_episode_boundary`` (an off-policy algorithm on one arm), between episodes, so a resumed
+    run replays the next episode from its seeded start and goes on exactly as the uninterrupted
+    one. Otherwise (PPO, whose rollout buffer is empty then; many arms) mid-episode as that may be."""
 
-    def __init__(self, every: int, save: Callable[[], object], off_policy: bool):
+    def __init__(self, every: int, save: Callable[[], object], at_episode_boundary: bool):
         super().__init__()
         self.every = every
         self.save = save
-        self.off_policy = off_policy
+        self.at_episode_boundary = at_episode_boundary
         self.due = 0
         self._episode_ended = True  # by the last step (a run starts with a fresh episode)
 
@@ -69,10 +69,10 @@ class PeriodicCheckpoint(BaseCallback):
         self.due = (self.model.num_timesteps // self.every + 1) * self.every
 
     def _on_rollout_start(self) -> None:
-        if self.model.num_timesteps >= self.due and (self._episode_ended or not self.off_policy):
+        if self.model.num_timesteps >= self.due and (self._episode_ended or not self.at_episode_boundary):
             self.save()
             self.due = (self.model.num_timesteps // self.every + 1) * self.every
 
     def _on_step(self) -> bool:
-        self._episode_ended = bool(self.locals["dones"][0])
+        self._episode_ended = bool(self.locals["dones"].all())
         return True

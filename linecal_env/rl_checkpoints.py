@@ -9,14 +9,14 @@ A checkpoint after ``N`` agent steps is three files in the run's checkpoint fold
   resumed run learns from every transition so far (PPO's rollout buffer is rebuilt: its
   current rollout is lost, which is what SB3 allows);
 - ``step_<N>.json``: the :class:`TrainingState`: the training config and seed, the start
-  state of the episode under way, the outcomes of the finished episodes, the random states of
+  states of the episodes under way (one per arm), the outcomes of the finished episodes, the random states of
   torch, numpy and the action space, and the checkpoints this run continues.
 
-Resuming loads all three and replays the episode under way from its seeded start. Periodic
-checkpoints of SAC and TD3 are taken between episodes, where that replay is exactly the
+Resuming loads all three and replays the episodes under way from their seeded starts. Periodic
+checkpoints of SAC and TD3 on one arm are taken between episodes, where that replay is exactly the
 episode the run was about to play: the resumed run then goes on as the uninterrupted one
-would have (a test compares the two models). A Ctrl-C checkpoint, or PPO's, is taken
-mid-episode: that episode starts again. Only the newest :data:`KEEP` checkpoints of a folder
+would have (a test compares the two models). A Ctrl-C checkpoint, PPO's, or one of many arms
+(they are never all between episodes) is taken mid-episode: those episodes start again. Only the newest :data:`KEEP` checkpoints of a folder
 are kept.
 """
 
@@ -40,7 +40,7 @@ class TrainingState:
     algorithm: str
     steps_done: int
     config: dict
-    current_start: int  # start state (index) of the episode under way: a resumed run replays it
+    current_start: list[int]  # per arm, the start state (index) of its episode under way: a resumed run replays it
     outcomes: list[bool]  # accepted or not, per finished episode
     torch_rng: str  # base64 of torch.get_rng_state() (the policy's action noise)
     numpy_rng: list  # np.random.get_state() (SB3 samples replay batches with it)

@@ -1,25 +1,29 @@
 """Train a Stable-Baselines3 agent for :class:`~linecal_env.policies.learned.LearnedPolicy`.
 
-:class:`AgentTrainingEnv` is a Gymnasium wrapper on a :class:`~linecal_env.env.LineCalEnv`
-(analytic readings) for the agent: every reset draws a fresh seeded start state
-(:mod:`linecal_env.start_states`: a point, a roll, an offset jog) from the training seed,
-observations and actions pass through the policy's
-:class:`~linecal_env.policies.learned.AgentInterface`. The reward is the env's own
-(:class:`~linecal_env.session.Reward`), configured with the ``"log1p"`` shape that has a
-gradient at every scale:
+The agent trains on the batched simulator (:class:`~linecal_env.vector_env.LineCalVectorEnv`,
+analytic readings), ``num_envs`` arms at once in :class:`~linecal_env.rl_vec_env.AgentVecEnv`:
+every episode starts at a fresh seeded start state (:mod:`linecal_env.start_states`: a point,
+a roll, the night's seed, an offset jog), observations and actions pass through the policy's
+:class:`~linecal_env.policies.learned.AgentInterface`. The arms are spread over
+``cell_draws`` randomised copies of each of ``cells``: the true arm's errors drawn afresh
+(:data:`ERROR_SIGMAS`), the box moved along the beam, another noise seed. The reward is
+the env's own (:class:`~linecal_env.session.Reward`), configured with the ``"log1p"`` shape
+that has a gradient at every scale:
 
     r = −mean_i log1p(|e_i|)  − step_cost  (+ success_bonus when accepted)
 
 with ``e`` the reading error in units of the acceptance thresholds (the env's default "rms"
 shape clips |e| at 10 thresholds, where the start offsets of a few mm give no gradient).
-Episodes end on acceptance, on a failed read (``-failure_penalty``) or after ``max_steps``.
+Episodes end on acceptance, on a failed read (``-failure_penalty``, more than the worst full
+episode costs, or losing the beam on purpose would pay) or after ``max_steps``.
 
-:func:`train` runs SAC (or PPO/TD3) and saves ``NAME.zip`` + ``NAME.json`` (the seed, the
-config, the checkpoints written and resumed from). It can show a progress bar and write
-TensorBoard logs, saves checkpoints every N steps and on Ctrl-C, and resumes from one
-(:mod:`linecal_env.rl_checkpoints`: at an episode boundary, exactly as the uninterrupted run).
+:func:`train` runs PPO (or SAC/TD3) and saves ``NAME.zip`` (SB3: to resume or fine-tune),
+``NAME.npz`` (the actor in numpy, :mod:`linecal_env.policies.numpy_actor`: what the policy
+runs, without torch) and ``NAME.json`` (the seed, the config, the checkpoints written and
+resumed from). It can show a progress bar and write TensorBoard logs, saves checkpoints every
+N steps and on Ctrl-C, and resumes from one (:mod:`linecal_env.rl_checkpoints`).
 Stable-Baselines3 and torch are imported inside :func:`train` only (and
-:mod:`linecal_env.rl_callbacks`, which it imports).
+:mod:`linecal_env.rl_callbacks` / :mod:`linecal_env.rl_vec_env`, which it imports).
 """
 
 from __future__ import annotations
@@ -34,35 +38,49 @@ from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from linecal_env.policies.base import PolicyContext
-from linecal_env.policies.learned import INSTALL_HINT, AgentInterface, ModelInfo, info_path, sb3_algorithms
+from linecal_env.config_base import deep_merge
+from linecal_env.kinematic_errors import PARAMETER_NAMES
+from linecal_env.policies.learned import INSTALL_HINT, AgentInterface, ModelInfo, actor_path, info_path, sb3_algorithms
 from linecal_env.session import Reward
-from linecal_env.start_states import OffsetSpec, begin_episode, sample_start_states
+from linecal_env.start_states import OffsetSpec
 
-ALGORITHMS = ("SAC", "PPO", "TD3")
+ALGORITHMS = ("PPO", "SAC", "TD3")
+
+#: 1-sigma errors of a training cell's true arm, per parameter family (deg for angles, mm):
+#: a used arm's size (the shipped cells' errors are draws of this size) and the laser's mounting.
+ERROR_SIGMAS: dict[str, float] = {"dtheta": 0.05, "dalpha": 0.01, "da": 0.3, "dd": 0.3, "laser_x": 0.4,
+                                  "laser_z": 0.4, "laser_r": 0.06}
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """What ``linecal train`` trains on and how long. ``steps``: agent steps (env jogs)."""
+    """What ``linecal train`` trains on and how long. ``steps``: agent steps (env jogs), summed
+    over the ``num_envs`` arms. ``cells``: shipped cell names or YAML paths; each is copied
+    ``cell_draws`` times with fresh errors (:data:`ERROR_SIGMAS` × ``error_scale``), the box
+    ``box_distance_mm`` (a range) from the tool and another noise seed (0 draws: the cells as
+    they are)."""
 
-    cell: str = "default"
+    cells: tuple[str, ...] = ("default", "emulated_fanuc")
+    cell_draws: int = 4
+    error_scale: float = 1.0
+    box_distance_mm: tuple[float, float] = (420.0, 650.0)
+    num_envs: int = 256
     threshold_px: float = 3.0
     points: int = 10
     spacing_mm: float = -40.0
     rolls_deg: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
     offset: OffsetSpec = field(default_factory=OffsetSpec)
-    algorithm: str = "SAC"
-    steps: int = 12000
+    algorithm: str = "PPO"
+    steps: int = 1_000_000
     seed: int = 1
     max_steps: int = 8
     step_cost: float = 0.2
     success_bonus: float = 3.0
-    failure_penalty: float = 5.0
+    failure_penalty: float = 50.0
     net_arch: tuple[int, ...] = (64, 64)
-    learning_rate: float = 1e-3
+    learning_rate: float = 3e-4
+    learning_rate_schedule: str = "linear"  # or "constant"; linear: down to 0 at ``steps``
     gamma: float = 0.9
     cell_overrides: dict | None = None
 
@@ -73,96 +91,66 @@ class TrainConfig:
             raise ValueError(f"train for at least 100 steps, got {self.steps}")
         if self.max_steps < 1:
             raise ValueError("max_steps must be at least 1")
+        if self.learning_rate_schedule not in ("linear", "constant"):
+            raise ValueError(f"learning_rate_schedule must be 'linear' or 'constant', got {self.learning_rate_schedule!r}")
+        if not self.cells:
+            raise ValueError("give at least one training cell")
+        copies = len(self.cells) * max(self.cell_draws, 1)
+        if self.num_envs < copies:
+            raise ValueError(f"num_envs ({self.num_envs}) must be at least the number of training cells "
+                             f"({len(self.cells)} cells x {max(self.cell_draws, 1)} draws = {copies})")
+        low, high = self.box_distance_mm
+        if not 0 < low <= high:
+            raise ValueError(f"box_distance_mm must be a range (low, high) of positive mm, got {self.box_distance_mm}")
+        object.__setattr__(self, "cells", tuple(str(c) for c in self.cells))
+        object.__setattr__(self, "box_distance_mm", (float(low), float(high)))
         object.__setattr__(self, "rolls_deg", tuple(float(r) for r in self.rolls_deg))
         object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
 
 
-def make_training_env(config: TrainConfig, interface: AgentInterface | None = None,
-                      episodes: int = 100_000) -> AgentTrainingEnv:
-    """The simulated LineCal env of ``config`` (analytic readings, the learning reward) in an
-    :class:`AgentTrainingEnv`."""
+def training_cells(config: TrainConfig) -> list[tuple[str, dict | None]]:
+    """The (cell, overrides) of every training copy, drawn from ``config.seed``."""
+    if config.cell_draws == 0:
+        return [(cell, config.cell_overrides) for cell in config.cells]
+    rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(1 << 20,)))
+    copies: list[tuple[str, dict | None]] = []
+    for cell in config.cells:
+        for _ in range(config.cell_draws):
+            errors = {name: float(rng.normal(0.0, ERROR_SIGMAS[_family(name)] * config.error_scale))
+                      for name in PARAMETER_NAMES if _family(name) in ERROR_SIGMAS}
+            drawn = {"errors": errors, "seed": int(rng.integers(1 << 30)),
+                     "box": {"distance_mm": float(rng.uniform(*config.box_distance_mm))}}
+            copies.append((cell, deep_merge(config.cell_overrides or {}, drawn)))
+    return copies
+
+
+def _family(name: str) -> str:
+    if name.startswith("laser_r"):
+        return "laser_r"
+    return name if name.startswith("laser") else name.rstrip("0123456789")
+
+
+def make_training_envs(config: TrainConfig) -> list[Any]:
+    """The vector envs of :func:`training_cells` (analytic readings, the learning reward), with
+    the ``num_envs`` arms shared out among them."""
     reward = Reward(step_cost=config.step_cost, success_bonus=config.success_bonus,
                     failure_penalty=config.failure_penalty, shape="log1p")
-    env = gym.make(  # by id: the cell lives in drivers, a layer above this one
-        "LineCal-Sim-v0", cell=config.cell, readings="analytic", points=config.points, spacing_mm=config.spacing_mm,
-        rolls=config.rolls_deg, cell_overrides=config.cell_overrides, threshold_px=config.threshold_px,
-        max_steps=config.max_steps + 1, reward=reward,
-    )
-    return AgentTrainingEnv(env, config, interface, episodes)
-
-
-class AgentTrainingEnv(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """The agent's view of a LineCal env: features in, 5-axis agent actions out (see module).
-
-    ``env``: a LineCal env (:func:`make_training_env` builds the one ``config`` describes);
-    its own reward is passed on unchanged.
-    """
-
-    metadata = {"render_modes": []}
-
-    def __init__(self, env: gym.Env, config: TrainConfig, interface: AgentInterface | None = None,
-                 episodes: int = 100_000):
-        gym.utils.RecordConstructorArgs.__init__(self, config=config, interface=interface, episodes=episodes)
-        super().__init__(env)
-        self.config = config
-        self.interface = interface or AgentInterface()
-        self.observation_space = spaces.Box(-1.0, 1.0, (self.interface.n_features,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (self.interface.n_actions,), dtype=np.float32)
-        self._episodes = episodes
-        self._draw_starts(config.seed)
-        self._current = 0
-        self._steps = 0
-        self.outcomes: list[bool] = []  # accepted or not, per finished episode
-
-    def _draw_starts(self, seed: int) -> None:
-        c = self.config
-        self._starts = sample_start_states(seed, self._episodes, c.points, c.rolls_deg, c.offset)
-        self._next = 0
-
-    @property
-    def current_start(self) -> int:
-        """Index of the start state of the episode under way (the sequence repeats after
-        ``episodes``); a checkpoint records it."""
-        return self._current
-
-    def restore(self, current_start: int, outcomes: list[bool]) -> None:
-        """Continue a checkpointed run: the next reset replays the start state of the episode
-        the checkpoint was taken in, from its beginning (each reset reseeds the cell with the
-        start's seed, so at an episode boundary this is exactly the episode the run was about
-        to play), and the outcomes so far are kept."""
-        self._next = int(current_start)
-        self.outcomes = [bool(o) for o in outcomes]
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """The next start state's episode; a ``seed`` restarts the sequence of start states
-        from that seed (``train`` seeds with ``config.seed``, the sequence it started with)."""
-        if seed is not None:
-            self._draw_starts(seed)
-        while True:
-            self._current = self._next
-            start = self._starts[self._next % len(self._starts)]
-            self._next += 1
-            begun = begin_episode(self.env, start)
-            if not begun.done:  # already accepted or unreadable starts teach nothing
-                break
-        self._context = PolicyContext.from_env(self.env)
-        self._distance = float(self._context.screen_distance_mm[0]) if self._context.screen_distance_mm else None
-        self._steps = 0
-        return self.interface.features(begun.obs, self._distance), {"start": start.to_dict()}
-
-    def step(self, action):
-        jog = self.interface.jog(action, self._context.roll_deg)
-        env_action = np.clip(jog / self._context.jog_scale, -1.0, 1.0).astype(np.float32)
-        obs, reward, terminated, truncated, info = self.env.step(env_action)
-        self._steps += 1
-        features = self.interface.features(obs, self._distance)
-        if info["read_failure"]:
-            self.outcomes.append(False)
-            return features, reward, True, False, info
-        truncated = (truncated or self._steps >= self.config.max_steps) and not info["is_success"]
-        if info["is_success"] or truncated:
-            self.outcomes.append(bool(info["is_success"]))
-        return features, reward, bool(info["is_success"]), bool(truncated), info
+    copies = training_cells(config)
+    shares = np.full(len(copies), config.num_envs // len(copies))
+    shares[: config.num_envs % len(copies)] += 1
+    envs: list[Any] = []
+    try:
+        for (cell, overrides), n in zip(copies, shares):
+            envs.append(gym.make_vec(  # by id: the cell lives in drivers, a layer above this one
+                "LineCal-Sim-v0", num_envs=int(n), vectorization_mode="vector_entry_point", cell=cell,
+                readings="analytic", points=config.points, spacing_mm=config.spacing_mm, rolls=config.rolls_deg,
+                cell_overrides=overrides, threshold_px=config.threshold_px, max_steps=config.max_steps,
+                reward=reward))
+    except BaseException:
+        for env in envs:
+            env.close()
+        raise
+    return envs
 
 
 @dataclass
@@ -241,9 +229,10 @@ def train(
     try:
         import stable_baselines3 as sb3
         import torch
-        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import VecMonitor
     except ImportError:
         raise ImportError(INSTALL_HINT) from None
+    from linecal_env.policies.numpy_actor import export_actor
     from linecal_env.rl_callbacks import PeriodicCheckpoint, ProgressBar
     from linecal_env.rl_checkpoints import (
         TrainingState,
@@ -253,6 +242,7 @@ def train(
         find_checkpoint,
         save_checkpoint,
     )
+    from linecal_env.rl_vec_env import AgentVecEnv
 
     if tensorboard_dir is not None:
         check_tensorboard()
@@ -263,8 +253,10 @@ def train(
         raise ValueError(f"checkpoint_every must be at least 1 step, got {checkpoint_every}")
     torch.set_num_threads(1)  # a small MLP: more threads only contend with the simulator
     algorithms: dict[str, Any] = sb3_algorithms()
-    training_env = make_training_env(config)
-    env = Monitor(training_env)
+    interface = AgentInterface()
+    training_env = AgentVecEnv(make_training_envs(config), interface, config.seed, config.points, config.rolls_deg,
+                               config.offset)
+    env = VecMonitor(training_env)
     tb_log = None if tensorboard_dir is None else str(tensorboard_dir)
     history: list[dict] = []
     if resume is not None:
@@ -273,7 +265,7 @@ def train(
         saved = config_from_dict(state.config)
         if dataclasses.replace(saved, steps=config.steps) != config:
             raise ValueError(f"checkpoint {checkpoint.model} was trained with another config; resume it with its own "
-                             f"(seed {saved.seed}, {saved.algorithm}, cell {saved.cell})")
+                             f"(seed {saved.seed}, {saved.algorithm}, cells {', '.join(saved.cells)})")
         if config.steps <= state.steps_done:
             raise ValueError(f"checkpoint {checkpoint.model} has {state.steps_done} steps already; give more steps "
                              f"than that to go on")
@@ -293,21 +285,13 @@ def train(
         resumed_from_step: int | None = state.steps_done
     else:
         torch.manual_seed(config.seed)
-        env.reset(seed=config.seed)
         env.action_space.seed(config.seed)
-        policy_kwargs = {"net_arch": list(config.net_arch)}
-        common: dict[str, Any] = {"learning_rate": config.learning_rate, "gamma": config.gamma, "seed": config.seed,
-                  "policy_kwargs": policy_kwargs, "device": "cpu", "verbose": 0, "tensorboard_log": tb_log}
-        if config.algorithm == "SAC":
-            model = sb3.SAC("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300, **common)
-        elif config.algorithm == "TD3":
-            model = sb3.TD3("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300, **common)
-        else:
-            model = sb3.PPO("MlpPolicy", env, n_steps=512, batch_size=128, **common)
+        model = _new_model(sb3, config, env, tb_log)
         resumed_from_step = None
     if announce is not None:
         where = f" from step {resumed_from_step} of {history[-1]['checkpoint']}" if history else ""
-        announce(f"training {config.algorithm} for {config.steps} steps{where}, seed {config.seed}, cell {config.cell}, "
+        announce(f"training {config.algorithm} for {config.steps} steps{where}, seed {config.seed}, {config.num_envs} "
+                 f"arms on {len(training_env.envs)} copies of {', '.join(config.cells)}, "
                  f"threshold {config.threshold_px:g} px")
         announce(f"config: {json.dumps(config_dict(config), sort_keys=True)}")
     folder = checkpoint_dir(model_path)
@@ -316,7 +300,7 @@ def train(
     def save() -> Path:
         state = TrainingState(
             algorithm=config.algorithm, steps_done=int(model.num_timesteps), config=config_dict(config),
-            current_start=training_env.current_start, outcomes=list(training_env.outcomes),
+            current_start=[int(i) for i in training_env.current_start], outcomes=list(training_env.outcomes),
             torch_rng=encode_bytes(torch.get_rng_state().numpy().tobytes()),
             numpy_rng=_numpy_state_to_json(cast(tuple, np.random.get_state(legacy=True))),
             action_space_rng=model.action_space.np_random.bit_generator.state, resumed_from=history,
@@ -329,7 +313,10 @@ def train(
     if progress:
         callbacks.append(ProgressBar(config.steps, training_env))
     if checkpoint_every is not None:
-        callbacks.append(PeriodicCheckpoint(checkpoint_every, save, off_policy=config.algorithm != "PPO"))
+        # Between episodes a checkpoint replays exactly what comes next; with many arms there
+        # is no moment all of them are between episodes, so their episodes restart instead.
+        boundary = config.algorithm != "PPO" and config.num_envs == 1
+        callbacks.append(PeriodicCheckpoint(checkpoint_every, save, at_episode_boundary=boundary))
     wall0 = time.perf_counter()
     try:
         model.learn(total_timesteps=config.steps - model.num_timesteps, callback=callbacks or None,
@@ -344,10 +331,11 @@ def train(
     env.close()
     model_path.parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
+    export_actor(model).save(actor_path(model_path))
     report = TrainReport(str(model_path), config.algorithm, int(model.num_timesteps), len(outcomes),
                          int(sum(outcomes[-100:])), wall, config_dict(config), resumed_from_step, written,
                          tb_log)
-    info = ModelInfo(config.algorithm, AgentInterface(), {
+    info = ModelInfo(config.algorithm, interface, {
         "steps": report.steps, "seed": config.seed, "episodes": len(outcomes), "wall_s": round(wall, 1),
         "successes_last_100": report.successes_last_100, "config": report.config,
         "resumed_from": history, "tensorboard_dir": tb_log, "checkpoints": written,
@@ -357,9 +345,32 @@ def train(
     return report
 
 
+def _new_model(sb3: Any, config: TrainConfig, env: Any, tb_log: str | None) -> Any:
+    """A fresh SB3 model of ``config.algorithm`` on ``env`` (``num_envs`` arms)."""
+    # The last steps refine a step size to a few per cent (one-jog acceptance): a decaying rate
+    # lets them settle instead of jittering around it.
+    rate = config.learning_rate
+    learning_rate = (lambda remaining: rate * remaining) if config.learning_rate_schedule == "linear" else rate
+    common: dict[str, Any] = {"learning_rate": learning_rate, "gamma": config.gamma, "seed": config.seed,
+                              "device": "cpu", "verbose": 0, "tensorboard_log": tb_log}
+    net_arch = list(config.net_arch)
+    if config.algorithm == "PPO":
+        # Small start noise: the agent's actions scale with the error (AgentInterface), and a
+        # wide Gaussian throws the beam off the screens long before it learns anything.
+        n_steps = max(8, min(4096 // config.num_envs, -(-config.steps // config.num_envs)))
+        return sb3.PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(1024, n_steps * config.num_envs),
+                       n_epochs=10, gae_lambda=0.9, policy_kwargs={"net_arch": net_arch, "log_std_init": -2.0},
+                       **common)
+    algorithm = sb3.SAC if config.algorithm == "SAC" else sb3.TD3
+    return algorithm("MlpPolicy", env, buffer_size=50_000, batch_size=128, learning_starts=300,
+                     policy_kwargs={"net_arch": net_arch}, **common)
+
+
 def config_dict(config: TrainConfig) -> dict:
     """``config`` as JSON-ready values (what the model's and a checkpoint's JSON record)."""
     d = asdict(config)
+    d["cells"] = list(config.cells)
+    d["box_distance_mm"] = list(config.box_distance_mm)
     d["rolls_deg"] = list(config.rolls_deg)
     d["net_arch"] = list(config.net_arch)
     return d

@@ -80,23 +80,31 @@ def sample_start_states(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
+    return [start_state(seed, i, points, rolls_deg, offset) for i in range(episodes)]
+
+
+def start_state(
+    seed: int,
+    index: int,
+    points: int,
+    rolls_deg: tuple[float, ...] = (0.0,),
+    offset: OffsetSpec | None = None,
+) -> StartState:
+    """Start state ``index`` of :func:`sample_start_states` (``seed``), drawn on its own: its
+    generator is the ``index``-th child of the master seed's ``SeedSequence``."""
     if points < 2:
         raise ValueError(f"a line needs at least 2 points, got {points}")
     if not rolls_deg:
         raise ValueError("give at least one roll")
     offset = offset or OffsetSpec()
-    children = np.random.SeedSequence(seed).spawn(episodes)
-    starts = []
-    for i, child in enumerate(children):
-        rng = np.random.default_rng(child)
-        starts.append(StartState(
-            index=i,
-            seed=int(rng.integers(2**31 - 1)),
-            point=int(rng.integers(1, points)),
-            roll_deg=float(rolls_deg[int(rng.integers(len(rolls_deg)))]),
-            offset=_six(offset.draw(rng)),
-        ))
-    return starts
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+    return StartState(
+        index=index,
+        seed=int(rng.integers(2**31 - 1)),
+        point=int(rng.integers(1, points)),
+        roll_deg=float(rolls_deg[int(rng.integers(len(rolls_deg)))]),
+        offset=_six(offset.draw(rng)),
+    )
 
 
 @dataclass

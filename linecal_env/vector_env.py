@@ -11,6 +11,12 @@ reset with seed s behaves as ``gymnasium.make("LineCal-Sim-v0", ...)`` reset wit
 (tests/test_vector_env.py); ``reset(seed=s)`` seeds sub-env i with s + i, as Gymnasium's
 vector envs do.
 
+``reset`` options, each an array over the sub-envs (or one value for all): ``reset_mask``
+(which to reset; the others carry on), ``point``, ``roll``, ``retake_nominal`` and ``offset``
+((n, 6) tool-frame jogs dx, dy, dz mm, rx, ry, rz rad: the episode starts at the predicted pose
+moved by it, as the seeded start states of :mod:`linecal_env.start_states` are, in the reset
+itself rather than as a first step).
+
 Gymnasium conventions: ``metadata["autoreset_mode"]`` is ``NEXT_STEP`` (the step after a
 sub-env terminated or truncated resets it, ignoring its action, with reward 0 and both flags
 False); ``info`` is a dict of arrays, each with its ``"_key"`` mask. Analytic readings only;
@@ -101,6 +107,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._fused_std = np.full((n, 2, 3), np.nan)
         self._success = np.zeros(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
+        self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
         self._closed = False
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -127,6 +134,9 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         if options.get("retake_nominal"):
             for a in arms:
                 self.sessions[a].forget_nominal(self._roll[a])
+        self._offset[arms] = 0.0
+        if "offset" in options:
+            self._offset[arms] = np.broadcast_to(np.asarray(options["offset"], dtype=float), (self.num_envs, 6))[arms]
         self._reset_arms(arms)
         self._autoreset[arms] = False
         return self._obs.copy(), self._infos()
@@ -275,10 +285,12 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 else:
                     self.sessions[a].set_nominal(self._roll[a], BoxReading.from_array(self._reading[a]))
             self._reading[need] = np.nan
-        # 2. The episode's start: the predicted pose of the point, on its planned branch.
+        # 2. The episode's start: the predicted pose of the point, on its planned branch, moved
+        # by the start offset jog.
         starting = np.array([a for a in arms if self._failure[a] is None], dtype=int)
         if len(starting):
             targets, planned, ok = self._plan(starting, [int(self._point[a]) for a in starting], predicted=True)
+            targets = targets @ jog_transforms(self._offset[starting])
             starting = starting[ok]
             arrived = self._approach(starting, targets[ok], planned[ok])
             starting = starting[arrived]

@@ -41,7 +41,7 @@ def backend_factory(config: RunConfig, base: Path) -> Callable[[], Backend]:
 
 def policy_factory(config: RunConfig, base: Path) -> Callable[[], AdjustmentPolicy]:
     """Builds a fresh policy of the config (:data:`linecal_env.policies.POLICIES`)."""
-    model = resolve(base, config.policy_model_path) if config.policy == "learned" else None
+    model = resolve(base, config.policy_model) if config.policy == "learned" and config.policy_model else None
     return partial(make_policy, config.policy, model)
 
 

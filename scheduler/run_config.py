@@ -237,7 +237,7 @@ class RunConfig(StrictModel):
     lines: list[LineSpec] = Field(min_length=1)
     sets: int | Literal["until_window_closes"] = 3
     policy: str = "jacobian"  # built-in name, linecal.policies entry point or module:Class
-    policy_model: str | None = None  # learned policy: path of the saved model
+    policy_model: str | None = None  # learned policy: path of a saved model (None: the shipped one)
     threshold_px: float = Field(3.0, gt=0, le=1000)
     angle_threshold_deg: float = Field(0.05, gt=0, le=45)
     max_steps: int = Field(40, ge=1, le=10_000)
@@ -282,16 +282,7 @@ class RunConfig(StrictModel):
             raise ValueError("clock 'simulated' only works with backend kind 'sim'; use clock: wall")
         if self.sets == "until_window_closes" and self.window is None:
             raise ValueError("sets 'until_window_closes' needs a window")
-        if self.policy == "learned" and not self.policy_model:
-            raise ValueError("policy 'learned' needs policy_model: path of a saved model")
         return self
-
-    @property
-    def policy_model_path(self) -> str:
-        """``policy_model`` of the learned policy (the validator makes sure it is given)."""
-        if self.policy_model is None:
-            raise ConfigError(f"policy {self.policy!r} has no policy_model")
-        return self.policy_model
 
     # -- derived --------------------------------------------------------------------------
     @property

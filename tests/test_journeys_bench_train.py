@@ -65,7 +65,8 @@ def test_j5_train_without_the_rl_extra_says_how_to_install_it(tmp_path):
 
 @pytest.mark.skipif(not HAS_SB3, reason="needs the rl extra: pip install -e '.[rl]'")
 def test_j5_train_then_bench_the_trained_policy(tmp_path):
-    trained = linecal(tmp_path, "train", "--out", "model.zip", "--steps", "300", "--seed", "3", timeout=600)
+    trained = linecal(tmp_path, "train", "--out", "model.zip", "--steps", "300", "--seed", "3", "--num-envs", "8",
+                      "--cell-draws", "1", timeout=600)
     assert trained.returncode == 0, trained.stderr
     info = json.loads((tmp_path / "model.json").read_text())
     assert info["training"]["steps"] >= 300
@@ -81,7 +82,8 @@ def test_j5_train_then_bench_the_trained_policy(tmp_path):
 @pytest.mark.skipif(not HAS_SB3, reason="needs the rl extra: pip install -e '.[rl]'")
 def test_j5_train_shows_progress_states_its_seed_and_resumes_after_ctrl_c(tmp_path):
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    argv = [LINECAL, "train", "--out", "model.zip", "--steps", "400", "--seed", "4", "--checkpoint-every", "100"]
+    argv = [LINECAL, "train", "--out", "model.zip", "--steps", "400", "--seed", "4", "--checkpoint-every", "100",
+            "--algorithm", "SAC", "--num-envs", "2", "--cell", "default", "--cell-draws", "1"]
     first = subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     folder = tmp_path / "model_checkpoints"
     deadline = time.monotonic() + 300

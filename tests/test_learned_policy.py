@@ -15,6 +15,7 @@ import pytest
 import scheduler.cli as cli
 from linecal_env.policies.jacobian import geometric_sensitivity
 from linecal_env.policies.learned import DEFAULT_MODEL, INSTALL_HINT, AgentInterface, ModelInfo, info_path
+from linecal_env.session import Reward
 from linecal_env.start_states import sample_start_states
 from scheduler.policy_bench import BenchConfig, make_policy, run_episode
 
@@ -38,45 +39,79 @@ def without_sb3(monkeypatch):
     learned._load.cache_clear()
 
 
-def test_features_are_odd_bounded_and_see_every_scale():
+def test_features_are_scale_free_odd_and_bounded():
     iface = AgentInterface()
     obs = np.array([3.0, -0.03, 0.2, 0.0, 1e-4, -0.05])
-    f = iface.features(obs, 620.0)
-    assert f.shape == (iface.n_features,) == (6,)
-    np.testing.assert_allclose(iface.features(-obs, 620.0)[:5], -f[:5], atol=1e-7)
-    assert np.all(np.abs(f) <= 1.0) and f[5] == pytest.approx(0.62)
-    assert f[0] > 0.5 and 0.05 < -f[1] < 0.3  # 3 mm near the top, 0.03 mm still clearly non-zero
-    assert f[2] == pytest.approx(-f[0]) and f[3] > 0  # tilts: camera 2 minus camera 1
-    assert f[4] > 0 and iface.features(np.array([0, 0, 0.1, 0, 0, -0.1]), None)[4] == 0.0  # mean angle
-    assert iface.features(np.array([1e6, 1e6, 1e6, 3e6, 3e6, 1e6]), None)[:5].tolist() == [1.0] * 5
+    f = iface.features(obs, (620.0, 770.0))
+    assert f.shape == (iface.n_features,) == (8,) and f.dtype == np.float32
+    assert np.linalg.norm(f[:5]) == pytest.approx(1.0) and np.all(np.abs(f) <= 1.0)
+    np.testing.assert_allclose(iface.features(-obs, (620.0, 770.0))[:5], -f[:5], atol=1e-7)
+    np.testing.assert_allclose(iface.features(0.01 * obs, (620.0, 770.0))[:5], f[:5], atol=1e-6)  # scale-free
+    sizes = [iface.features(k * obs, None)[5] for k in (1e-3, 1e-2, 1.0, 1e3)]
+    assert 0 < sizes[0] < sizes[1] < sizes[2] < sizes[3] == 1.0  # 0.003 mm still visible, huge saturates
+    np.testing.assert_allclose(f[6:], [0.62, 0.15], atol=1e-6)  # d1, d2 - d1
+    assert f[2] < 0 and f[0] > 0  # x tilt: camera 2 minus camera 1
+    assert iface.features(np.array([0, 0, 0.1, 0, 0, -0.1]), None)[4] == 0.0  # mean angle
+    batch = iface.features(np.stack([obs, -obs]), np.array([[620.0, 770.0], [500.0, 650.0]]))
+    np.testing.assert_allclose(batch[0], f) and np.testing.assert_allclose(batch[1][:5], -f[:5], atol=1e-7)
 
 
-def test_agent_jog_spans_unit_to_max_and_is_roll_invariant_for_the_readings():
+def test_agent_jog_scales_with_the_error_and_is_roll_invariant_for_the_readings():
     iface = AgentInterface()
-    top = iface.jog(np.ones(5), 0.0)
-    np.testing.assert_allclose(top[[0, 2]], 4.0)
-    np.testing.assert_allclose(np.degrees(top[3:]), 0.4)
-    assert top[1] == 0.0 and np.all(iface.jog(np.zeros(5), 0.0) == 0.0)
-    small = iface.jog(np.full(5, 0.05), 0.0)
-    assert 0.001 < small[0] < 0.02  # fine steps exist near zero
+    obs = np.array([1.0, 0.5, 0.01, 1.2, 0.4, 0.02])
+    a = np.array([0.3, -0.2, 0.1, 0.5, -0.4])
+    jog = iface.jog(a, obs, 0.0)
+    assert jog.shape == (6,) and jog[1] == 0.0 and np.all(iface.jog(np.zeros(5), obs, 0.0) == 0.0)
+    np.testing.assert_allclose(iface.jog(a, 0.01 * obs, 0.0), 0.01 * jog, rtol=1e-9)  # steps scale with the error
+    np.testing.assert_allclose(iface.jog(2 * np.ones(5), obs, 0.0), iface.jog(np.ones(5), obs, 0.0))  # clipped
     rng = np.random.default_rng(0)
     for roll in (90.0, 180.0, 270.0, 33.0):
         a = rng.uniform(-1, 1, 5)
         d = (560.0, 710.0)
-        np.testing.assert_allclose(geometric_sensitivity(*d, roll) @ iface.jog(a, roll),
-                                   geometric_sensitivity(*d, 0.0) @ iface.jog(a, 0.0), atol=1e-9)
+        np.testing.assert_allclose(geometric_sensitivity(*d, roll) @ iface.jog(a, obs, roll),
+                                   geometric_sensitivity(*d, 0.0) @ iface.jog(a, obs, 0.0), atol=1e-9)
+    rolls = np.array([0.0, 90.0, 33.0])
+    acts = rng.uniform(-1, 1, (3, 5))
+    np.testing.assert_allclose(iface.jog(acts, np.stack([obs] * 3), rolls),
+                               [iface.jog(x, obs, r) for x, r in zip(acts, rolls)], atol=1e-12)
+
+
+def test_the_geometric_servo_is_within_the_agents_reach():
+    """The agent's action box holds the image-Jacobian step from the seeded start offsets: an
+    agent can learn to do in one jog what the servo does."""
+    from linecal_env.policies.jacobian import ADJUSTED
+
+    iface = AgentInterface()
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        d = (rng.uniform(400, 900), 0.0)
+        d = (d[0], d[0] + 150.0)
+        J = geometric_sensitivity(*d, 0.0)[:, ADJUSTED]
+        obs = J @ np.concatenate([rng.normal(0, 1.0, 2), np.radians(rng.normal(0, 0.1, 3))])
+        step = np.linalg.lstsq(J, -obs, rcond=None)[0]
+        step[2:] = np.degrees(step[2:])
+        a = step / (np.asarray(iface.jog_per_unit) * iface._size(obs))
+        assert np.all(np.abs(a) < 1.0), a
+        np.testing.assert_allclose(iface.jog(a, obs, 0.0)[list(ADJUSTED)][:2], step[:2], atol=1e-9)
 
 
 def test_model_info_round_trips_through_json(tmp_path):
-    info = ModelInfo("SAC", AgentInterface(obs_max=100.0), {"steps": 5})
-    path = info_path(tmp_path / "m.zip")
+    info = ModelInfo("PPO", AgentInterface(obs_max=100.0), {"steps": 5})
+    path = info_path(tmp_path / "m.npz")
     path.write_text(json.dumps(info.to_dict()))
     back = ModelInfo.from_dict(json.loads(path.read_text()))
     assert back == info and path.name == "m.json"
 
 
-def test_without_sb3_loading_says_how_to_install(without_sb3, tmp_path):
-    model = tmp_path / "m.zip"
+def test_a_model_of_an_older_interface_is_refused_with_what_to_do(tmp_path):
+    old = {"algorithm": "SAC", "interface": {"obs_unit": [0.02] * 5, "obs_max": 500.0, "jog_unit": [0.01] * 5,
+                                             "jog_max": [4.0] * 5, "distance_mm": 1000.0}}
+    with pytest.raises(ValueError, match="older version; train it again with `linecal train`"):
+        ModelInfo.from_dict(old)
+
+
+def test_without_sb3_loading_an_sb3_model_says_how_to_install(without_sb3, tmp_path):
+    model = tmp_path / "m.zip"  # an SB3 zip without its numpy actor
     model.write_bytes(b"not read")
     info_path(model).write_text(json.dumps(ModelInfo("SAC").to_dict()))
     with pytest.raises(ImportError, match=r'pip install -e "\.\[rl\]"'):
@@ -103,15 +138,15 @@ def test_cli_train_bad_input(train_cli, capsys, tmp_path, monkeypatch, argv, mes
 
 
 def test_shipped_model_is_small_and_described():
-    assert DEFAULT_MODEL.is_file(), "the shipped model is missing"
-    assert DEFAULT_MODEL.stat().st_size < 2_000_000
+    assert DEFAULT_MODEL.is_file() and DEFAULT_MODEL.suffix == ".npz", "the shipped model is missing"
+    assert DEFAULT_MODEL.stat().st_size < 5_000_000
     info = json.loads(info_path(DEFAULT_MODEL).read_text())
     assert info["algorithm"] in ("SAC", "PPO", "TD3")
-    assert info["training"]["steps"] > 0 and info["training"]["seed"] is not None
+    assert info["training"]["steps"] >= 1_000_000 and info["training"]["seed"] is not None
+    assert set(info["training"]["config"]["cells"]) == {"default", "emulated_fanuc"}  # both shipped robots
 
 
-def test_shipped_model_acts_and_converges_on_a_short_line():
-    pytest.importorskip("stable_baselines3")
+def test_shipped_model_runs_without_sb3_and_converges_on_a_short_line(without_sb3):
     env = SHORT.make_env()
     try:
         policy = make_policy("learned")
@@ -122,25 +157,54 @@ def test_shipped_model_acts_and_converges_on_a_short_line():
         env.close()
     assert action.shape == (6,) and action.dtype == np.float32 and np.all(np.abs(action) <= 1.0)
     assert action[1] == 0.0  # never along the line
-    ok = [r for r in results if r.success]
-    assert len(ok) >= 3, [(r.reason, r.residual_px) for r in results]
-    assert all(r.residual_px <= SHORT.threshold_px for r in ok)
-    assert all(r.residual_px < 0.2 * r.start_error_px for r in results)  # it always gets much closer
+    assert all(r.success for r in results), [(r.reason, r.residual_px) for r in results]
+    assert all(r.residual_px <= SHORT.threshold_px for r in results)
+    assert np.median([r.moves for r in results]) <= 4  # one or two jogs, not the old model's five
 
 
 def test_train_saves_a_model_that_loads_and_acts(tmp_path):
     pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from linecal_env.policies.learned import actor_path
     from linecal_env.rl_training import TrainConfig, train
 
     out = tmp_path / "tiny.zip"
-    report = train(TrainConfig(steps=360, seed=3, rolls_deg=(0.0,), points=3, max_steps=4), out)
-    assert out.is_file() and info_path(out).is_file()
-    assert report.steps == 360 and report.episodes >= 360 // 4
+    report = train(TrainConfig(**{**TINY, "steps": 360, "num_envs": 8, "cells": ("default", "emulated_fanuc"),
+                                  "cell_draws": 2}), out)
+    assert out.is_file() and info_path(out).is_file() and actor_path(out).is_file()
+    assert report.steps == 360 and report.episodes >= (360 - 8 * 4) // 4  # all but the last of each arm ended
     info = json.loads(info_path(out).read_text())
-    assert info["training"]["config"]["steps"] == 360 and info["algorithm"] == "SAC"
+    assert info["training"]["config"]["steps"] == 360 and info["algorithm"] == "PPO"
+    assert info["training"]["config"]["cells"] == ["default", "emulated_fanuc"]
     policy = make_policy("learned", str(out))
     policy.start_episode(_context(), np.zeros(6))
     assert policy.act(np.array([0.5, 0.0, 0.01, 0.6, 0.0, 0.01])).shape == (6,)
+    # The numpy actor the policy runs is the SB3 model's deterministic policy.
+    features = np.random.default_rng(0).uniform(-1, 1, (64, AgentInterface.n_features)).astype(np.float32)
+    np.testing.assert_allclose(policy.model.predict(features)[0],
+                               PPO.load(out, device="cpu").predict(features, deterministic=True)[0], atol=1e-6)
+
+
+def test_training_cells_are_seeded_draws_of_each_cell():
+    from linecal_env.rl_training import TrainConfig, make_training_envs, training_cells
+
+    config = TrainConfig(cells=("default", "emulated_fanuc"), cell_draws=3, num_envs=8)
+    copies = training_cells(config)
+    assert [c for c, _ in copies] == ["default"] * 3 + ["emulated_fanuc"] * 3
+    assert copies == training_cells(config) != training_cells(TrainConfig(seed=2, num_envs=8))
+    distances = [o["box"]["distance_mm"] for _, o in copies]
+    assert all(420 <= d <= 650 for d in distances) and len(set(distances)) == 6
+    assert len({o["errors"]["dtheta2"] for _, o in copies}) == 6
+    envs = make_training_envs(config)
+    try:
+        assert [e.num_envs for e in envs] == [2, 2, 1, 1, 1, 1]
+        assert {e.backend.robot.name for e in envs} == {"motoman_mh180", "fanuc_s420if"}
+    finally:
+        for e in envs:
+            e.close()
+    with pytest.raises(ValueError, match="at least the number of training cells"):
+        TrainConfig(cells=("default",), cell_draws=4, num_envs=3)
 
 
 def _context():
@@ -151,8 +215,38 @@ def _context():
                          screen_distance_mm=(580.0, 730.0))
 
 
+def test_agent_vec_env_resets_in_the_step_that_ends_an_episode_and_passes_the_env_reward_on():
+    pytest.importorskip("stable_baselines3")
+    from linecal_env.rl_training import TrainConfig, make_training_envs
+    from linecal_env.rl_vec_env import AgentVecEnv
+
+    config = TrainConfig(num_envs=4, cells=("default",), cell_draws=0, points=4, rolls_deg=(0.0, 90.0), max_steps=3)
+    envs = make_training_envs(config)
+    venv = AgentVecEnv(envs, AgentInterface(), 7, config.points, config.rolls_deg, config.offset)
+    try:
+        assert envs[0].settings.reward == Reward(0.2, 3.0, 50.0, "log1p")
+        features = venv.reset()
+        assert features.shape == (4, AgentInterface.n_features) and venv.current_start.tolist() == [0, 1, 2, 3]
+        ended = 0
+        for _ in range(4):  # zero jogs: every episode runs out of jogs at step 3 and restarts at once
+            obs_before = venv._obs.copy()
+            features, rewards, dones, infos = venv.step(np.zeros((4, AgentInterface.n_actions)))
+            scale = envs[0].sessions[0].acceptance.observation_scale()
+            expected = -np.mean(np.log1p(np.abs(envs[0]._obs / scale)), axis=1) - 0.2
+            np.testing.assert_allclose(rewards[~dones], expected[~dones], rtol=1e-5)  # (done: _obs is the next start's)
+            for j in np.flatnonzero(dones):
+                assert infos[j]["TimeLimit.truncated"] and not infos[j]["is_success"]
+                assert infos[j]["terminal_observation"].shape == (AgentInterface.n_features,)
+                assert venv.current_start[j] >= 4  # the next start state of the slot, j + 4, …
+                ended += 1
+            assert np.all(np.abs(venv._obs[~dones] - obs_before[~dones]) < 0.2)  # zero jogs: readings hold (robot scatter)
+        assert ended >= 4 and len(venv.outcomes) == ended
+    finally:
+        venv.close()
+
+
 # -- linecal train: checkpoints, resume, TensorBoard, progress ----------------------------------
-TINY = dict(seed=3, rolls_deg=(0.0,), points=3, max_steps=4)
+TINY = dict(seed=3, rolls_deg=(0.0,), points=3, max_steps=4, cells=("default",), cell_draws=0, num_envs=1)
 
 
 def _parameters(path):
@@ -168,7 +262,7 @@ def test_resume_from_a_checkpoint_goes_on_exactly_as_the_uninterrupted_run(tmp_p
     from linecal_env.rl_checkpoints import Checkpoint
     from linecal_env.rl_training import TrainConfig, train
 
-    config = TrainConfig(steps=420, **TINY)
+    config = TrainConfig(steps=420, algorithm="SAC", **TINY)  # SAC on one arm: checkpoints between episodes
     full = train(config, tmp_path / "full.zip", checkpoint_every=160)
     checkpoints = [Checkpoint(Path(p)) for p in full.checkpoints]
     states = [c.state() for c in checkpoints]
@@ -186,7 +280,7 @@ def test_resume_from_a_checkpoint_goes_on_exactly_as_the_uninterrupted_run(tmp_p
     assert info["resumed_from"] == [{"checkpoint": str(late.model), "steps_done": state.steps_done}]
     assert info["seed"] == 3 and info["config"]["steps"] == 420 and info["steps"] == 420
     with pytest.raises(ValueError, match="another config"):
-        train(TrainConfig(steps=500, **{**TINY, "seed": 4}), tmp_path / "other.zip", resume=late.model)
+        train(TrainConfig(steps=500, algorithm="SAC", **{**TINY, "seed": 4}), tmp_path / "other.zip", resume=late.model)
 
 
 def test_train_writes_tensorboard_logs(tmp_path):
@@ -198,7 +292,7 @@ def test_train_writes_tensorboard_logs(tmp_path):
 
     report = train(TrainConfig(steps=120, **TINY), tmp_path / "m.zip", tensorboard_dir=tmp_path / "tb")
     runs = sorted((tmp_path / "tb").iterdir())
-    assert [r.name for r in runs] == ["SAC_1"] and report.tensorboard_dir == str(tmp_path / "tb")
+    assert [r.name for r in runs] == ["PPO_1"] and report.tensorboard_dir == str(tmp_path / "tb")
     events = EventAccumulator(str(runs[0]))
     events.Reload()
     tags = set(events.Tags()["scalars"])

@@ -269,3 +269,13 @@ def test_a_bad_policy_in_a_run_config_is_a_config_error_before_the_night(tmp_pat
     assert done.returncode == 2, done.stderr
     assert "night.yaml: policy:" in done.stderr and message in done.stderr and "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_night_runs_with_the_shipped_learned_policy_and_no_model_path(tmp_path):
+    """`policy: learned` alone: the shipped model, in numpy (the core install has no torch)."""
+    _night_config(tmp_path, "learned")
+    done = linecal(tmp_path, "run", "night.yaml", "--no-progress")
+    assert done.returncode == 0, done.stderr
+    text = (tmp_path / "out" / "poses.csv").read_text()
+    rows = [line for line in text.splitlines() if line and not line.startswith("#")]
+    assert "3 poses" in text and len(rows) == 1 + 3

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import linecal_env  # noqa: F401  (registers the ids)
 from drivers.env_factory import make_sim_env
@@ -14,7 +12,6 @@ from linecal_env.failures import Failure
 from linecal_env.fusion import FusionError, ReadingFuser
 from linecal_env.policies import JacobianPolicy
 from linecal_env.readings import Acceptance, BoxReading
-from linecal_env.rl_training import TrainConfig, make_training_env
 from linecal_env.rotations import homogeneous, invert_transform, rot_y
 from linecal_env.session import Reward
 from linecal_env.vision import detect_cross
@@ -125,25 +122,5 @@ def test_a_restored_session_predicts_and_observes_from_what_was_stored():
         np.testing.assert_array_equal(obs, (BoxReading.from_array(info["reading"]) - nominal).observation())
         env.session.forget_nominal(0.0)
         assert env.session.nominal(0.0) is None
-    finally:
-        env.close()
-
-
-@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
-def test_agent_training_env_is_a_wrapper_with_the_env_reward():
-    config = TrainConfig(points=4, rolls_deg=(0.0,), steps=100, max_steps=4, cell_overrides=SMALL)
-    env = make_training_env(config, episodes=20)
-    try:
-        assert isinstance(env, gym.Wrapper)
-        base = env.unwrapped
-        assert base.session.reward == Reward(0.2, 3.0, 5.0, "log1p")
-        check_env(env, skip_render_check=True)
-        features, _ = env.reset()
-        assert features.shape == env.observation_space.shape
-        _, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-        assert info["read_failure"] is None
-        obs = base._last_obs
-        expected = -np.mean(np.log1p(np.abs(obs / base.session.acceptance.observation_scale()))) - 0.2
-        assert reward == pytest.approx(expected + (3.0 if info["is_success"] else 0.0))
     finally:
         env.close()

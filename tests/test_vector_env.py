@@ -108,6 +108,31 @@ def test_gymnasium_vector_conventions():
         vec.close()
 
 
+def test_a_start_offset_in_reset_moves_the_start_pose_by_that_tool_jog():
+    """``options["offset"]``: the episode starts at the predicted pose moved by a tool-frame jog
+    (what the seeded start states of training add), the other sub-envs' starts unchanged."""
+    from linecal_env.policies.jacobian import geometric_sensitivity
+
+    overrides = {"motion": {"backlash_deg": [0.0] * 6, "repeatability_deg": [0.0] * 6, "ringing_mm": 0.0,
+                            "ringing_mrad": 0.0}, "vibration": {"bursts_per_hour": 0.0}}
+    vec = gym.make_vec("LineCal-Sim-v0", num_envs=3, vectorization_mode="vector_entry_point", points=4,
+                       cell_overrides=overrides)
+    try:
+        options = {"point": 2, "roll": 0.0}
+        plain, _ = vec.reset(seed=[5, 5, 5], options=options)
+        offset = np.array([[0.0] * 6, [0.8, 0.0, -0.5, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, np.radians(0.1), 0.0]])
+        moved, info = vec.reset(seed=[5, 5, 5], options={**options, "offset": offset})
+        assert not any(info["read_failure"])
+        np.testing.assert_allclose(moved[0], plain[0], atol=0.01)  # sensor noise only
+        distances = vec.unwrapped.backend.screen_distances_mm()
+        travel = -vec.unwrapped.sessions[0].plan.base_point(2) * vec.unwrapped.sessions[0].plan.spacing
+        J = geometric_sensitivity(distances[0] + travel, distances[1] + travel)
+        for arm in (1, 2):
+            np.testing.assert_allclose(moved[arm] - plain[arm], J @ offset[arm], atol=0.03)
+    finally:
+        vec.close()
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"readings": "rendered"}, "analytic"),
     ({"cell_overrides": {"faults": {"camera_timeout_probability": 0.1}}}, "faults"),

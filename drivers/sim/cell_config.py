@@ -24,7 +24,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-from linecal_env.config_base import StrictModel
+from linecal_env.config_base import StrictModel, deep_merge
 from linecal_env.kinematic_errors import KinematicErrors
 from linecal_env.robot_config import ConfigError, format_validation_error, read_yaml
 from linecal_env.shipped import shipped_configs
@@ -291,23 +291,13 @@ class CellConfig(StrictModel):
 
     def with_overrides(self, overrides: dict[str, Any]) -> CellConfig:
         """A copy with nested keys replaced, e.g. ``{"cameras": {"width": 320}}``; validated."""
-        data = _deep_merge(self.model_dump(exclude_unset=False), overrides)
+        data = deep_merge(self.model_dump(exclude_unset=False), overrides)
         try:
             out = CellConfig.model_validate(data)
         except ValidationError as exc:
             raise ConfigError(format_validation_error(Path(self.source_path or "<overrides>"), exc)) from None
         out.source_path = self.source_path
         return out
-
-
-def _deep_merge(base: dict, overrides: dict) -> dict:
-    out = dict(base)
-    for key, value in overrides.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def known_cells() -> dict[str, Path]:
@@ -331,7 +321,7 @@ def load_cell_config(name_or_path: str | Path = "default", overrides: dict[str, 
         path = cells[str(name_or_path)]
     data = read_yaml(path)
     if overrides:
-        data = _deep_merge(data, overrides)
+        data = deep_merge(data, overrides)
     try:
         config = CellConfig.model_validate(data)
     except ValidationError as exc:

@@ -1,4 +1,4 @@
-"""`LearnedPolicy`: a Stable-Baselines3 agent (trained by ``linecal train``) as an adjustment policy.
+"""`LearnedPolicy`: an agent trained by ``linecal train`` as an adjustment policy.
 
 The agent does not see the env's raw observation and does not command the env's raw
 action; both pass through the fixed transforms of :class:`AgentInterface`, shared by
@@ -6,83 +6,101 @@ training (:mod:`linecal_env.rl_training`) and this policy:
 
 - observation → features: the readings in the thesis's basis — camera-1 centre (x1, z1),
   beam tilt (x2 − x1, z2 − z1) and mean cross angle, the signals its one-axis-at-a-time
-  procedure servoes (4.2.2–4.2.3, 5.1.1) — each divided by a sub-threshold unit and
-  compressed with a signed log (``sign(x)·log1p(|x|)/log1p(max)``), so that 3 mm and
-  0.03 mm are both visible to a small network; plus the screen distance at the point (the
-  lever arm of the tilts grows along the line).
+  procedure servoes (4.2.2–4.2.3, 5.1.1) — as a direction and a log size, plus the screen
+  distances at the point (the lever arm of the tilts grows along the line).
 - agent action → jog: the five adjustable axes (tx, tz, rx, ry, rz; ty runs along the
-  line), each expanded with the inverse signed log from a unit of 0.01 mm / 0.001 deg up to
-  a few mm / tenths of a degree, so the same relative precision holds at every scale. The
-  jog is expressed in the frame of roll 0 and turned by the tool's roll into the tool frame,
-  so one agent serves every roll.
+  line), in proportion to the size of the error, so the same relative precision holds at
+  every scale. The jog is expressed in the frame of roll 0 and turned by the tool's roll
+  into the tool frame, so one agent serves every roll.
 
-A model is saved as ``NAME.zip`` (SB3) with ``NAME.json`` beside it (algorithm, interface,
-how it was trained). Stable-Baselines3 is imported only when a model is loaded; without it
-the error says ``pip install -e ".[rl]"``.
+A model is ``NAME.npz`` (the actor's layers, run in numpy: the core install needs neither
+torch nor Stable-Baselines3) with ``NAME.json`` beside it (algorithm, interface, how it was
+trained); training also keeps ``NAME.zip`` (SB3) to resume or fine-tune. A model given as
+``NAME.zip`` alone is run by SB3, imported only then; without it the error says
+``pip install -e ".[rl]"``.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
 from linecal_env.policies.base import AdjustmentPolicy, PolicyContext
-from linecal_env.rotations import rot_y
+from linecal_env.policies.numpy_actor import NumpyActor
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
-DEFAULT_MODEL = MODELS_DIR / "sac_linecal.zip"
+DEFAULT_MODEL = MODELS_DIR / "ppo_linecal.npz"
 ADJUSTED_AXES = (0, 2, 3, 4, 5)  # tx, tz, rx, ry, rz of the env's 6-axis jog
 INSTALL_HINT = 'the learned policy needs Stable-Baselines3 and CPU torch: pip install -e ".[rl]"'
 
 
 @dataclass(frozen=True)
 class AgentInterface:
-    """Fixed observation and action transforms between the env and the agent.
+    """Fixed, scale-free transforms between the env and the agent (batched over leading axes).
 
-    ``obs_unit``: units of the five signals (x1, z1, x2 − x1, z2 − z1 mm; mean γ deg) that
-    count as 1 before the log; ``obs_max``: signals of ``obs_max`` units and beyond map to ±1. ``jog_unit`` /
-    ``jog_max``: the five adjustable axes' smallest meaningful and largest jog (mm, mm, deg,
-    deg, deg). ``distance_mm``: screen-1 distance that maps to feature 1.
+    The five signals (x1, z1, x2 − x1, z2 − z1 mm; mean γ deg) are divided by ``obs_unit``
+    (about a pixel each) into a vector v of size s = ‖v‖. The agent sees v's direction v/s,
+    its size log1p(s)/log1p(``obs_max``) and the two screen distances at the point (d1, d2 −
+    d1, divided by ``distance_mm``). It answers five numbers a in [-1, 1], and the roll-0 jog
+    is a · ``jog_per_unit`` · s (mm, mm, deg, deg, deg), turned by the tool's roll into the
+    tool frame (tx, tz, rx, ry, rz; ty runs along the line). The readings are linear in a
+    small jog, so the best jog is s times a function of the direction and the distances only:
+    what the agent learns is the same at 3 mm and at 0.03 mm, and its exploration noise
+    shrinks with the error.
     """
 
     obs_unit: tuple[float, ...] = (0.02, 0.02, 0.02, 0.02, 0.01)
-    obs_max: float = 500.0
-    jog_unit: tuple[float, ...] = (0.01, 0.01, 0.001, 0.001, 0.001)
-    jog_max: tuple[float, ...] = (4.0, 4.0, 0.4, 0.4, 0.4)
+    obs_max: float = 1000.0
+    jog_per_unit: tuple[float, ...] = (0.1, 0.1, 0.02, 0.02, 0.02)
     distance_mm: float = 1000.0
 
-    @property
-    def n_features(self) -> int:
-        return len(self.obs_unit) + 1
+    n_features: ClassVar[int] = 8
+    n_actions: ClassVar[int] = 5
 
-    @property
-    def n_actions(self) -> int:
-        return len(self.jog_unit)
+    def _signals(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=float)
+        x = np.stack([o[..., 0], o[..., 1], o[..., 3] - o[..., 0], o[..., 4] - o[..., 1],
+                      0.5 * (o[..., 2] + o[..., 5])], axis=-1)
+        return x / np.asarray(self.obs_unit)
 
-    def features(self, obs: np.ndarray, screen_distance_mm: float | None) -> np.ndarray:
-        """Env observation (6,) → agent features (6,) in [-1, 1]."""
-        x1, z1, g1, x2, z2, g2 = np.asarray(obs, dtype=float)
-        x = np.array([x1, z1, x2 - x1, z2 - z1, 0.5 * (g1 + g2)]) / np.asarray(self.obs_unit)
-        f = np.sign(x) * np.log1p(np.abs(x)) / np.log1p(self.obs_max)
-        d = (screen_distance_mm if screen_distance_mm is not None else 0.5 * self.distance_mm) / self.distance_mm
-        return np.clip(np.append(f, d), -1.0, 1.0).astype(np.float32)
+    def _size(self, obs: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(self._signals(obs), axis=-1)
 
-    def jog(self, agent_action: np.ndarray, roll_deg: float) -> np.ndarray:
-        """Agent action (5,) in [-1, 1] → tool-frame jog (dx, dy, dz mm; rx, ry, rz rad)."""
-        a = np.clip(np.asarray(agent_action, dtype=float).reshape(self.n_actions), -1.0, 1.0)
-        unit, top = np.asarray(self.jog_unit), np.asarray(self.jog_max)
-        size = np.sign(a) * np.expm1(np.abs(a) * np.log1p(top / unit)) * unit
-        jog0 = np.zeros(6)
-        jog0[list(ADJUSTED_AXES)] = size
-        jog0[3:] = np.radians(jog0[3:])
-        # The readings answer a roll-0 jog j0 the same at every roll when j = Ry(r)ᵀ j0.
-        R = rot_y(np.radians(roll_deg))
-        return np.concatenate([R.T @ jog0[:3], R.T @ jog0[3:]])
+    def features(self, obs: np.ndarray, screen_distance_mm: np.ndarray | tuple[float, float] | None) -> np.ndarray:
+        """Env observations (..., 6) and screen distances (..., 2) mm → agent features (..., 8)."""
+        v = self._signals(obs)
+        s = np.linalg.norm(v, axis=-1, keepdims=True)
+        direction = v / np.maximum(s, 1e-12)
+        size = np.clip(np.log1p(s) / np.log1p(self.obs_max), 0.0, 1.0)
+        d = np.broadcast_to(np.asarray((500.0, 650.0) if screen_distance_mm is None else screen_distance_mm,
+                                       dtype=float), v.shape[:-1] + (2,))
+        geometry = np.stack([d[..., 0], d[..., 1] - d[..., 0]], axis=-1) / self.distance_mm
+        return np.concatenate([direction, size, geometry], axis=-1).astype(np.float32)
+
+    def jog(self, agent_action: np.ndarray, obs: np.ndarray, roll_deg: np.ndarray | float) -> np.ndarray:
+        """Agent actions (..., 5) in [-1, 1] at observations (..., 6) → tool-frame jogs (..., 6)
+        (dx, dy, dz mm; rx, ry, rz rad)."""
+        a = np.clip(np.asarray(agent_action, dtype=float), -1.0, 1.0)
+        size = a * np.asarray(self.jog_per_unit) * self._size(obs)[..., None]
+        zero = np.zeros(size.shape[:-1])
+        t = np.stack([size[..., 0], zero, size[..., 1]], axis=-1)
+        r = np.radians(np.stack([size[..., 2], size[..., 3], size[..., 4]], axis=-1))
+        # The readings answer a roll-0 jog j0 the same at every roll when j = Ry(roll)ᵀ j0.
+        R = _rot_y_many(np.radians(np.asarray(roll_deg, dtype=float)))
+        return np.concatenate([np.einsum("...ji,...j->...i", R, t), np.einsum("...ji,...j->...i", R, r)], axis=-1)
+
+
+def _rot_y_many(angles: np.ndarray) -> np.ndarray:
+    """:func:`~linecal_env.rotations.rot_y` of each angle (rad): (...,) → (..., 3, 3)."""
+    c, s = np.cos(angles), np.sin(angles)
+    R = np.zeros(np.shape(angles) + (3, 3))
+    R[..., 0, 0], R[..., 0, 2], R[..., 1, 1], R[..., 2, 0], R[..., 2, 2] = c, s, 1.0, -s, c
+    return R
 
 
 @dataclass
@@ -101,17 +119,28 @@ class ModelInfo:
         iface: dict[str, Any] = {
             k: tuple(v) if isinstance(v, list) else v for k, v in data.get("interface", {}).items()
         }
-        return cls(str(data["algorithm"]), AgentInterface(**iface), dict(data.get("training", {})))
+        try:
+            interface = AgentInterface(**iface)
+        except TypeError:
+            raise ValueError(f"the model's interface ({', '.join(iface)}) is not this LineCal's "
+                             f"({', '.join(f.name for f in fields(AgentInterface))}): it was trained by an older "
+                             "version; train it again with `linecal train`") from None
+        return cls(str(data["algorithm"]), interface, dict(data.get("training", {})))
 
 
 class Predictor(Protocol):
-    """What the policy needs of a loaded stable-baselines3 model."""
+    """What the policy needs of a loaded model: SB3's ``predict`` (a numpy actor has it too)."""
 
     def predict(self, observation: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, Any]: ...
 
 
 def info_path(model_path: str | Path) -> Path:
     return Path(model_path).with_suffix(".json")
+
+
+def actor_path(model_path: str | Path) -> Path:
+    """The numpy actor (``.npz``) saved beside an SB3 model."""
+    return Path(model_path).with_suffix(".npz")
 
 
 def sb3_algorithms() -> dict:
@@ -126,8 +155,11 @@ def sb3_algorithms() -> dict:
 def _load(path: str) -> tuple[Predictor, ModelInfo]:
     info_file = info_path(path)
     if not info_file.is_file():
-        raise FileNotFoundError(f"{info_file} is missing: a LineCal model is NAME.zip with NAME.json beside it")
+        raise FileNotFoundError(f"{info_file} is missing: a LineCal model is NAME.npz or NAME.zip with NAME.json "
+                                "beside it")
     info = ModelInfo.from_dict(json.loads(info_file.read_text()))
+    if actor_path(path).is_file():  # numpy inference: no torch needed
+        return NumpyActor.load(actor_path(path)), info
     algorithms = sb3_algorithms()
     if info.algorithm not in algorithms:
         raise ValueError(f"{info_file}: unknown algorithm {info.algorithm!r}; known: {', '.join(algorithms)}")
@@ -139,7 +171,10 @@ def _load(path: str) -> tuple[Predictor, ModelInfo]:
 
 
 def load_learned_model(model_path: str | Path) -> tuple[Predictor, ModelInfo]:
-    """Load (once per process) a saved model and its info; clear errors when it can't be."""
+    """Load (once per process) a saved model and its info; clear errors when it can't be.
+
+    ``model_path``: ``NAME.npz`` (the numpy actor ``linecal train`` writes) or ``NAME.zip``
+    (SB3; its ``NAME.npz`` is used instead when it is there)."""
     path = Path(model_path)
     if not path.is_file():
         raise FileNotFoundError(f"no learned model at {path} (train one with `linecal train`)")
@@ -157,10 +192,11 @@ class LearnedPolicy(AdjustmentPolicy):
 
     def start_episode(self, context: PolicyContext, obs: np.ndarray) -> None:
         super().start_episode(context, obs)
-        distances = context.screen_distance_mm
-        self._distance = None if distances is None else float(distances[0])
+        self._distances = context.screen_distance_mm
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        features = self.info.interface.features(obs, self._distance)
+        interface = self.info.interface
+        features = interface.features(obs, self._distances)
         agent_action, _ = self.model.predict(features, deterministic=True)
-        return self.action_for_jog(self.info.interface.jog(agent_action, self.context.roll_deg))
+        return self.action_for_jog(interface.jog(np.asarray(agent_action).reshape(interface.n_actions), obs,
+                                                 self.context.roll_deg))

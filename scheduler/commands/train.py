@@ -1,15 +1,17 @@
 """``linecal train``: train a Stable-Baselines3 agent for the learned adjustment policy.
 
-    linecal train --out models/sac_linecal.zip --steps 12000 --seed 1 --checkpoint-every 2000 --tensorboard tb
-    linecal train --out models/sac_linecal.zip --resume models/sac_linecal_checkpoints   # go on after a stop
+    linecal train --out models/mine.zip --steps 1000000 --seed 1 --checkpoint-every 200000 --tensorboard tb
+    linecal train --out models/mine.zip --resume models/mine_checkpoints   # go on after a stop
 
-Trains on the simulated cell with analytic readings from seeded start states (see
-:mod:`linecal_env.rl_training`) and saves ``OUT`` (SB3 zip) and ``OUT`` with ``.json``
-(interface, seed, config, versions, the checkpoints it continued). Prints the seed and config
+Trains on randomised copies of the simulated cells (``--cell``, repeatable; analytic readings,
+``--num-envs`` arms at once on the batched simulator) from seeded start states (see
+:mod:`linecal_env.rl_training`) and saves ``OUT`` (SB3 zip), ``OUT`` with ``.npz`` (the actor
+in numpy: what the policy runs) and with ``.json`` (interface, seed, config, versions, the
+checkpoints it continued). Prints the seed and config
 before it starts and shows a progress bar on stderr (``--no-progress``: none).
 ``--tensorboard DIR`` writes SB3's TensorBoard logs (needs the tensorboard package);
-``--checkpoint-every N`` a checkpoint into ``OUT_checkpoints/`` about every N steps (SAC/TD3:
-at the next episode boundary, so a resume goes on exactly; :mod:`linecal_env.rl_checkpoints`);
+``--checkpoint-every N`` a checkpoint into ``OUT_checkpoints/`` about every N steps (SAC/TD3 on
+one arm: at the next episode boundary, so a resume goes on exactly; :mod:`linecal_env.rl_checkpoints`);
 Ctrl-C saves one too and exits with 3. ``--resume CKPT`` (a ``step_N.zip`` or the folder: its
 newest) continues a run with the checkpoint's own config up to ``--steps`` in all.
 
@@ -35,9 +37,11 @@ from scheduler.errors import CliError
 MAX_STEPS = 100_000_000
 
 #: Options that define what is trained (dest → default); with --resume the checkpoint's apply.
-CONFIG_OPTIONS: dict[str, Any] = {"algorithm": "SAC", "seed": 1, "cell": "default", "threshold": 3.0, "max_steps": 8,
-                  "offset_mm": OffsetSpec.sigma_mm, "offset_deg": OffsetSpec.sigma_deg}
-DEFAULT_STEPS = 12000
+CONFIG_OPTIONS: dict[str, Any] = {
+    "algorithm": TrainConfig.algorithm, "seed": TrainConfig.seed, "cell": list(TrainConfig.cells),
+    "cell_draws": TrainConfig.cell_draws, "num_envs": TrainConfig.num_envs, "threshold": TrainConfig.threshold_px,
+    "max_steps": TrainConfig.max_steps, "offset_mm": OffsetSpec.sigma_mm, "offset_deg": OffsetSpec.sigma_deg}
+DEFAULT_STEPS = TrainConfig.steps
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,11 +52,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "on the simulated cell with analytic readings, and save it for `linecal bench --policies learned`.",
     )
     parser.add_argument("--out", required=True, metavar="MODEL.zip", help="where to save the model (.zip; a .json is written beside it)")
-    parser.add_argument("--algorithm", choices=ALGORITHMS, help="SB3 algorithm (default SAC)")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, help=f"SB3 algorithm (default {TrainConfig.algorithm})")
     parser.add_argument("--steps", type=int, help=f"agent steps (jogs) to train for, in all (default {DEFAULT_STEPS}; "
                         "with --resume: the checkpoint's)")
     parser.add_argument("--seed", type=int, help="seed of the training start states and the agent (default 1)")
-    parser.add_argument("--cell", help="shipped cell name or cell YAML path (default: default)")
+    parser.add_argument("--cell", action="append", help="shipped cell name or cell YAML path to train on; repeat "
+                        f"for several (default: {', '.join(TrainConfig.cells)})")
+    parser.add_argument("--cell-draws", type=int, help="randomised copies of each cell: fresh arm errors, box "
+                        f"distance, noise seed; 0: the cells as they are (default {TrainConfig.cell_draws})")
+    parser.add_argument("--num-envs", type=int, help=f"simulated arms stepped at once (default {TrainConfig.num_envs})")
     parser.add_argument("--threshold", type=float, help="acceptance threshold in px (default 3)")
     parser.add_argument("--max-steps", type=int, help="jogs per training episode (default 8)")
     parser.add_argument("--offset-mm", type=float, help=f"1-sigma start offset, mm (default {OffsetSpec.sigma_mm:g})")
@@ -72,7 +80,8 @@ def _config(args: argparse.Namespace) -> tuple[TrainConfig, int | None]:
         values = {k: (v if (v := getattr(args, k)) is not None else default) for k, default in CONFIG_OPTIONS.items()}
         steps = args.steps if args.steps is not None else DEFAULT_STEPS
         return TrainConfig(
-            cell=values["cell"], threshold_px=values["threshold"], algorithm=values["algorithm"], steps=steps,
+            cells=tuple(values["cell"]), cell_draws=values["cell_draws"], num_envs=values["num_envs"],
+            threshold_px=values["threshold"], algorithm=values["algorithm"], steps=steps,
             seed=values["seed"], max_steps=values["max_steps"],
             offset=OffsetSpec(sigma_mm=values["offset_mm"], sigma_deg=values["offset_deg"]),
         ), None
@@ -94,10 +103,13 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--out must end in .zip (SB3's format), got {out}")
     if out.exists() and not args.force:
         raise CliError(f"{out} exists; pass --force to overwrite it")
-    if args.cell is not None and Path(args.cell).suffix in (".yaml", ".yml") and not Path(args.cell).is_file():
-        raise CliError(f"cell config {args.cell} does not exist")
+    for cell in args.cell or []:
+        if Path(cell).suffix in (".yaml", ".yml") and not Path(cell).is_file():
+            raise CliError(f"cell config {cell} does not exist")
     check_count(args.seed, "--seed", 0, MAX_SEED)
     check_count(args.max_steps, "--max-steps", 1, 10_000)
+    check_count(args.cell_draws, "--cell-draws", 0, 1000)
+    check_count(args.num_envs, "--num-envs", 1, 100_000)
     check_count(args.steps, "--steps", 1, MAX_STEPS)
     check_count(args.checkpoint_every, "--checkpoint-every", 1, MAX_STEPS)
     check_number(args.threshold, "--threshold", 0, 1000, low_open=True, unit="px")
