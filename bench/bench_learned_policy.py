@@ -58,9 +58,13 @@ def plot_curve(curve: dict[str, list[tuple[int, float]]], held_out: dict[str, fl
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     steps, length = zip(*curve["rollout/ep_len_mean"])
     ax1.plot([s / 1e6 for s in steps], [2 * v for v in length], color="C0", label="training episodes (stochastic)")
-    for i, (name, value) in enumerate(sorted(held_out.items())):
-        ax1.axhline(value, color=f"C{i + 1}", ls="--", lw=1, label=name)
-    ax1.set_ylabel("moves per episode (mean)")
+    merged: dict[float, list[str]] = {}  # lines of equal height drawn once, their labels joined
+    for name, value in sorted(held_out.items()):
+        merged.setdefault(value, []).append(name)
+    for i, (value, names) in enumerate(sorted(merged.items())):
+        ax1.axhline(value, color=f"C{i + 1}", ls="--", lw=1.2, label="; ".join(names))
+    ax1.set_ylabel("moves per episode")
+    ax1.set_title("training: mean (stochastic actions); dashed: held-out median, analytic 3 px", fontsize=9)
     ax1.set_ylim(0, 17)
     ax1.legend(fontsize=8)
     ax1.grid(alpha=0.3)
@@ -103,7 +107,7 @@ def main() -> int:
         if args.tensorboard is None:
             parser.error("--plot needs --tensorboard")
         analytic = [c for c in cases if c["readings"] == "analytic" and c["threshold_px"] == 3 and c["disturbances"]]
-        held_out = {f"held-out median, {c['robot']} ({name})": c["summary"][name]["moves_median"]
+        held_out = {f"{name}, {c['robot']}": c["summary"][name]["moves_median"]
                     for c in analytic for name in ("learned", "jacobian")}
         plot_curve(learning_curve(args.tensorboard), held_out, args.plot)
     return 1 if missed else 0
