@@ -35,7 +35,6 @@ from linecal_env.policies.numpy_actor import NumpyActor
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_MODEL = MODELS_DIR / "ppo_linecal.npz"
-ADJUSTED_AXES = (0, 2, 3, 4, 5)  # tx, tz, rx, ry, rz of the env's 6-axis jog
 INSTALL_HINT = 'the learned policy needs Stable-Baselines3 and CPU torch: pip install -e ".[rl]"'
 
 
