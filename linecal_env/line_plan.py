@@ -106,6 +106,13 @@ class LinePlan:
         self._check_point(point)
         return point if point < self.points else int(self._off[point - self.points][0])
 
+    def screen_distances_mm(self, point: int, nominal: tuple[float, float]) -> tuple[float, float]:
+        """Screen distances (mm) at ``point`` from the ``nominal`` pose's: point k sits
+        k·spacing along tool +Y from the nominal pose (spacing < 0 moves away from the box, so
+        the screens get farther); a pose off the line at its point's distance."""
+        travel = -self.base_point(point) * self.spacing
+        return float(nominal[0] + travel), float(nominal[1] + travel)
+
     def target_reading(self, point: int) -> np.ndarray:
         """What both screens should read at ``point`` relative to the nominal reading:
         ``x1, z1, x2, z2`` mm (zeros on the line)."""

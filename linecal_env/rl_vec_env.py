@@ -26,7 +26,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 from linecal_env.policies.learned import AgentInterface
-from linecal_env.start_states import OffsetSpec, StartState, start_state
+from linecal_env.start_states import OffsetSpec, StartState, offset_jog, start_state
 from linecal_env.vector_env import LineCalVectorEnv
 
 #: Skipped starts in a row after which a slot's start states are given up on (a bad cell).
@@ -139,14 +139,14 @@ class AgentVecEnv(VecEnv):
             point, roll, offset = env.point, env.roll_deg, np.zeros((env.num_envs, 6))
             for a, start in starts.items():
                 seeds[a], point[a], roll[a] = start.seed, start.point, start.roll_deg
-                offset[a] = np.concatenate([start.offset[:3], np.radians(start.offset[3:])])
+                offset[a] = offset_jog(start.offset)
             obs, info = env.reset(seed=seeds, options={"reset_mask": mask, "point": point, "roll": roll,
                                                         "offset": offset})
             self._obs[slots[pending]] = obs[pending]
             self._roll[slots[pending]] = roll[pending]
             line = env.sessions[0].plan
-            travel = -np.array([line.base_point(int(p)) for p in point[pending]]) * line.spacing
-            self._distance[slots[pending]] = self._nominal_distance[k] + travel[:, None]
+            self._distance[slots[pending]] = [line.screen_distances_mm(int(p), self._nominal_distance[k])
+                                              for p in point[pending]]
             failed = np.array([info["read_failure"][a] is not None for a in pending], dtype=bool)
             pending = pending[failed | info["is_success"][pending]]
             if not len(pending):

@@ -124,10 +124,16 @@ def _six(values: np.ndarray) -> tuple[float, float, float, float, float, float]:
     return a, b, c, d, e, f
 
 
-def offset_action(env: gym.Env, offset: np.ndarray) -> np.ndarray:
-    """The env action (6,) that commands the offset jog (mm, deg); must fit one jog."""
+def offset_jog(offset: np.ndarray | tuple[float, ...]) -> np.ndarray:
+    """A start offset (dx, dy, dz mm; rx, ry, rz deg) as a tool-frame jog (mm, rad)."""
     jog = np.asarray(offset, dtype=float).copy()
     jog[3:] = np.radians(jog[3:])
+    return jog
+
+
+def offset_action(env: gym.Env, offset: np.ndarray) -> np.ndarray:
+    """The env action (6,) that commands the offset jog (mm, deg); must fit one jog."""
+    jog = offset_jog(offset)
     scale = cast(LineCalEnv, getattr(env, "unwrapped", env)).jog_scale
     if not scale.fits(jog):
         raise ValueError(

@@ -63,12 +63,9 @@ class PolicyContext:
 
 
 def _distances_at_point(env, nominal: tuple[float, float]) -> tuple[float, float]:
-    """Screen distances (mm) at the env's current point: point k sits k·spacing along tool +Y
-    from the nominal pose (spacing < 0 moves away from the box, so the screens get farther);
-    a pose off the line at its point's distance."""
+    """Screen distances (mm) at the env's current point (:meth:`LinePlan.screen_distances_mm`)."""
     line = getattr(env, "line", None)
-    travel = -line.base_point(env.point) * line.spacing if line is not None else 0.0
-    return float(nominal[0] + travel), float(nominal[1] + travel)
+    return (float(nominal[0]), float(nominal[1])) if line is None else line.screen_distances_mm(env.point, nominal)
 
 
 class AdjustmentPolicy(abc.ABC):

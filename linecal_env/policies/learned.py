@@ -32,6 +32,7 @@ import numpy as np
 
 from linecal_env.policies.base import AdjustmentPolicy, PolicyContext
 from linecal_env.policies.numpy_actor import NumpyActor
+from linecal_env.rotations import rot_y
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_MODEL = MODELS_DIR / "ppo_linecal.npz"
@@ -90,16 +91,8 @@ class AgentInterface:
         t = np.stack([size[..., 0], zero, size[..., 1]], axis=-1)
         r = np.radians(np.stack([size[..., 2], size[..., 3], size[..., 4]], axis=-1))
         # The readings answer a roll-0 jog j0 the same at every roll when j = Ry(roll)ᵀ j0.
-        R = _rot_y_many(np.radians(np.asarray(roll_deg, dtype=float)))
+        R = rot_y(np.radians(np.asarray(roll_deg, dtype=float)))  # (..., 3, 3)
         return np.concatenate([np.einsum("...ji,...j->...i", R, t), np.einsum("...ji,...j->...i", R, r)], axis=-1)
-
-
-def _rot_y_many(angles: np.ndarray) -> np.ndarray:
-    """:func:`~linecal_env.rotations.rot_y` of each angle (rad): (...,) → (..., 3, 3)."""
-    c, s = np.cos(angles), np.sin(angles)
-    R = np.zeros(np.shape(angles) + (3, 3))
-    R[..., 0, 0], R[..., 0, 2], R[..., 1, 1], R[..., 2, 0], R[..., 2, 2] = c, s, 1.0, -s, c
-    return R
 
 
 @dataclass
