@@ -29,6 +29,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from linecal_env.atomic_files import write_json_document
+
 KEEP = 3
 _STEP_FILE = re.compile(r"^step_(\d+)\.zip$")
 
@@ -105,7 +107,7 @@ def save_checkpoint(folder: Path, model: Any, state: TrainingState) -> Checkpoin
     model.save(checkpoint.model)
     if getattr(model, "replay_buffer", None) is not None:
         model.save_replay_buffer(checkpoint.replay)
-    checkpoint.state_file.write_text(json.dumps(asdict(state), indent=1))
+    write_json_document(asdict(state), checkpoint.state_file)
     for old in sorted(p for p in folder.iterdir() if _STEP_FILE.match(p.name))[:-KEEP]:
         for stale in (old, Checkpoint(old).replay, Checkpoint(old).state_file):
             stale.unlink(missing_ok=True)

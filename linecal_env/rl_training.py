@@ -39,6 +39,7 @@ from typing import Any, cast
 import gymnasium as gym
 import numpy as np
 
+from linecal_env.atomic_files import write_json_document
 from linecal_env.config_base import deep_merge
 from linecal_env.kinematic_errors import PARAMETER_NAMES
 from linecal_env.policies.learned import INSTALL_HINT, AgentInterface, ModelInfo, actor_path, info_path, sb3_algorithms
@@ -341,7 +342,7 @@ def train(
         "resumed_from": history, "tensorboard_dir": tb_log, "checkpoints": written,
         "versions": {"stable_baselines3": sb3.__version__, "torch": torch.__version__},
     })
-    info_path(model_path).write_text(json.dumps(info.to_dict(), indent=1))
+    write_json_document(info.to_dict(), info_path(model_path))
     return report
 
 
