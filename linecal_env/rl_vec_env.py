@@ -76,7 +76,8 @@ class AgentVecEnv(VecEnv):
         infos: list[dict[str, Any]] = [{} for _ in range(n)]
         for k, env in enumerate(self.envs):
             slots = self._slots[k]
-            jog = self.interface.jog(self._actions[slots], self._obs[slots], self._roll[slots])
+            jog = self.interface.jog(self._actions[slots], self._obs[slots], self._roll[slots],
+                                     self._distance[slots])
             action = np.clip(jog / env.jog_scale.vector, -1.0, 1.0).astype(np.float32)
             obs, reward, terminated, truncated, info = env.step(action)
             failed = np.array([f is not None for f in info["read_failure"]], dtype=bool)

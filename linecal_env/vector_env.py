@@ -272,7 +272,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._fused_std[arms] = np.nan
         self._success[arms] = False
         # 1. The nominal reading of each roll not read yet, at point 0.
-        need = np.array([a for a in arms if self.sessions[a].nominal(self._roll[a]) is None], dtype=int)
+        need = np.array([a for a in arms if self.sessions[a].nominal(float(self._roll[a])) is None], dtype=np.intp)
         if len(need):
             targets, planned, ok = self._plan(need, [0] * len(need))
             going = need[ok]
@@ -283,7 +283,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 if np.isnan(self._reading[a, 0]):
                     self._detail[a] = f"no nominal reading at roll {self._roll[a]:g}°: {self._detail[a]}"
                 else:
-                    self.sessions[a].set_nominal(self._roll[a], BoxReading.from_array(self._reading[a]))
+                    self.sessions[a].set_nominal(float(self._roll[a]), BoxReading.from_array(self._reading[a]))
             self._reading[need] = np.nan
         # 2. The episode's start: the predicted pose of the point, on its planned branch, moved
         # by the start offset jog.

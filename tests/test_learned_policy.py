@@ -76,23 +76,51 @@ def test_agent_jog_scales_with_the_error_and_is_roll_invariant_for_the_readings(
                                [iface.jog(x, obs, r) for x, r in zip(acts, rolls)], atol=1e-12)
 
 
-def test_the_geometric_servo_is_within_the_agents_reach():
+def _agent_action_for(iface: AgentInterface, jog: np.ndarray, obs: np.ndarray, d: tuple[float, float]) -> np.ndarray:
+    """The agent action whose jog is ``jog`` (5 adjusted axes; the jog is linear in the action)."""
+    from linecal_env.policies.jacobian import ADJUSTED
+
+    basis = np.stack([iface.jog(e, obs, 0.0, d)[list(ADJUSTED)] for e in 0.5 * np.eye(5)], axis=1) / 0.5
+    return np.linalg.solve(basis, jog[list(ADJUSTED)])
+
+
+@pytest.mark.parametrize("pivot", ["screen1", "tool"])
+def test_the_geometric_servo_is_within_the_agents_reach(pivot):
     """The agent's action box holds the image-Jacobian step from the seeded start offsets: an
     agent can learn to do in one jog what the servo does."""
     from linecal_env.policies.jacobian import ADJUSTED
 
-    iface = AgentInterface()
+    iface = AgentInterface(action_pivot=pivot, jog_per_unit=(0.1, 0.1, 0.02, 0.02, 0.02)) if pivot == "tool" \
+        else AgentInterface()
     rng = np.random.default_rng(1)
     for _ in range(200):
-        d = (rng.uniform(400, 900), 0.0)
-        d = (d[0], d[0] + 150.0)
-        J = geometric_sensitivity(*d, 0.0)[:, ADJUSTED]
-        obs = J @ np.concatenate([rng.normal(0, 1.0, 2), np.radians(rng.normal(0, 0.1, 3))])
-        step = np.linalg.lstsq(J, -obs, rcond=None)[0]
-        step[2:] = np.degrees(step[2:])
-        a = step / (np.asarray(iface.jog_per_unit) * iface._size(obs))
+        d1 = rng.uniform(400, 900)
+        d = (d1, d1 + 150.0)
+        J = geometric_sensitivity(*d, 0.0)
+        step = np.zeros(6)
+        step[ADJUSTED] = np.linalg.lstsq(J[:, ADJUSTED], -(J[:, ADJUSTED] @ np.concatenate(
+            [rng.normal(0, 1.0, 2), np.radians(rng.normal(0, 0.1, 3))])), rcond=None)[0]
+        obs = -J @ step
+        a = _agent_action_for(iface, step, obs, d)
         assert np.all(np.abs(a) < 1.0), a
-        np.testing.assert_allclose(iface.jog(a, obs, 0.0)[list(ADJUSTED)][:2], step[:2], atol=1e-9)
+        np.testing.assert_allclose(iface.jog(a, obs, 0.0, d), step, atol=1e-9)
+
+
+def test_the_screen1_pivot_gives_each_output_its_own_signal():
+    """About the beam's spot on screen 1, tx and tz move only that spot and rx/rz tilt the beam
+    about it: the geometric model's readings answer each output alone."""
+    iface = AgentInterface()
+    obs = np.array([0.4, -0.2, 0.01, 0.5, -0.1, 0.02])
+    d = (640.0, 790.0)
+    s = iface.signal_size(obs)
+    J = geometric_sensitivity(*d, 0.0)
+    unit = np.asarray(iface.jog_per_unit) * s
+    moved = [J @ iface.jog(e, obs, 0.0, d) for e in np.eye(5)]  # readings x1 z1 g1 x2 z2 g2
+    np.testing.assert_allclose(moved[0], [unit[0], 0, 0, unit[0], 0, 0], atol=1e-12)  # tx: spot 1 and 2 alike
+    np.testing.assert_allclose(moved[1], [0, unit[1], 0, 0, unit[1], 0], atol=1e-12)
+    for k, reading in ((2, 4), (4, 3)):  # rx tilts z, rz tilts x: screen 1 stays
+        assert np.count_nonzero(np.abs(moved[k]) > 1e-12) == 1 and abs(moved[k][reading]) > 0
+    assert np.allclose(moved[3][[0, 1, 3, 4]], 0) and moved[3][2] == moved[3][5] < 0  # ry turns the cross
 
 
 def test_model_info_round_trips_through_json(tmp_path):
@@ -102,6 +130,14 @@ def test_model_info_round_trips_through_json(tmp_path):
     back = ModelInfo.from_dict(json.loads(path.read_text()))
     assert back == info and path.name == "m.json"
 
+
+def test_a_model_saved_before_the_action_pivot_turns_about_the_tool_origin():
+    saved = ModelInfo("PPO", AgentInterface(jog_per_unit=(0.1, 0.1, 0.02, 0.02, 0.02))).to_dict()
+    del saved["interface"]["action_pivot"]
+    assert ModelInfo.from_dict(saved).interface.action_pivot == "tool"
+    assert ModelInfo.from_dict(ModelInfo("PPO").to_dict()).interface.action_pivot == "screen1"
+    with pytest.raises(ValueError, match="action_pivot must be one of screen1, tool"):
+        AgentInterface(action_pivot="flange")
 
 def test_a_model_of_an_older_interface_is_refused_with_what_to_do(tmp_path):
     old = {"algorithm": "SAC", "interface": {"obs_unit": [0.02] * 5, "obs_max": 500.0, "jog_unit": [0.01] * 5,

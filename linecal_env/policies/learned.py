@@ -10,8 +10,10 @@ training (:mod:`linecal_env.rl_training`) and this policy:
   distances at the point (the lever arm of the tilts grows along the line).
 - agent action → jog: the five adjustable axes (tx, tz, rx, ry, rz; ty runs along the
   line), in proportion to the size of the error, so the same relative precision holds at
-  every scale. The jog is expressed in the frame of roll 0 and turned by the tool's roll
-  into the tool frame, so one agent serves every roll.
+  every scale. The jog turns about the point where the beam meets screen 1 (the agent moves
+  the beam's spot on screen 1 and tilts the beam) rather than about the tool's origin, and
+  is expressed in the frame of roll 0, then turned by the tool's roll into the tool frame:
+  one agent serves every roll and every box distance.
 
 A model is ``NAME.npz`` (the actor's layers, run in numpy: the core install needs neither
 torch nor Stable-Baselines3) with ``NAME.json`` beside it (algorithm, interface, how it was
@@ -36,6 +38,8 @@ from linecal_env.rotations import rot_y
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_MODEL = MODELS_DIR / "ppo_linecal.npz"
+#: Screen distances (mm) assumed where a context gives none (the default cell's nominal pose).
+NOMINAL_SCREEN_DISTANCES_MM = (500.0, 650.0)
 INSTALL_HINT = 'the learned policy needs Stable-Baselines3 and CPU torch: pip install -e ".[rl]"'
 
 
@@ -46,21 +50,33 @@ class AgentInterface:
     The five signals (x1, z1, x2 − x1, z2 − z1 mm; mean γ deg) are divided by ``obs_unit``
     (about a pixel each) into a vector v of size s = ‖v‖. The agent sees v's direction v/s,
     its size log1p(s)/log1p(``obs_max``) and the two screen distances at the point (d1, d2 −
-    d1, divided by ``distance_mm``). It answers five numbers a in [-1, 1], and the roll-0 jog
-    is a · ``jog_per_unit`` · s (mm, mm, deg, deg, deg), turned by the tool's roll into the
-    tool frame (tx, tz, rx, ry, rz; ty runs along the line). The readings are linear in a
-    small jog, so the best jog is s times a function of the direction and the distances only:
-    what the agent learns is the same at 3 mm and at 0.03 mm, and its exploration noise
-    shrinks with the error.
+    d1, divided by ``distance_mm``). It answers five numbers a in [-1, 1]: p = a ·
+    ``jog_per_unit`` · s is a roll-0 jog (mm, mm, deg, deg, deg) of (tx, tz, rx, ry, rz) about
+    the ``action_pivot``, turned by the tool's roll into the tool frame (ty runs along the
+    line). The readings are linear in a small jog, so the best a is a function of the
+    direction and the distances only: what the agent learns is the same at 3 mm and at
+    0.03 mm, and its exploration noise shrinks with the error.
+
+    ``action_pivot``: ``"screen1"`` turns the jog about the beam's spot on screen 1, d1 along
+    the beam: (tx, tz) move that spot and the rotations tilt the beam about it, so each output
+    answers its own signal. About ``"tool"`` (the origin; the models before it) the spot moves
+    by tx − d1·rz, the difference of two large jogs that the outputs must balance: the same
+    network then fits the servo's steps ten times less precisely (docs/learned_policy.md).
     """
 
     obs_unit: tuple[float, ...] = (0.02, 0.02, 0.02, 0.02, 0.01)
     obs_max: float = 1000.0
-    jog_per_unit: tuple[float, ...] = (0.1, 0.1, 0.02, 0.02, 0.02)
+    jog_per_unit: tuple[float, ...] = (0.04, 0.04, 0.02, 0.02, 0.02)
     distance_mm: float = 1000.0
+    action_pivot: str = "screen1"
 
     n_features: ClassVar[int] = 8
     n_actions: ClassVar[int] = 5
+    pivots: ClassVar[tuple[str, ...]] = ("screen1", "tool")
+
+    def __post_init__(self) -> None:
+        if self.action_pivot not in self.pivots:
+            raise ValueError(f"action_pivot must be one of {', '.join(self.pivots)}, got {self.action_pivot!r}")
 
     def _signals(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=float)
@@ -68,8 +84,14 @@ class AgentInterface:
                       0.5 * (o[..., 2] + o[..., 5])], axis=-1)
         return x / np.asarray(self.obs_unit)
 
-    def _size(self, obs: np.ndarray) -> np.ndarray:
+    def signal_size(self, obs: np.ndarray) -> np.ndarray:
+        """s = ‖v‖ of observations (..., 6): the error's size in signal units (about pixels)."""
         return np.linalg.norm(self._signals(obs), axis=-1)
+
+    @staticmethod
+    def _distances(screen_distance_mm: np.ndarray | tuple[float, float] | None, shape: tuple[int, ...]) -> np.ndarray:
+        d = NOMINAL_SCREEN_DISTANCES_MM if screen_distance_mm is None else screen_distance_mm
+        return np.broadcast_to(np.asarray(d, dtype=float), shape + (2,))
 
     def features(self, obs: np.ndarray, screen_distance_mm: np.ndarray | tuple[float, float] | None) -> np.ndarray:
         """Env observations (..., 6) and screen distances (..., 2) mm → agent features (..., 8)."""
@@ -77,19 +99,22 @@ class AgentInterface:
         s = np.linalg.norm(v, axis=-1, keepdims=True)
         direction = v / np.maximum(s, 1e-12)
         size = np.clip(np.log1p(s) / np.log1p(self.obs_max), 0.0, 1.0)
-        d = np.broadcast_to(np.asarray((500.0, 650.0) if screen_distance_mm is None else screen_distance_mm,
-                                       dtype=float), v.shape[:-1] + (2,))
+        d = self._distances(screen_distance_mm, v.shape[:-1])
         geometry = np.stack([d[..., 0], d[..., 1] - d[..., 0]], axis=-1) / self.distance_mm
         return np.concatenate([direction, size, geometry], axis=-1).astype(np.float32)
 
-    def jog(self, agent_action: np.ndarray, obs: np.ndarray, roll_deg: np.ndarray | float) -> np.ndarray:
-        """Agent actions (..., 5) in [-1, 1] at observations (..., 6) → tool-frame jogs (..., 6)
-        (dx, dy, dz mm; rx, ry, rz rad)."""
+    def jog(self, agent_action: np.ndarray, obs: np.ndarray, roll_deg: np.ndarray | float,
+            screen_distance_mm: np.ndarray | tuple[float, float] | None = None) -> np.ndarray:
+        """Agent actions (..., 5) in [-1, 1] at observations (..., 6) and screen distances
+        (..., 2) mm → tool-frame jogs (..., 6) (dx, dy, dz mm; rx, ry, rz rad)."""
         a = np.clip(np.asarray(agent_action, dtype=float), -1.0, 1.0)
-        size = a * np.asarray(self.jog_per_unit) * self._size(obs)[..., None]
-        zero = np.zeros(size.shape[:-1])
-        t = np.stack([size[..., 0], zero, size[..., 1]], axis=-1)
-        r = np.radians(np.stack([size[..., 2], size[..., 3], size[..., 4]], axis=-1))
+        size = a * np.asarray(self.jog_per_unit) * self.signal_size(obs)[..., None]
+        r = np.radians(size[..., 2:5])
+        tx, tz = size[..., 0], size[..., 1]
+        if self.action_pivot == "screen1":  # the spot at d1 stays where (tx, tz) put it
+            d1 = self._distances(screen_distance_mm, a.shape[:-1])[..., 0]
+            tx, tz = tx + d1 * r[..., 2], tz - d1 * r[..., 0]
+        t = np.stack([tx, np.zeros_like(tx), tz], axis=-1)
         # The readings answer a roll-0 jog j0 the same at every roll when j = Ry(roll)ᵀ j0.
         R = rot_y(np.radians(np.asarray(roll_deg, dtype=float)))  # (..., 3, 3)
         return np.concatenate([np.einsum("...ji,...j->...i", R, t), np.einsum("...ji,...j->...i", R, r)], axis=-1)
@@ -108,9 +133,8 @@ class ModelInfo:
 
     @classmethod
     def from_dict(cls, data: dict) -> ModelInfo:
-        iface: dict[str, Any] = {
-            k: tuple(v) if isinstance(v, list) else v for k, v in data.get("interface", {}).items()
-        }
+        iface: dict[str, Any] = {"action_pivot": "tool"}  # what models saved before it was recorded did
+        iface.update({k: tuple(v) if isinstance(v, list) else v for k, v in data.get("interface", {}).items()})
         try:
             interface = AgentInterface(**iface)
         except TypeError:
@@ -191,4 +215,4 @@ class LearnedPolicy(AdjustmentPolicy):
         features = interface.features(obs, self._distances)
         agent_action, _ = self.model.predict(features, deterministic=True)
         return self.action_for_jog(interface.jog(np.asarray(agent_action).reshape(interface.n_actions), obs,
-                                                 self.context.roll_deg))
+                                                 self.context.roll_deg, self._distances))
