@@ -9,14 +9,21 @@ writing (disk full, permissions) leaves no partial file and no temp file behind.
 - :func:`write_files_atomically` — several files, renamed into place only when every one is on
   disk; missing folders are created, and removed again if the call fails;
 - :func:`write_json_document` — one JSON document (strict JSON), missing folders created.
+
+A replaced file keeps its permissions; a new one gets those of a plain ``open()`` (0666 less
+the umask), not the temp file's private 0600.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
+import threading
 from pathlib import Path
+
+_umask_lock = threading.Lock()
 
 
 def write_text_atomically(path: Path, text: str) -> None:
@@ -71,6 +78,7 @@ def _write_temp(path: Path, content: bytes) -> str:
     """``content`` in a new, fsynced temp file beside ``path``; its name. Nothing is left on failure."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _mode_for(path))
         with os.fdopen(fd, "wb") as fh:
             fh.write(content)
             fh.flush()
@@ -103,3 +111,14 @@ def _make_folders(folders: set[Path], created: list[Path]) -> None:
         for new in reversed(missing):
             new.mkdir()
             created.append(new)
+
+
+def _mode_for(path: Path) -> int:
+    """The permissions ``path`` should have: its own if it exists, else 0666 less the umask."""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        with _umask_lock:  # the umask can only be read by setting it
+            umask = os.umask(0o022)
+            os.umask(umask)
+        return 0o666 & ~umask

@@ -191,3 +191,24 @@ def test_output_files_are_all_or_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
     write_files_atomically({tmp_path / "one.txt": "1", tmp_path / "two.bin": b"2"})
     assert (tmp_path / "one.txt").read_text() == "1" and (tmp_path / "two.bin").read_bytes() == b"2"
+
+
+def test_written_files_get_a_plain_files_permissions_and_replaced_ones_keep_theirs(tmp_path):
+    """Not the temp file's private 0600: a report served by a web server, a calibrated URDF on a
+    shared folder must stay readable as a plain ``open()`` would have left them."""
+    import os
+    import stat
+
+    from linecal_env.atomic_files import write_json_document, write_text_atomically
+
+    umask = os.umask(0o027)
+    try:
+        write_json_document({"a": 1}, tmp_path / "new.json")
+        (tmp_path / "kept.txt").write_text("old")
+        os.chmod(tmp_path / "kept.txt", 0o604)
+        write_text_atomically(tmp_path / "kept.txt", "new")
+    finally:
+        os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "new.json").stat().st_mode) == 0o640
+    assert stat.S_IMODE((tmp_path / "kept.txt").stat().st_mode) == 0o604
+    assert (tmp_path / "kept.txt").read_text() == "new"
