@@ -61,7 +61,7 @@ class AgentInterface:
     the beam: (tx, tz) move that spot and the rotations tilt the beam about it, so each output
     answers its own signal. About ``"tool"`` (the origin; the models before it) the spot moves
     by tx − d1·rz, the difference of two large jogs that the outputs must balance: the same
-    network then fits the servo's steps ten times less precisely (docs/learned_policy.md).
+    network then fits the servo's steps 8 times less precisely (bench/bench_action_pivot.py).
     """
 
     obs_unit: tuple[float, ...] = (0.02, 0.02, 0.02, 0.02, 0.01)
