@@ -38,6 +38,11 @@ from linecal_env.rotations import homogeneous, invert_transform, rot_y
 
 #: largest number of branch combinations searched exhaustively; beyond it, coordinate descent
 MAX_EXHAUSTIVE_COMBINATIONS = 256
+#: Relative difference of condition numbers below which two branch choices tie. A wrist flip
+#: leaves the condition number the same but for rounding (1e-7 relative seen on the MH180):
+#: without the tolerance that rounding chose the branch, and with it how far the wrist turns
+#: between rolls, on one machine and not on the next.
+SCORE_TIE_RTOL = 1e-5
 
 
 class UnplannableLineError(ValueError):
@@ -220,8 +225,8 @@ class LinePlan:
         weight by; ``names``: the parameters it will identify (default list if None). Every
         combination of the rolls' reachable branches is scored by the condition number of
         the identification at the planned poses of the line (coordinate descent beyond
-        :data:`MAX_EXHAUSTIVE_COMBINATIONS`); ties keep the branch nearest
-        ``nominal_joints``. Deterministic: the same inputs give the same branches. Poses off
+        :data:`MAX_EXHAUSTIVE_COMBINATIONS`); ties (within :data:`SCORE_TIE_RTOL`) keep the
+        branch nearest ``nominal_joints``. Deterministic: the same inputs give the same branches. Poses off
         the line take their point's branch and do not enter the choice.
         """
         candidates, paths = [], []
@@ -241,7 +246,10 @@ class LinePlan:
         score = _IdentifiabilityScore(robot, self, paths, box, noise, names)
         sizes = [len(c) for c in candidates]
         if int(np.prod(sizes)) <= MAX_EXHAUSTIVE_COMBINATIONS:
-            best: tuple[int, ...] = min(itertools.product(*[range(n) for n in sizes]), key=score)
+            combinations = list(itertools.product(*[range(n) for n in sizes]))  # nearest-nominal first
+            scores = [score(c) for c in combinations]
+            floor = min(scores) * (1.0 + SCORE_TIE_RTOL)
+            best: tuple[int, ...] = next(c for c, s in zip(combinations, scores) if s <= floor)
         else:
             best = (0,) * len(sizes)
             improved = True
@@ -250,7 +258,7 @@ class LinePlan:
                 for i, n in enumerate(sizes):
                     for b in range(n):
                         trial = tuple(best[:i]) + (b,) + tuple(best[i + 1:])
-                        if score(trial) < score(best):
+                        if score(trial) < score(best) * (1.0 - SCORE_TIE_RTOL):
                             best, improved = trial, True
         chosen = _nearest_turns([c[b] for c, b in zip(candidates, best)], robot.joint_limits)
         return LinePlan(self.nominal_joints, self.points, self.spacing, self.rolls_deg, chosen, self.off_line)

@@ -42,7 +42,9 @@ VENDORS = {
 }
 SIGMAS = 4.0
 # A known bias, of the 640x480 frames and not of the wire (a finding, not a tolerance): the short
-# Motoman set (12 poses) gives dalpha3 -0.085 +- 0.017 deg against the true 0 (4.5 sigma). The
+# Motoman set (12 poses) gives dalpha3 -0.065 +- 0.020 deg against the true 0 (3.2 sigma, so no
+# longer outside the 4-sigma line; -0.085 +- 0.017, 4.5 sigma, while rounding still made the planner
+# flip the wrist at rolls 0 and 180, line_plan.SCORE_TIE_RTOL). The
 # same night on the simulated backend (same cell and run config, no emulator, no HTTP) gives
 # -0.095 +- 0.020 (4.7 sigma; cell seeds 0, 1, 8: -0.088 to -0.100); with analytic readings
 # -0.014 +- 0.015, with 960x720 frames -0.014 +- 0.014. Cause: at 0.078 mm/px camera 1's side shapes (the fan passing
@@ -53,7 +55,7 @@ SIGMAS = 4.0
 # not it (the emulator's pulse moves are exact; with their rounding in the noise model, as now,
 # the z is -4.45 instead of -4.55). The runs are deterministic and the table must match exactly, so a fix of the
 # detector at coarse sampling (or a new bias) fails here.
-KNOWN_OUTLIERS: dict[str, set[str]] = {"motoman-hses": {"dalpha3"}}
+KNOWN_OUTLIERS: dict[str, set[str]] = {}
 # a short line leaves most parameters weak; the reported std is scaled by the fit's variance
 # factor, which a dozen poses estimate poorly, so sigma is the larger of it and the noise
 # model's (Cramer-Rao) std
