@@ -70,8 +70,10 @@ class ScreenCamera:
         offset = point - screen.centre
         # The Z arm on the screen: the arm axis moved along the beam into the screen plane.
         arm = arm_z - ((arm_z @ screen.normal) / (direction @ screen.normal))[:, None] * direction
-        angle = fold_cross_angle(np.arctan2(-(arm @ right), arm @ up))
-        return np.column_stack([offset @ right, offset @ up, angle])
+        out = np.empty((len(point), 3))
+        out[:, 0], out[:, 1] = offset @ right, offset @ up
+        out[:, 2] = fold_cross_angle(np.arctan2(-(arm @ right), arm @ up))
+        return out
 
     def displayed(self, hits: ScreenHits) -> np.ndarray:
         """(N, 3): :meth:`displayed_at` of the hits; NaN where unseen."""
@@ -81,10 +83,10 @@ class ScreenCamera:
 
     def readings_at(self, point: np.ndarray, direction: np.ndarray, arm_z: np.ndarray) -> np.ndarray:
         """(N, 3) unfolded readings x (mm), z (mm), gamma (rad) of beams (see :meth:`displayed_at`)."""
-        shown = self.displayed_at(point, direction, arm_z)
-        if not self.mirrored:
-            return shown
-        return np.column_stack([-shown[:, 0], shown[:, 1], fold_cross_angle(-shown[:, 2])])
+        out = self.displayed_at(point, direction, arm_z)
+        if self.mirrored:  # undo the mirror image
+            out[:, 0], out[:, 2] = -out[:, 0], fold_cross_angle(-out[:, 2])
+        return out
 
     def readings(self, hits: ScreenHits) -> np.ndarray:
         """(N, 3) unfolded readings x (mm), z (mm), gamma (rad); NaN where unseen."""

@@ -90,8 +90,16 @@ class Oscillation:
         peak = max(np.abs(self.translation).max(), np.abs(self.rotation).max(), NEGLIGIBLE_SHAKE)
         return self.start + self.duration * np.log(peak / NEGLIGIBLE_SHAKE)
 
+    @cached_property
+    def _vector(self) -> np.ndarray:
+        """(1, 6): the peak translation and rotation side by side."""
+        return np.concatenate([self.translation, self.rotation])[None, :]
+
     def envelope(self, t: np.ndarray) -> np.ndarray:
-        s = t - self.start
+        return self._envelope(t - self.start)
+
+    def _envelope(self, s: np.ndarray) -> np.ndarray:
+        """The envelope at ``s`` s after the start."""
         if self.kind == "burst":
             inside = (s >= 0) & (s <= self.duration)
             return np.where(inside, np.sin(np.pi * np.clip(s, 0, self.duration) / self.duration) ** 2, 0.0)
@@ -101,8 +109,9 @@ class Oscillation:
 
     def twist(self, t: np.ndarray) -> np.ndarray:
         """(M, 6) displacement at times ``t`` (M,)."""
-        wave = self.envelope(t) * np.sin(2 * np.pi * self.frequency * (t - self.start) + self.phase)
-        return wave[:, None] * np.concatenate([self.translation, self.rotation])[None, :]
+        s = t - self.start
+        wave = self._envelope(s) * np.sin(2 * np.pi * self.frequency * s + self.phase)
+        return wave[:, None] * self._vector
 
 
 def _random_direction(rng: np.random.Generator) -> np.ndarray:
@@ -164,7 +173,7 @@ class Vibration:
 
     def _bursts_between(self, t0: float, t1: float) -> list[Oscillation]:
         longest = max(self.bursts.duration_s) if self.bursts.bursts_per_hour > 0 else 0.0
-        first, last = int(np.floor((t0 - longest) / BURST_BLOCK_S)), int(np.floor(t1 / BURST_BLOCK_S))
+        first, last = math.floor((t0 - longest) / BURST_BLOCK_S), math.floor(t1 / BURST_BLOCK_S)
         for old in [b for b in self._blocks if b < first - 6]:  # forget the distant past (an hour)
             del self._blocks[old]
         return [burst for b in range(first, last + 1) for burst in self._block(b)]

@@ -24,8 +24,10 @@ Units: mm, rad, s; readings are each camera's unfolded (x, z, gamma), box frame.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -44,6 +46,7 @@ LINEAR_MAX_CROSS = 2e-10  # largest |ω|·|t| (rad · mm, the hit points' error)
 PROBE = 1e-6  # step (mm, rad) of the central differences
 SLACK_FACTOR = 4.0  # the path's slack must exceed this many times a shake's bound
 _PROBES = np.concatenate([np.eye(6), -np.eye(6)]) * PROBE  # (12, 6): +h, then -h per direction
+_NO_ARMS = np.zeros(0, dtype=int)
 _PROBE_POSES = homogeneous(rotation_exp(_PROBES[:, 3:]), _PROBES[:, :3])  # laser-frame motions of the probes
 
 
@@ -69,7 +72,7 @@ def exposure_times(starts: np.ndarray, exposure_s: float) -> np.ndarray:
 
 def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -> tuple[np.ndarray, np.ndarray]:
     """The laser-frame shake (F, 16, 6) (mm, rad) at the instants of frames starting at
-    ``starts`` and whether each frame meets a shake at all (F,) bool: the shakes of
+    ``starts`` (in time order) and whether each frame meets a shake at all (F,) bool: the shakes of
     ``vibration`` that :meth:`Vibration.active` gives for each frame's exposure, summed in
     its order."""
     t0 = np.asarray(starts, dtype=float)
@@ -81,8 +84,11 @@ def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -
         meets = shake.end >= t0
         if shake.kind != "ringing":
             meets &= shake.start <= t1
-        if meets.any():
-            twist[meets] += shake.twist(times[meets].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
+        hit = np.flatnonzero(meets)
+        if len(hit):
+            # The frames a shake meets follow each other (starts in time order): slice them.
+            frames = slice(hit[0], hit[-1] + 1)
+            twist[frames] += shake.twist(times[frames].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
             meets_any |= meets
     return twist, meets_any
 
@@ -123,12 +129,17 @@ class Shakes:
         shape = self.meets.shape
         peak, rot, move = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         if self.twist is not None:
-            arms = np.flatnonzero(self._rows() >= 0)
-            tw = self.twist[self._rows()[arms]]
-            peak[arms] = np.abs(tw).max(axis=(2, 3))
-            sq = tw * tw
-            rot[arms] = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
-            move[arms] = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
+            tw = self.twist
+            k, f = tw.shape[:2]
+            # Per instant |translation|² and |rotation|² (the three squares summed in order), largest per frame.
+            norms = np.sqrt(np.add.reduce((tw * tw).reshape(k, f, EXPOSURE_SAMPLES, 2, 3), axis=-1).max(axis=2))
+            tw_peak = np.abs(tw).max(axis=(2, 3))
+            if self.rows is None:
+                peak, move, rot = tw_peak, norms[..., 0], norms[..., 1]
+            else:
+                arms = np.flatnonzero(self.rows >= 0)
+                rows = self.rows[arms]
+                peak[arms], move[arms], rot[arms] = tw_peak[rows], norms[rows, :, 0], norms[rows, :, 1]
         if self.single is not None and self.wave is not None and self.vector is not None:
             w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
             v = self.vector
@@ -161,19 +172,17 @@ class ExposureBatch:
     readable: np.ndarray
     shake_peak: np.ndarray
 
-    def views(self, arm: int) -> list[tuple[FrameView, FrameView]]:
-        """Arm ``arm``'s frames as plain values, per frame (camera 1, camera 2)."""
-        cols = [a[:, arm].tolist() for a in (self.visible, self.smear_mm, self.path_mm, self.in_view, self.readable)]
-        peaks = self.shake_peak[arm].tolist()
-        seen = (~np.isnan(self.truth[:, arm, :, 0])).tolist()
-        mean, truth = self.mean[:, arm], self.truth[:, arm]
-        return [tuple(FrameView(mean[c, k], cols[0][c][k], cols[1][c][k], cols[2][c][k], cols[3][c][k], cols[4][c][k],  # type: ignore[misc]
-                                peaks[k], self.blocked_by[arm][k][c], truth[c, k] if seen[c][k] else None)
-                      for c in (0, 1)) for k in range(self.starts.shape[1])]
+    def view(self, arm: int, frame: int, camera: int) -> FrameView:
+        """Camera ``camera`` (0 or 1)'s view of arm ``arm``'s frame ``frame``, as plain values."""
+        truth = self.truth[camera, arm, frame]
+        return FrameView(self.mean[camera, arm, frame], bool(self.visible[camera, arm, frame]),
+                         float(self.smear_mm[camera, arm, frame]), float(self.path_mm[camera, arm, frame]),
+                         bool(self.in_view[camera, arm, frame]), bool(self.readable[camera, arm, frame]),
+                         float(self.shake_peak[arm, frame]), self.blocked_by[arm][frame][camera],
+                         None if math.isnan(truth[0]) else truth)
 
 
-@dataclass(frozen=True)
-class FrameView:
+class FrameView(NamedTuple):
     """One camera's frame of an :class:`ExposureBatch` (mm, rad; ``truth`` None if unseen)."""
 
     mean: np.ndarray
@@ -201,8 +210,8 @@ def expose(
     peaks, rot, move = shakes.sizes()
     shaken = shakes.meets & (peaks >= NEGLIGIBLE_SHAKE)
     # 1. Every arm at rest, and the probes of the arms with small shakes.
-    probed = np.zeros(0, dtype=int)
-    small = np.zeros(shaken.shape, dtype=bool)
+    probed = _NO_ARMS
+    small = shaken
     if tracer.standard is not None and not tracer.bodies.obstacles and shaken.any():
         small = shaken & (rot <= LINEAR_MAX_RAD) & (rot * move <= LINEAR_MAX_CROSS)
         probed = np.flatnonzero(small.any(axis=1))
@@ -211,7 +220,7 @@ def expose(
         poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
     traced = _read(tracer, poses, cameras, slack_rows=n)
     readings, visible, optical = traced.readings, traced.visible, traced.path  # (2, M, 3), (2, M), (2, M)
-    rest_mean = average_readings(readings[:, :n, None, :])  # (2, N, 3): a frame at rest reads this
+    rest_mean = _at_rest(readings[:, :n])  # (2, N, 3): a frame at rest reads this
     mean = np.repeat(rest_mean[:, :, None, :], f, axis=2)  # (2, N, F, 3)
     seen = np.repeat(visible[:, :n, None], f, axis=2)
     smear = np.zeros((2, n, f))
@@ -220,7 +229,7 @@ def expose(
     if len(probed):
         # 2. Small shakes from the derivatives, where no instant or probe can leave the path.
         probe = readings[:, n:].reshape(2, len(probed), 2, 6, 3)  # camera, arm, ±, direction, reading
-        probe_seen = np.all(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
+        probe_seen = np.logical_and.reduce(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
         bound = SLACK_FACTOR * (np.maximum(move[probed], PROBE)
                                 + (traced.reach[probed, None] + 10.0) * np.maximum(rot[probed], PROBE))
         linear[probed] = small[probed] & (bound < traced.slack[probed, None]) & probe_seen[:, None]
@@ -273,15 +282,24 @@ def expose(
             EXPOSURE_SAMPLES + 1)
         path[:, arm, frame] = np.where(all_seen, paths, 0.0)
         blocked_rows = [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
-    half = np.array([camera.half_field_mm for camera in cameras])[:, None, None, :]  # (2, 1, 1, 2)
-    centre = np.abs(mean[..., :2])
+    # Half the image (x, z) per camera, and less the edge margin: (2, 2, 1, 1, 2).
+    inside = 1.0 - 2.0 * edge_margin_fraction
+    half = np.array([[c.half_field_mm for c in cameras], [[h * inside for h in c.half_field_mm] for c in cameras]])
     with np.errstate(invalid="ignore"):
-        in_view = seen & np.all(centre <= half, axis=-1)
-        readable = seen & np.all(centre <= half * (1.0 - 2.0 * edge_margin_fraction), axis=-1)
+        in_view, readable = seen & np.logical_and.reduce(np.abs(mean[..., :2]) <= half[:, :, None, None], axis=-1)
     blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
-    truth = np.broadcast_to(readings[:, :n, None, :], (2, n, f, 3))
+    truth = np.repeat(readings[:, :n, None, :], f, axis=2)
     return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth, blocked, path, in_view, readable,
                          np.where(shaken | shakes.meets, peaks, 0.0))
+
+
+def _at_rest(readings: np.ndarray) -> np.ndarray:
+    """:func:`average_readings` of frames (..., 3) that read one instant (at rest): the same
+    floats (a sum of one term, divided by one), without the reductions."""
+    out = readings.copy()
+    four = 4.0 * readings[..., 2]
+    out[..., 2] = fold_cross_angle(0.25 * np.arctan2(np.sin(four), np.cos(four)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -311,14 +329,13 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
                       [h.blocked_by for h in traced.screens], traced.slack, traced.reach)
     T = tracer.box_frame(poses)
     o, d, z = T[:, :3, 3], T[:, :3, 1], T[:, :3, 2]
-    on_path, split, at1, at2, reflected = path = standard.trace(o, d)
-    rows = slice(0, slack_rows)
-    slack, reach = standard.slack(o[rows], d[rows], tuple(a[rows] for a in path))
-    to_split = np.linalg.norm(split - o, axis=1)
+    beams = standard.trace(o, d, slack_rows)
+    on_path = beams.on_path
     z2 = reflect_directions(z, standard.normal)  # the cross's Z arm, mirrored by the splitter
-    readings = np.stack([cameras[0].readings_at(at1, d, z), cameras[1].readings_at(at2, reflected, z2)])
-    paths = np.stack([to_split + np.linalg.norm(at1 - split, axis=1), to_split + np.linalg.norm(at2 - split, axis=1)])
-    visible = np.broadcast_to(on_path, (2, m)).copy()
+    readings = np.concatenate([cameras[0].readings_at(beams.at1, d, z),
+                               cameras[1].readings_at(beams.at2, beams.reflected, z2)]).reshape(2, m, 3)
+    paths = beams.paths
+    visible = np.concatenate([on_path, on_path]).reshape(2, m)
     blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
     if not on_path.all():
         off = ~on_path
@@ -328,7 +345,7 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
         paths[:, off] = np.stack([h.path_mm for h in cast])
         for k, hits in enumerate(cast):
             blocked[k][off] = hits.blocked_by
-    return _Beams(readings, visible, paths, blocked, slack, reach)
+    return _Beams(readings, visible, paths, blocked, beams.slack, beams.reach)
 
 
 def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:

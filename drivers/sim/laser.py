@@ -66,7 +66,7 @@ class BeamTrace:
 
     screens: tuple[ScreenHits, ScreenHits]
     segments: list[tuple[np.ndarray, np.ndarray]]
-    # For the poses asked for (LaserTracer.trace's slack_rows): StandardPath.slack's slack and reach (mm).
+    # For the poses asked for (LaserTracer.trace's slack_rows): StandardBeams' slack and reach (mm).
     slack: np.ndarray | None = None
     reach: np.ndarray | None = None
 
@@ -107,6 +107,8 @@ class StandardPath:
     normal: np.ndarray = field(init=False)  # splitter normal, in-plane axis, centre
     along: np.ndarray = field(init=False)
     centre: np.ndarray = field(init=False)
+    _faces: np.ndarray = field(init=False, repr=False)  # (2, 1): y of the wall's outer and inner face
+    _window_half: np.ndarray = field(init=False, repr=False)  # (1, 2, 1): the window's x, z half sizes less the margin
 
     def __post_init__(self) -> None:
         L = self.layout
@@ -116,6 +118,9 @@ class StandardPath:
         object.__setattr__(self, "normal", L.splitter_normal)
         object.__setattr__(self, "along", L.splitter_axes[0])
         object.__setattr__(self, "centre", L.splitter_centre)
+        object.__setattr__(self, "_faces", np.array([[self.window[0]], [self.window[1]]]))
+        object.__setattr__(self, "_window_half", np.array([[self.window[2] - EDGE_MARGIN_MM],
+                                                           [self.window[3] - EDGE_MARGIN_MM]])[None])
 
     @classmethod
     def of(cls, bodies: BoxBodies) -> StandardPath | None:
@@ -144,10 +149,10 @@ class StandardPath:
                         return None  # the part could be in the way
         return cls(layout, lo, hi, float(screen2.centre[0]), y2)
 
-    def trace(self, o: np.ndarray, d: np.ndarray):
-        """Beams from origins o along unit directions d (M, 3): a mask (M,) of those on the
-        path and, for all, the splitter point, both screen points (M, 3) and the reflected
-        direction (M, 3) (meaningless where the mask is False)."""
+    def trace(self, o: np.ndarray, d: np.ndarray, slack_rows: int = 0) -> StandardBeams:
+        """Beams from origins o along unit directions d (M, 3): which are on the path and, for
+        all (meaningless where off it), the splitter point, both screen points, the reflected
+        direction and the legs' lengths; with the slack of the first ``slack_rows`` beams."""
         m = EDGE_MARGIN_MM
         outer, inner, wx, wz = self.window
         hx, hz = self.screen_half
@@ -155,52 +160,65 @@ class StandardPath:
         n, u, centre = self.normal, self.along, self.centre
         with np.errstate(divide="ignore", invalid="ignore"):
             dy = d[:, 1]
-            ok = (dy > 0.0) & (o[:, 1] < outer)
-            for y in (outer, inner):  # both faces of the front wall, in the window
-                s = (y - o[:, 1]) / dy
-                ok &= (np.abs(o[:, 0] + s * d[:, 0]) < wx - m) & (np.abs(o[:, 2] + s * d[:, 2]) < wz - m)
+            s = (self._faces - o[:, 1]) / dy  # (2, M): to both faces of the front wall
+            window = o[:, 0::2].T + s[:, None] * d[:, 0::2].T  # (2, 2, M): face, x/z, beam
             dn = d @ n
-            s = ((centre - o) @ n) / dn
-            ok &= (s > 0.0) & (s <= MAX_RANGE_MM)
-            split = o + s[:, None] * d
+            t = ((centre - o) @ n) / dn
+            split = o + t[:, None] * d
             q = split - centre
-            ok &= (np.abs(q @ u) < hu - m) & (np.abs(q[:, 2]) < hv - m)
-            ok &= np.all((split > self.lo) & (split < self.hi), axis=1) & (split[:, 1] < 0.0)
             at1 = split + (-split[:, 1] / dy)[:, None] * d  # transmitted, onto y = 0
-            ok &= (np.abs(at1[:, 0]) < hx - m) & (np.abs(at1[:, 2]) < hz - m)
             r = d - 2.0 * dn[:, None] * n
             at2 = split + ((self.screen2_x - split[:, 0]) / r[:, 0])[:, None] * r  # reflected, onto x = screen2_x
-            ok &= (r[:, 0] > 0.0) & (np.abs(at2[:, 1] - self.screen2_y) < hx - m) & (np.abs(at2[:, 2]) < hz - m)
-        return ok, split, at1, at2, r
-
-    def slack(self, o: np.ndarray, d: np.ndarray, traced: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """How far (mm) beams (M, 3) are inside every edge of the path — the smallest margin of
-        :meth:`trace`'s tests, −inf for beams off the path or nearly parallel to a part — and
-        how far they travel to the farther screen (mm). A beam moved by less than the slack
-        at every plane it crosses stays on the path. ``traced``: :meth:`trace`'s result for
-        these beams, if at hand."""
-        ok, split, at1, at2, r = self.trace(o, d) if traced is None else traced
-        outer, inner, wx, wz = self.window
-        hx, hz = self.screen_half
-        hu, hv = self.plate_half
-        m = EDGE_MARGIN_MM
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dy = d[:, 1]
-            slacks = [outer - o[:, 1]]
-            for y in (outer, inner):
-                s = (y - o[:, 1]) / dy
-                slacks += [wx - m - np.abs(o[:, 0] + s * d[:, 0]), wz - m - np.abs(o[:, 2] + s * d[:, 2])]
-            q = split - self.centre
-            slacks += [hu - m - np.abs(q @ self.along), hv - m - np.abs(q[:, 2]), -split[:, 1]]
-            slacks += list((split - self.lo).T) + list((self.hi - split).T)
-            slacks += [hx - m - np.abs(at1[:, 0]), hz - m - np.abs(at1[:, 2]),
+            # How far each beam is inside each edge it must pass (> 0 for all on the path).
+            margins = [outer - o[:, 1], *(self._window_half - np.abs(window)).reshape(4, -1),
+                       hu - m - np.abs(q @ u), hv - m - np.abs(q[:, 2]), -split[:, 1],
+                       *(split - self.lo).T, *(self.hi - split).T,
+                       hx - m - np.abs(at1[:, 0]), hz - m - np.abs(at1[:, 2]),
                        hx - m - np.abs(at2[:, 1] - self.screen2_y), hz - m - np.abs(at2[:, 2])]
-            out = np.min(np.stack(slacks), axis=0)
-        # Beams nearly along a plane (the wall faces, the plate, the screens) are left to the
-        # ray casts: their hit points move too much for a small change of direction.
-        steep = (dy > 0.1) & (np.abs(d @ self.normal) > 0.1) & (r[:, 0] > 0.1)
-        reach = np.linalg.norm(split - o, axis=1) + np.linalg.norm(at2 - split, axis=1)
-        return np.where(ok & steep, out, -np.inf), reach
+            margin = np.concatenate(margins).reshape(len(margins), -1)
+            ok = (dy > 0.0) & (t > 0.0) & (t <= MAX_RANGE_MM) & (r[:, 0] > 0.0) & (margin > 0.0).all(axis=0)
+            legs = np.concatenate([split - o, at1 - split, at2 - split]).reshape(3, -1, 3)
+            legs = np.sqrt(np.add.reduce(legs * legs, axis=2))  # np.linalg.norm's arithmetic, (3, M)
+            k = slice(0, slack_rows)
+            slack = margin[:, k]
+            if slack_rows:
+                # The plate's in-plane margin again from a product of these rows alone: BLAS
+                # rounds a row of a product differently with the number of rows.
+                slack = slack.copy()
+                slack[5] = hu - m - np.abs(q[k] @ u)
+            # Beams nearly along a plane (the wall faces, the plate, the screens) are left to
+            # the ray casts: their hit points move too much for a small change of direction.
+            steep = (dy[k] > 0.1) & (np.abs(dn[k]) > 0.1) & (r[k, 0] > 0.1)
+            slack = np.where(ok[k] & steep, slack.min(axis=0), -np.inf)
+        return StandardBeams(ok, split, at1, at2, r, legs, slack)
+
+
+@dataclass(frozen=True)
+class StandardBeams:
+    """Beams on the standard path (:meth:`StandardPath.trace`), box frame, mm: ``on_path``
+    (M,); the splitter point ``split``, screen points ``at1``, ``at2`` and the reflected
+    direction ``reflected`` (M, 3); ``legs`` (3, M) the lengths laser → splitter → screen 1,
+    screen 2; ``slack`` (S,) of the first S beams: how far they are inside every edge of the
+    path, −inf off it or nearly parallel to a part (a beam moved by less than the slack at
+    every plane it crosses stays on the path)."""
+
+    on_path: np.ndarray
+    split: np.ndarray
+    at1: np.ndarray
+    at2: np.ndarray
+    reflected: np.ndarray
+    legs: np.ndarray
+    slack: np.ndarray
+
+    @property
+    def paths(self) -> np.ndarray:
+        """Optical paths (2, M) laser → screen 1, screen 2 (mm)."""
+        return self.legs[0] + self.legs[1:]
+
+    @property
+    def reach(self) -> np.ndarray:
+        """How far (mm) the first S beams travel to the farther screen (screen 2)."""
+        return self.legs[0, : len(self.slack)] + self.legs[2, : len(self.slack)]
 
 
 class RayCaster(Protocol):
@@ -259,19 +277,14 @@ class LaserTracer:
             return BeamTrace(cast.screens, cast.segments, np.full(slack_rows, -np.inf), np.zeros(slack_rows))
         T = self._box_from_base @ poses
         o, d = T[:, :3, 3], T[:, :3, 1]
-        traced = self.standard.trace(o, d)
-        on_path, split, at1, at2, reflected = traced
-        slack = reach = None
-        if slack_rows:
-            k = slice(0, slack_rows)
-            slack, reach = self.standard.slack(o[k], d[k], tuple(a[k] for a in traced))
+        traced = self.standard.trace(o, d, slack_rows)
+        on_path, split, at1, at2 = traced.on_path, traced.split, traced.at1, traced.at2
         arm_x, arm_z = T[:, :3, 0], T[:, :3, 2]
         n_box = self.bodies.layout.splitter_normal
-        to_split = np.linalg.norm(split - o, axis=1)
+        paths = traced.paths
         standard = [
-            (at1, d, arm_x, arm_z, to_split + np.linalg.norm(at1 - split, axis=1)),
-            (at2, reflected, reflect_directions(arm_x, n_box), reflect_directions(arm_z, n_box),
-             to_split + np.linalg.norm(at2 - split, axis=1)),
+            (at1, d, arm_x, arm_z, paths[0]),
+            (at2, traced.reflected, reflect_directions(arm_x, n_box), reflect_directions(arm_z, n_box), paths[1]),
         ]
         if on_path.all():
             screens = tuple(ScreenHits(np.ones(len(T), dtype=bool), p, dd, ax, az, path,
@@ -286,6 +299,7 @@ class LaserTracer:
                         (split_w, at2[0] @ W[:3, :3].T + W[:3, 3])]
         else:
             segments = cast.segments
+        slack, reach = (traced.slack, traced.reach) if slack_rows else (None, None)
         return BeamTrace(screens, segments, slack, reach)  # type: ignore[arg-type]
 
     @staticmethod

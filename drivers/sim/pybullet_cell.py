@@ -54,7 +54,7 @@ from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, pl
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
-from drivers.sim.exposure import FRAME_BATCH, FrameView, Shakes, expose, frame_shakes, frame_starts
+from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, FrameView, Shakes, expose, frame_shakes, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
@@ -213,8 +213,8 @@ class PyBulletCell(Backend):
         self._laser_block: int | None = None
         self._transmission = 1.0  # of the laser light that reaches the screens (dim_laser)
         self._q_true = self.controller.joints
-        # Frames computed ahead, by exposure time and then start (both cameras' views of each).
-        self._exposures: dict[float, dict[float, tuple[FrameView, FrameView]]] = {}
+        # Frames computed ahead, by exposure time: the batch and its frames' index by start.
+        self._exposures: dict[float, tuple[ExposureBatch, dict[float, int]]] = {}
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
         self._exposure_s = [float(self.config.cameras.exposure_s)] * 2
@@ -355,7 +355,7 @@ class PyBulletCell(Backend):
         taken in turn with the other's (auto-exposure may set the two apart)."""
         cam = self.config.cameras
         ahead = self._exposures.get(exposure_s)
-        if ahead is None or t0 not in ahead:
+        if ahead is None or t0 not in ahead[1]:
             # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
             # are traced in numpy.
             tracer = self.tracer if self.bodies.obstacles else self.box_tracer
@@ -374,8 +374,8 @@ class PyBulletCell(Backend):
                            self.config.readings.edge_margin_fraction)
             for old in [e for e in self._exposures if e not in self._exposure_s]:
                 del self._exposures[old]  # for an exposure time no camera has any more
-            ahead = self._exposures[exposure_s] = dict(zip(starts, batch.views(0)))
-        return ahead[t0][camera - 1]
+            ahead = self._exposures[exposure_s] = batch, {t: k for k, t in enumerate(starts)}
+        return ahead[0].view(0, ahead[1][t0], camera - 1)
 
     # -- ExposureControl ------------------------------------------------------------------------
     @_serialised
