@@ -78,7 +78,7 @@ class FusedReading:
 
     @property
     def std(self) -> np.ndarray:
-        return np.sqrt(np.diag(self.cov))
+        return np.sqrt(self.cov.diagonal())
 
     @property
     def rejection_rate(self) -> float:

@@ -24,6 +24,7 @@ thresholds needs (reward scale, policy weights, nominal-reading tolerance).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -45,8 +46,7 @@ class BoxReading:
     @classmethod
     def from_array(cls, values: np.ndarray) -> BoxReading:
         """From ``(x1, z1, γ1, x2, z2, γ2)`` mm and rad (the order of :meth:`as_array`)."""
-        v = np.asarray(values, dtype=float).reshape(6)
-        return cls(*(float(x) for x in v))
+        return cls(*np.asarray(values, dtype=float).reshape(6).tolist())
 
     @classmethod
     def from_cameras(cls, camera1: np.ndarray, camera2: np.ndarray) -> BoxReading:
@@ -90,7 +90,7 @@ class BoxReading:
     def observation(self) -> np.ndarray:
         """The env's observation: float32 ``(x1, z1, γ1, x2, z2, γ2)``, mm and degrees."""
         d = self.as_array()
-        d[[2, 5]] = np.degrees(d[[2, 5]])
+        d[2::3] = np.degrees(d[2::3])
         return d.astype(np.float32)
 
     def residual(self) -> np.ndarray:
@@ -103,10 +103,12 @@ class BoxReading:
         return np.array([self.x1_mm, self.z1_mm, self.x2_mm, self.z2_mm, 0.5 * (self.gamma1_rad + self.gamma2_rad)])
 
     def __sub__(self, other: BoxReading) -> BoxReading:
-        return BoxReading.from_array(self.as_array() - other.as_array())
+        return BoxReading(self.x1_mm - other.x1_mm, self.z1_mm - other.z1_mm, self.gamma1_rad - other.gamma1_rad,
+                          self.x2_mm - other.x2_mm, self.z2_mm - other.z2_mm, self.gamma2_rad - other.gamma2_rad)
 
     def __add__(self, other: BoxReading) -> BoxReading:
-        return BoxReading.from_array(self.as_array() + other.as_array())
+        return BoxReading(self.x1_mm + other.x1_mm, self.z1_mm + other.z1_mm, self.gamma1_rad + other.gamma1_rad,
+                          self.x2_mm + other.x2_mm, self.z2_mm + other.z2_mm, self.gamma2_rad + other.gamma2_rad)
 
 
 @dataclass(frozen=True)
@@ -136,6 +138,10 @@ class Acceptance:
 
     def observation_scale(self) -> np.ndarray:
         """The thresholds in observation units (6,): mm, mm, deg per camera."""
+        return self._observation_scale.copy()
+
+    @cached_property
+    def _observation_scale(self) -> np.ndarray:
         t1, t2 = self.centre_mm
         a = self.angle_deg
         return np.array([t1, t1, a, t2, t2, a])
@@ -148,7 +154,7 @@ class Acceptance:
 
     def normalised(self, obs: np.ndarray) -> np.ndarray:
         """An observation in units of the thresholds (|e| = 1 is the threshold), (6,)."""
-        return np.asarray(obs, dtype=float) / self.observation_scale()
+        return np.asarray(obs, dtype=float) / self._observation_scale
 
     def accepts(self, obs: np.ndarray) -> bool:
         """Both centres within their radius and both angles within ``angle_deg``."""

@@ -15,7 +15,9 @@ action of 1 commands, and the norm clipping of jogs) and :class:`Reward`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -51,13 +53,18 @@ class JogScale:
     @property
     def vector(self) -> np.ndarray:
         """The jog (6,) that an action of 1.0 commands per axis: mm ×3, rad ×3."""
+        return self._vector.copy()
+
+    @cached_property
+    def _vector(self) -> np.ndarray:
         return np.array([self.max_mm] * 3 + [self.max_rad] * 3)
 
     def jog(self, action: np.ndarray) -> np.ndarray:
         """The tool-frame jog (6,) mm/rad of ``action``, clipped by norm (see the class)."""
-        jog = np.clip(np.asarray(action, dtype=float).reshape(6), -1.0, 1.0) * self.vector
+        jog = np.asarray(action, dtype=float).reshape(6).clip(-1.0, 1.0) * self._vector
         for part, limit in ((slice(0, 3), self.max_mm), (slice(3, 6), self.max_rad)):
-            norm = float(np.linalg.norm(jog[part]))
+            v = jog[part]
+            norm = math.sqrt(v.dot(v))  # np.linalg.norm's arithmetic
             if norm > limit:
                 jog[part] *= limit / norm
         return jog
@@ -104,7 +111,8 @@ class Reward:
         if error is None:
             return -float(self.failure_penalty)
         if self.shape == "rms":
-            term = float(np.sqrt(np.mean(np.square(np.clip(error, -ERROR_CLIP, ERROR_CLIP)))))
+            e = np.asarray(error).clip(-ERROR_CLIP, ERROR_CLIP)
+            term = float(np.sqrt(np.add.reduce(e * e, axis=None) / e.size))  # np.mean's arithmetic
         else:
             term = float(np.mean(np.log1p(np.abs(error))))
         return -term - self.step_cost + (self.success_bonus if success else 0.0)

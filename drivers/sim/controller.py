@@ -25,6 +25,8 @@ class EmulatedController:
     def __init__(self, model: RobotModel, q0: np.ndarray, max_jog_joint_step: float):
         self.model = model
         self.max_jog_joint_step = float(max_jog_joint_step)
+        lo, hi = model.joint_limits.T
+        self._lowest, self._highest = lo - LIMIT_TOLERANCE, hi + LIMIT_TOLERANCE
         self._q = self.check_joints(np.asarray(q0, dtype=float), "initial joints")
 
     @property
@@ -39,12 +41,12 @@ class EmulatedController:
     def check_joints(self, q: np.ndarray, what: str = "joint target") -> np.ndarray:
         """``q`` as a float (6,) array if it is inside the limits, else :class:`UnreachableError`."""
         q = np.asarray(q, dtype=float)
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
+        if q.shape != (6,) or not np.isfinite(q).all():
             raise UnreachableError(f"{what} must be 6 finite joint angles (rad), got {q!r}")
-        lo, hi = self.model.joint_limits.T
-        outside = np.flatnonzero((q < lo - LIMIT_TOLERANCE) | (q > hi + LIMIT_TOLERANCE))
-        if outside.size:
-            j = int(outside[0])
+        outside = (q < self._lowest) | (q > self._highest)
+        if outside.any():
+            lo, hi = self.model.joint_limits.T
+            j = int(np.flatnonzero(outside)[0])
             raise UnreachableError(
                 f"{what}: joint {j + 1} = {np.degrees(q[j]):.4f} deg is outside its limits "
                 f"[{np.degrees(lo[j]):.1f}, {np.degrees(hi[j]):.1f}] deg; nothing moved"

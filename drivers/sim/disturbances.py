@@ -53,7 +53,7 @@ class Backlash:
         """Motor moved by ``delta`` (6,) rad; returns the new arm-minus-motor offset (6,)."""
         half = 0.5 * self.play
         # The arm stays put until a gear flank pushes it: offset shrinks by the motion, clipped.
-        self.offset = np.clip(self.offset - np.asarray(delta, dtype=float), -half, half)
+        self.offset = (self.offset - np.asarray(delta, dtype=float)).clip(-half, half)
         return self.offset.copy()
 
 

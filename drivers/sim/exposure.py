@@ -114,6 +114,8 @@ class Shakes:
 
     def of(self, arms: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """The shakes (k, 16, 6) of the given (arm, frame) pairs."""
+        if self.rows is None and self.single is None and self.twist is not None:
+            return self.twist[arms, frames]  # every arm's own twist
         out = np.zeros((len(arms), EXPOSURE_SAMPLES, 6))
         if self.twist is not None:
             rows = self._rows()[arms]
@@ -238,13 +240,11 @@ def expose(
             delta = probe[:, :, 0] - probe[:, :, 1]
             delta[..., 2] = fold_cross_angle(delta[..., 2])  # an angle difference across the ±45° fold
             J = np.swapaxes(delta / (2.0 * PROBE), -1, -2)  # (2, P, 3, 6): d reading / d shake
-            rows_of = np.zeros(n, dtype=int)
-            rows_of[probed] = np.arange(len(probed))
-            Jl = J[:, rows_of[la]]  # (2, L, 3, 6)
-            one = np.zeros(len(la), dtype=bool) if shakes.single is None else shakes.single[la, lf]
+            Jl = J[:, np.searchsorted(probed, la)]  # (2, L, 3, 6)
+            one = None if shakes.single is None else shakes.single[la, lf]
             mean_tw = np.zeros((len(la), 6))
             spread = np.zeros((2, len(la)))  # Σ over instants and x, z of the linear deviations²
-            if one.any():  # one oscillation: mean and spread from the wave alone
+            if one is not None and one.any():  # one oscillation: mean and spread from the wave alone
                 assert shakes.wave is not None and shakes.vector is not None
                 w = shakes.wave[la[one], lf[one]]  # (k, 16)
                 v = shakes.vector[la[one]]  # (k, 6)
@@ -253,11 +253,12 @@ def expose(
                 Jv = (Jl[:, one, :2] @ v[None, :, :, None])[..., 0]  # (2, k, 2)
                 w_dev = w - w_mean[:, None]
                 spread[:, one] = np.add.reduce(w_dev * w_dev, axis=1) * np.add.reduce(Jv * Jv, axis=-1)
-            if (~one).any():
-                tw = shakes.of(la[~one], lf[~one])  # (k, 16, 6)
-                mean_tw[~one] = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
-                dev = (tw - mean_tw[~one][:, None])[None] @ np.swapaxes(Jl[:, ~one, :2], -1, -2)  # (2, k, 16, 2)
-                spread[:, ~one] = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
+            other: slice | np.ndarray = slice(None) if one is None else ~one  # frames with a twist of their own
+            if one is None or not one.all():
+                tw = shakes.of(la[other], lf[other])  # (k, 16, 6)
+                mean_tw[other] = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
+                dev = (tw - mean_tw[other][:, None])[None] @ np.swapaxes(Jl[:, other, :2], -1, -2)  # (2, k, 16, 2)
+                spread[:, other] = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
             lin = readings[:, la] + (Jl @ mean_tw[None, :, :, None])[..., 0]
             lin[..., 2] = fold_cross_angle(lin[..., 2])
             mean[:, la, lf] = lin
