@@ -205,7 +205,7 @@ class LineCalEnv(gym.Env):
 
     def step(self, action):
         action = np.asarray(action, dtype=float).reshape(6)
-        if not np.all(np.isfinite(action)):
+        if not np.isfinite(action).all():
             raise ValueError("action contains NaN or infinity")
         if self.session.nominal(self._roll) is None:
             # The reset could not take this roll's nominal reading: there is no constraint to

@@ -139,7 +139,7 @@ def jog_transform(delta: np.ndarray) -> np.ndarray:
     FANUC ``FRC_LinearRelative`` in the tool frame does.
     """
     delta = np.asarray(delta, dtype=float)
-    if delta.shape != (6,) or not np.all(np.isfinite(delta)):
+    if delta.shape != (6,) or not np.isfinite(delta).all():
         raise ValueError(f"a jog is 6 finite numbers (dx, dy, dz, rx, ry, rz), got {delta}")
     # Rz(rz) Ry(ry) Rx(rx) written out (wpr_to_matrix's product; scalars: one jog per step).
     dx, dy, dz, w, p, r = delta.tolist()

@@ -24,9 +24,8 @@ Units: mm, rad, s; readings are each camera's unfolded (x, z, gamma), box frame.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -134,14 +133,16 @@ class Shakes:
             tw = self.twist
             k, f = tw.shape[:2]
             # Per instant |translation|² and |rotation|² (the three squares summed in order), largest per frame.
-            norms = np.sqrt(np.add.reduce((tw * tw).reshape(k, f, EXPOSURE_SAMPLES, 2, 3), axis=-1).max(axis=2))
-            tw_peak = np.abs(tw).max(axis=(2, 3))
+            sq = np.ascontiguousarray(tw.reshape(-1, 6).T)
+            sq = (sq * sq).reshape(2, 3, -1)
+            norms = np.sqrt(np.maximum.reduce(((sq[:, 0] + sq[:, 1]) + sq[:, 2]).reshape(2, k, f, -1), axis=-1))
+            tw_peak = np.maximum.reduce(np.abs(tw).reshape(k, f, -1), axis=-1)
             if self.rows is None:
-                peak, move, rot = tw_peak, norms[..., 0], norms[..., 1]
+                peak, move, rot = tw_peak, norms[0], norms[1]
             else:
                 arms = np.flatnonzero(self.rows >= 0)
                 rows = self.rows[arms]
-                peak[arms], move[arms], rot[arms] = tw_peak[rows], norms[rows, :, 0], norms[rows, :, 1]
+                peak[arms], move[arms], rot[arms] = tw_peak[rows], norms[0, rows], norms[1, rows]
         if self.single is not None and self.wave is not None and self.vector is not None:
             w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
             v = self.vector
@@ -173,15 +174,19 @@ class ExposureBatch:
     in_view: np.ndarray
     readable: np.ndarray
     shake_peak: np.ndarray
+    _plain: dict = field(default_factory=dict, repr=False, compare=False)  # per arm: its values as Python lists
 
     def view(self, arm: int, frame: int, camera: int) -> FrameView:
         """Camera ``camera`` (0 or 1)'s view of arm ``arm``'s frame ``frame``, as plain values."""
-        truth = self.truth[camera, arm, frame]
-        return FrameView(self.mean[camera, arm, frame], bool(self.visible[camera, arm, frame]),
-                         float(self.smear_mm[camera, arm, frame]), float(self.path_mm[camera, arm, frame]),
-                         bool(self.in_view[camera, arm, frame]), bool(self.readable[camera, arm, frame]),
-                         float(self.shake_peak[arm, frame]), self.blocked_by[arm][frame][camera],
-                         None if math.isnan(truth[0]) else truth)
+        plain = self._plain.get(arm)
+        if plain is None:  # the arm's flags and sizes as lists once: cheaper than indexing per frame
+            plain = self._plain[arm] = (
+                [a[:, arm].tolist() for a in (self.visible, self.smear_mm, self.path_mm, self.in_view, self.readable)],
+                self.shake_peak[arm].tolist(), np.isnan(self.truth[:, arm, :, 0]).tolist())
+        (visible, smear, path, in_view, readable), peaks, unseen = plain
+        c, k = camera, frame
+        return FrameView(self.mean[c, arm, k], visible[c][k], smear[c][k], path[c][k], in_view[c][k], readable[c][k],
+                         peaks[k], self.blocked_by[arm][k][c], None if unseen[c][k] else self.truth[c, arm, k])
 
 
 class FrameView(NamedTuple):

@@ -39,6 +39,7 @@ MAX_RANGE_MM = 20_000.0  # further than any cell is long
 RESTART_MM = 1e-6  # continue a ray this far past a splitter hit so it does not hit it again
 NOTHING = "nothing"
 EDGE_MARGIN_MM = 1e-6  # a beam this close to an edge of the standard path is ray-cast instead
+_MARGINS = 18  # edges a beam on the standard path passes (StandardPath.trace)
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,8 @@ class StandardPath:
     along: np.ndarray = field(init=False)
     centre: np.ndarray = field(init=False)
     _faces: np.ndarray = field(init=False, repr=False)  # (2, 1): y of the wall's outer and inner face
-    _window_half: np.ndarray = field(init=False, repr=False)  # (1, 2, 1): the window's x, z half sizes less the margin
+    _outer: float = field(init=False, repr=False)
+    _half_sizes: np.ndarray = field(init=False, repr=False)  # (10, 1), see __post_init__
 
     def __post_init__(self) -> None:
         L = self.layout
@@ -118,9 +120,14 @@ class StandardPath:
         object.__setattr__(self, "normal", L.splitter_normal)
         object.__setattr__(self, "along", L.splitter_axes[0])
         object.__setattr__(self, "centre", L.splitter_centre)
-        object.__setattr__(self, "_faces", np.array([[self.window[0]], [self.window[1]]]))
-        object.__setattr__(self, "_window_half", np.array([[self.window[2] - EDGE_MARGIN_MM],
-                                                           [self.window[3] - EDGE_MARGIN_MM]])[None])
+        outer, inner, wx, wz = self.window
+        (hx, hz), (hu, hv), m = self.screen_half, self.plate_half, EDGE_MARGIN_MM
+        object.__setattr__(self, "_faces", np.array([[outer], [inner]]))
+        object.__setattr__(self, "_outer", outer)
+        # Half sizes less the margin of what trace() measures across: the window at both faces
+        # (x, z), the plate (along, z), screen 1 (x, z), screen 2 (y, z).
+        object.__setattr__(self, "_half_sizes", np.array([[wx - m], [wz - m], [wx - m], [wz - m], [hu - m], [hv - m],
+                                                          [hx - m], [hz - m], [hx - m], [hz - m]]))
 
     @classmethod
     def of(cls, bodies: BoxBodies) -> StandardPath | None:
@@ -153,10 +160,6 @@ class StandardPath:
         """Beams from origins o along unit directions d (M, 3): which are on the path and, for
         all (meaningless where off it), the splitter point, both screen points, the reflected
         direction and the legs' lengths; with the slack of the first ``slack_rows`` beams."""
-        m = EDGE_MARGIN_MM
-        outer, inner, wx, wz = self.window
-        hx, hz = self.screen_half
-        hu, hv = self.plate_half
         n, u, centre = self.normal, self.along, self.centre
         with np.errstate(divide="ignore", invalid="ignore"):
             dy = d[:, 1]
@@ -169,23 +172,23 @@ class StandardPath:
             at1 = split + (-split[:, 1] / dy)[:, None] * d  # transmitted, onto y = 0
             r = d - 2.0 * dn[:, None] * n
             at2 = split + ((self.screen2_x - split[:, 0]) / r[:, 0])[:, None] * r  # reflected, onto x = screen2_x
-            # How far each beam is inside each edge it must pass (> 0 for all on the path).
-            margins = [outer - o[:, 1], *(self._window_half - np.abs(window)).reshape(4, -1),
-                       hu - m - np.abs(q @ u), hv - m - np.abs(q[:, 2]), -split[:, 1],
-                       *(split - self.lo).T, *(self.hi - split).T,
-                       hx - m - np.abs(at1[:, 0]), hz - m - np.abs(at1[:, 2]),
-                       hx - m - np.abs(at2[:, 1] - self.screen2_y), hz - m - np.abs(at2[:, 2])]
-            margin = np.concatenate(margins).reshape(len(margins), -1)
-            ok = (dy > 0.0) & (t > 0.0) & (t <= MAX_RANGE_MM) & (r[:, 0] > 0.0) & (margin > 0.0).all(axis=0)
+            # How far each beam is inside each edge it must pass (rows: _MARGINS), then what
+            # else must be positive on the path: the beam's y direction, the splitter's
+            # distance along it and the reflected beam's x direction.
+            across = np.concatenate([window.reshape(4, -1), (q @ u)[None], q[None, :, 2], at1[:, 0::2].T,
+                                     at2[None, :, 1] - self.screen2_y, at2[None, :, 2]])
+            positive = np.concatenate([self._half_sizes - np.abs(across), self._outer - o[None, :, 1], -split[None, :, 1],
+                                       (split - self.lo).T, (self.hi - split).T, dy[None], t[None], r[None, :, 0]])
+            ok = np.logical_and.reduce(positive > 0.0, axis=0) & (t <= MAX_RANGE_MM)
             legs = np.concatenate([split - o, at1 - split, at2 - split]).reshape(3, -1, 3)
             legs = np.sqrt(np.add.reduce(legs * legs, axis=2))  # np.linalg.norm's arithmetic, (3, M)
             k = slice(0, slack_rows)
-            slack = margin[:, k]
+            slack = positive[:_MARGINS, k]
             if slack_rows:
                 # The plate's in-plane margin again from a product of these rows alone: BLAS
                 # rounds a row of a product differently with the number of rows.
                 slack = slack.copy()
-                slack[5] = hu - m - np.abs(q[k] @ u)
+                slack[4] = self._half_sizes[4] - np.abs(q[k] @ u)
             # Beams nearly along a plane (the wall faces, the plate, the screens) are left to
             # the ray casts: their hit points move too much for a small change of direction.
             steep = (dy[k] > 0.1) & (np.abs(dn[k]) > 0.1) & (r[k, 0] > 0.1)

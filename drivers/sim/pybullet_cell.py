@@ -71,6 +71,7 @@ FLOOR_RGBA = (0.78, 0.78, 0.76, 1.0)
 BEAM_RGB = (255, 30, 30)  # the beam drawn onto render() output
 STREAMS = ("robot", "vibration", "camera1", "camera2", "faults")
 POINT_STREAMS = ("robot", "camera1", "camera2", "faults")  # drawn afresh for every point (begin_point)
+_CAMERA_STREAMS = ("camera1", "camera2")
 
 
 class CellClosedError(BackendError):
@@ -328,11 +329,10 @@ class PyBulletCell(Backend):
         seen = self._exposure(t0, camera, exposure)
         c = camera - 1
         self.clock.advance(exposure)
-        frame = CameraFrame(camera=camera, time=self.clock.now)
-        frame.truth = None if seen.truth is None else seen.truth.copy()
-        frame.info = {"visible": seen.visible, "blocked_by": seen.blocked_by, "shake_peak": seen.shake_peak,
-                      "smear_mm": seen.smear_mm, "mode": self.config.readings.mode, "exposure_s": exposure}
-        rng = self._streams[f"camera{camera}"]
+        frame = CameraFrame(camera=camera, time=self.clock.now, truth=None if seen.truth is None else seen.truth.copy(),
+                            info={"visible": seen.visible, "blocked_by": seen.blocked_by, "shake_peak": seen.shake_peak,
+                                  "smear_mm": seen.smear_mm, "mode": self.config.readings.mode, "exposure_s": exposure})
+        rng = self._streams[_CAMERA_STREAMS[c]]
         if self.config.readings.mode == "analytic":
             noise = rng.normal(size=3) * self.reading_sigma[c]
             frame.reading = seen.mean + noise if seen.readable else None
