@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -160,5 +162,34 @@ def test_obstacles_are_traced_by_pybullet():
         assert frame.reading is None and frame.info["blocked_by"] == "obstacle"
         c.block_laser(False)
         assert c.capture(1).reading is not None
+    finally:
+        c.close()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
+def test_compiled_standard_path_is_the_numpy_one_bit_for_bit():
+    """The compiled standard path (drivers/sim/_optics_kernels.py) gives the numpy code's floats
+    exactly, for beams on and off the path and every number of slack rows: the simulator's
+    readings must not change with numba."""
+    from drivers.sim import laser
+
+    c = PyBulletCell("default", SMALL)
+    try:
+        standard = c.box_tracer.standard
+        assert standard is not None
+        if laser._optics_kernels() is None:
+            pytest.skip("the compiled path is switched off (LINECAL_NUMBA=0)")
+        poses = _scattered_poses(c, 4)
+        rng = np.random.default_rng(5)
+        for rows in (rng.permutation(len(poses))[:m] for m in (0, 1, 2, 13, 300, 5000)):
+            T = c.box_tracer.box_frame(poses[rows])
+            o, d = T[:, :3, 3], T[:, :3, 1]
+            slack_rows = int(rng.integers(0, len(rows) + 1))
+            compiled, reference = standard.trace(o, d, slack_rows), standard._trace_numpy(o, d, slack_rows)
+            assert 0 < compiled.on_path.sum() < len(rows) or len(rows) < 300
+            for name in ("on_path", "split", "at1", "at2", "reflected", "legs", "slack"):
+                a, b = getattr(compiled, name), getattr(reference, name)
+                assert a.dtype == b.dtype and a.shape == b.shape and a.flags.c_contiguous == b.flags.c_contiguous, name
+                assert a.tobytes() == b.tobytes(), name
     finally:
         c.close()

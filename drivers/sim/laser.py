@@ -26,6 +26,7 @@ path is checked once, from the layout; the result is the ray casts' to ~1e-12 mm
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Protocol
 
 import numpy as np
@@ -33,6 +34,7 @@ import numpy as np
 from drivers.sim.box_bodies import BoxBodies, CollisionPart
 from drivers.sim.box_layout import WALL_MM, BoxLayout, reflect_directions
 from drivers.sim.physics import RayHits
+from linecal_env import kinematics_jit
 from linecal_env.rotations import invert_transform
 
 MAX_RANGE_MM = 20_000.0  # further than any cell is long
@@ -70,6 +72,16 @@ class BeamTrace:
     # For the poses asked for (LaserTracer.trace's slack_rows): StandardBeams' slack and reach (mm).
     slack: np.ndarray | None = None
     reach: np.ndarray | None = None
+
+
+def _optics_kernels() -> ModuleType | None:
+    """The compiled standard path (:mod:`drivers.sim._optics_kernels`) while numba's compiled
+    path is on (kinematics_jit's switch: numba installed, ``LINECAL_NUMBA`` not 0), else None."""
+    if not kinematics_jit.available():
+        return None
+    from drivers.sim import _optics_kernels
+
+    return _optics_kernels
 
 
 def _box_bounds(part: CollisionPart) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -159,7 +171,24 @@ class StandardPath:
     def trace(self, o: np.ndarray, d: np.ndarray, slack_rows: int = 0) -> StandardBeams:
         """Beams from origins o along unit directions d (M, 3): which are on the path and, for
         all (meaningless where off it), the splitter point, both screen points, the reflected
-        direction and the legs' lengths; with the slack of the first ``slack_rows`` beams."""
+        direction and the legs' lengths; with the slack of the first ``slack_rows`` beams.
+
+        With numba (the ``fast`` extra, :func:`linecal_env.kinematics_jit.available`) the
+        elementwise arithmetic runs compiled (:mod:`drivers.sim._optics_kernels`): the same
+        floats as this numpy code, a tenth of the time for a step's few beams."""
+        kernels = _optics_kernels()
+        if kernels is None:
+            return self._trace_numpy(o, d, slack_rows)
+        n, u = self.normal, self.along
+        dn = d @ n  # the products by numpy, as _trace_numpy computes them
+        t, split, q, at1, r, at2 = kernels.path_points(o, d, dn, (self.centre - o) @ n, n, self.centre, self.screen2_x)
+        ok, legs, slack = kernels.path_margins(o, d, dn, t, split, q, q @ u, q[:slack_rows] @ u, at1, r, at2,
+                                               self._faces, self._half_sizes, self._outer, self.lo, self.hi,
+                                               self.screen2_y, MAX_RANGE_MM)
+        return StandardBeams(ok, split, at1, at2, r, legs, slack)
+
+    def _trace_numpy(self, o: np.ndarray, d: np.ndarray, slack_rows: int) -> StandardBeams:
+        """:meth:`trace` in numpy (the reference)."""
         n, u, centre = self.normal, self.along, self.centre
         with np.errstate(divide="ignore", invalid="ignore"):
             dy = d[:, 1]
