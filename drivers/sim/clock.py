@@ -8,6 +8,7 @@ overhead (command round trip and FINE positioning). Units: seconds, radians.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,18 +54,21 @@ class MotionTiming:
     speeds: np.ndarray
     acceleration: float
     overhead_s: float
-    # Per speed override: joint speeds v, the distance v²/a from which a joint cruises, v/a.
+    # Per speed override and joint: the speed v, the distance v²/a from which it cruises, v/a.
     _profiles: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def duration(self, q_from: np.ndarray, q_to: np.ndarray, speed_percent: float) -> float:
         """Seconds from command to standstill for a joint move ``q_from`` → ``q_to`` (rad)."""
-        distance = np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))
-        a = self.acceleration
+        a = float(self.acceleration)
         profile = self._profiles.get(speed_percent)
         if profile is None:
             v = self.speeds * (speed_percent / 100.0)
-            profile = self._profiles[speed_percent] = (v, v * v / a, v / a)
-        v, cruise_from, brake_s = profile
-        cruise = distance >= cruise_from  # reaches full speed: accelerate, cruise, brake
-        t = np.where(cruise, distance / v + brake_s, 2.0 * np.sqrt(distance / a))
-        return float(t.max()) + self.overhead_s
+            profile = self._profiles[speed_percent] = list(zip(v.tolist(), (v * v / a).tolist(), (v / a).tolist()))
+        # Joint by joint in floats (six joints: cheaper than numpy's calls, the same arithmetic).
+        t = 0.0
+        for q1, q0, (v, cruise_from, brake_s) in zip(np.asarray(q_to, dtype=float).tolist(),
+                                                   np.asarray(q_from, dtype=float).tolist(), profile):
+            distance = abs(q1 - q0)
+            # Reaches full speed: accelerate, cruise, brake; else accelerate and brake.
+            t = max(t, distance / v + brake_s if distance >= cruise_from else 2.0 * math.sqrt(distance / a))
+        return t + self.overhead_s
