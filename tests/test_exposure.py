@@ -7,6 +7,8 @@ to 1e-9 mm, and a frame with a larger shake must be traced instant by instant.
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,17 @@ def test_cameras_exposing_apart_take_their_frames_from_batches(monkeypatch, orde
         assert a[:2] == b[:2]
         for x, y in zip(a[2:], b[2:]):
             np.testing.assert_allclose(x, y, atol=1e-9, rtol=0)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
+def test_compiled_shake_sizes_are_the_numpy_ones_bit_for_bit():
+    """Shakes.sizes' compiled kernel gives the numpy code's floats exactly (they decide which
+    frames are linear and bound the derivative step)."""
+    from drivers.sim import _optics_kernels
+
+    rng = np.random.default_rng(6)
+    for k, f, scale in ((1, 8, 1e-7), (3, 8, 1e-4), (5, 1, 1.0), (2, 4, 0.0)):
+        tw = rng.normal(size=(k, f, exposure.EXPOSURE_SAMPLES, 6)) * scale * 10.0 ** rng.integers(-3, 3, (k, f, 1, 1))
+        tw[0, 0, :, :3] = 0.0  # a pure rotation
+        for a, b in zip(_optics_kernels.twist_sizes(tw), exposure._twist_sizes_numpy(tw), strict=True):
+            assert a.shape == b.shape and a.tobytes() == b.tobytes()

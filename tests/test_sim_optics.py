@@ -177,7 +177,7 @@ def test_compiled_standard_path_is_the_numpy_one_bit_for_bit():
     try:
         standard = c.box_tracer.standard
         assert standard is not None
-        if laser._optics_kernels() is None:
+        if laser.compiled_optics() is None:
             pytest.skip("the compiled path is switched off (LINECAL_NUMBA=0)")
         poses = _scattered_poses(c, 4)
         rng = np.random.default_rng(5)

@@ -1,7 +1,8 @@
-"""numba kernels behind :meth:`drivers.sim.laser.StandardPath.trace` (importing this module needs numba).
+"""numba kernels behind :meth:`drivers.sim.laser.StandardPath.trace` and
+:meth:`drivers.sim.exposure.Shakes.sizes` (importing this module needs numba).
 
-The numpy code of ``StandardPath._trace_numpy`` stays the reference; these kernels are its
-elementwise arithmetic beam by beam, the same operations in the same order, so the results
+The numpy code (``StandardPath._trace_numpy``, ``Shakes._twist_sizes_numpy``) stays the
+reference; these kernels are its elementwise arithmetic beam by beam (frame by frame), the same operations in the same order, so the results
 are the same floats (IEEE +, −, ×, ÷, |·|, √ are exact functions of their operands; no fused
 multiply-add, no reassociation: ``fastmath=False``). The matrix-vector products stay with
 numpy (BLAS rounds a row differently with the layout and the number of rows): the caller
@@ -100,3 +101,22 @@ def path_margins(o: np.ndarray, d: np.ndarray, dn: np.ndarray, t: np.ndarray, sp
             else:
                 slack[i] = -np.inf
     return ok, legs, slack
+
+
+@jit
+def twist_sizes(tw: np.ndarray) -> tuple:
+    """Per frame of shakes ``tw`` (K, F, S, 6) (mm, rad): the largest |entry|, and the largest
+    translation and rotation (K, F each) over the S instants (Shakes._twist_sizes_numpy)."""
+    k, f, s = tw.shape[0], tw.shape[1], tw.shape[2]
+    peak, move, rot = np.empty((k, f)), np.empty((k, f)), np.empty((k, f))
+    for a in range(k):
+        for b in range(f):
+            largest, move2, rot2 = 0.0, 0.0, 0.0
+            for i in range(s):
+                x = tw[a, b, i]
+                for j in range(6):
+                    largest = max(largest, abs(x[j]))
+                move2 = max(move2, (x[0] * x[0] + x[1] * x[1]) + x[2] * x[2])  # the three squares summed in order
+                rot2 = max(rot2, (x[3] * x[3] + x[4] * x[4]) + x[5] * x[5])
+            peak[a, b], move[a, b], rot[a, b] = largest, math.sqrt(move2), math.sqrt(rot2)
+    return peak, move, rot

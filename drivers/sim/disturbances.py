@@ -39,6 +39,7 @@ class Backlash:
 
     def __init__(self, play: np.ndarray):
         self.play = np.asarray(play, dtype=float)
+        self._half = 0.5 * self.play
         self.offset = np.zeros(6)  # arm angle minus motor angle, within ±play/2
 
     def reset(self) -> None:
@@ -51,7 +52,7 @@ class Backlash:
 
     def move(self, delta: np.ndarray) -> np.ndarray:
         """Motor moved by ``delta`` (6,) rad; returns the new arm-minus-motor offset (6,)."""
-        half = 0.5 * self.play
+        half = self._half
         # The arm stays put until a gear flank pushes it: offset shrinks by the motion, clipped.
         self.offset = (self.offset - np.asarray(delta, dtype=float)).clip(-half, half)
         return self.offset.copy()

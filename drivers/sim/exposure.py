@@ -33,7 +33,7 @@ import numpy as np
 from drivers.sim.box_layout import reflect_directions
 from drivers.sim.cameras import ScreenCamera, average_readings
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
-from drivers.sim.laser import LaserTracer
+from drivers.sim.laser import LaserTracer, compiled_optics
 from linecal_env.optics.box_geometry import fold_cross_angle
 from linecal_env.rotations import homogeneous, rotation_exp
 
@@ -92,6 +92,17 @@ def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -
     return twist, meets_any
 
 
+def _twist_sizes_numpy(tw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame of shakes ``tw`` (K, F, 16, 6): the largest entry, translation and rotation
+    (K, F each) over the instants (the reference of the compiled ``twist_sizes``)."""
+    k, f = tw.shape[:2]
+    # Per instant |translation|² and |rotation|² (the three squares summed in order), largest per frame.
+    sq = np.ascontiguousarray(tw.reshape(-1, 6).T)
+    sq = (sq * sq).reshape(2, 3, -1)
+    norms = np.sqrt(np.maximum.reduce(((sq[:, 0] + sq[:, 1]) + sq[:, 2]).reshape(2, k, f, -1), axis=-1))
+    return np.maximum.reduce(np.abs(tw).reshape(k, f, -1), axis=-1), norms[0], norms[1]
+
+
 @dataclass(frozen=True)
 class Shakes:
     """The laser-frame shake (mm, rad) at the 16 instants of N arms' F frames.
@@ -130,19 +141,15 @@ class Shakes:
         shape = self.meets.shape
         peak, rot, move = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         if self.twist is not None:
-            tw = self.twist
-            k, f = tw.shape[:2]
-            # Per instant |translation|² and |rotation|² (the three squares summed in order), largest per frame.
-            sq = np.ascontiguousarray(tw.reshape(-1, 6).T)
-            sq = (sq * sq).reshape(2, 3, -1)
-            norms = np.sqrt(np.maximum.reduce(((sq[:, 0] + sq[:, 1]) + sq[:, 2]).reshape(2, k, f, -1), axis=-1))
-            tw_peak = np.maximum.reduce(np.abs(tw).reshape(k, f, -1), axis=-1)
+            kernels = compiled_optics()
+            tw_peak, tw_move, tw_rot = (_twist_sizes_numpy(self.twist) if kernels is None
+                                        else kernels.twist_sizes(np.ascontiguousarray(self.twist)))
             if self.rows is None:
-                peak, move, rot = tw_peak, norms[0], norms[1]
+                peak, move, rot = tw_peak, tw_move, tw_rot
             else:
                 arms = np.flatnonzero(self.rows >= 0)
                 rows = self.rows[arms]
-                peak[arms], move[arms], rot[arms] = tw_peak[rows], norms[0, rows], norms[1, rows]
+                peak[arms], move[arms], rot[arms] = tw_peak[rows], tw_move[rows], tw_rot[rows]
         if self.single is not None and self.wave is not None and self.vector is not None:
             w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
             v = self.vector

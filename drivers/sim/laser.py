@@ -74,9 +74,10 @@ class BeamTrace:
     reach: np.ndarray | None = None
 
 
-def _optics_kernels() -> ModuleType | None:
-    """The compiled standard path (:mod:`drivers.sim._optics_kernels`) while numba's compiled
-    path is on (kinematics_jit's switch: numba installed, ``LINECAL_NUMBA`` not 0), else None."""
+def compiled_optics() -> ModuleType | None:
+    """The compiled kernels of the simulator's optics (:mod:`drivers.sim._optics_kernels`: the
+    standard path, shake sizes) while numba's compiled path is on (kinematics_jit's switch:
+    numba installed, ``LINECAL_NUMBA`` not 0), else None (the numpy code, the same floats)."""
     if not kinematics_jit.available():
         return None
     from drivers.sim import _optics_kernels
@@ -176,7 +177,7 @@ class StandardPath:
         With numba (the ``fast`` extra, :func:`linecal_env.kinematics_jit.available`) the
         elementwise arithmetic runs compiled (:mod:`drivers.sim._optics_kernels`): the same
         floats as this numpy code, a tenth of the time for a step's few beams."""
-        kernels = _optics_kernels()
+        kernels = compiled_optics()
         if kernels is None:
             return self._trace_numpy(o, d, slack_rows)
         n, u = self.normal, self.along
