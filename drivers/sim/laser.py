@@ -176,7 +176,7 @@ class StandardPath:
 
         With numba (the ``fast`` extra, :func:`linecal_env.kinematics_jit.available`) the
         elementwise arithmetic runs compiled (:mod:`drivers.sim._optics_kernels`): the same
-        floats as this numpy code, a tenth of the time for a step's few beams."""
+        floats as this numpy code, in a fifth of the time for a step's few beams."""
         kernels = compiled_optics()
         if kernels is None:
             return self._trace_numpy(o, d, slack_rows)
