@@ -25,14 +25,15 @@ Units: mm, rad, s; readings are each camera's unfolded (x, z, gamma), box frame.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from drivers.sim.box_layout import reflect_directions
 from drivers.sim.cameras import ScreenCamera, average_readings
 from drivers.sim.disturbances import NEGLIGIBLE_SHAKE, Vibration
-from drivers.sim.laser import LaserTracer
+from drivers.sim.laser import LaserTracer, compiled_optics
 from linecal_env.optics.box_geometry import fold_cross_angle
 from linecal_env.rotations import homogeneous, rotation_exp
 
@@ -44,6 +45,7 @@ LINEAR_MAX_CROSS = 2e-10  # largest |ω|·|t| (rad · mm, the hit points' error)
 PROBE = 1e-6  # step (mm, rad) of the central differences
 SLACK_FACTOR = 4.0  # the path's slack must exceed this many times a shake's bound
 _PROBES = np.concatenate([np.eye(6), -np.eye(6)]) * PROBE  # (12, 6): +h, then -h per direction
+_NO_ARMS = np.zeros(0, dtype=int)
 _PROBE_POSES = homogeneous(rotation_exp(_PROBES[:, 3:]), _PROBES[:, :3])  # laser-frame motions of the probes
 
 
@@ -69,7 +71,7 @@ def exposure_times(starts: np.ndarray, exposure_s: float) -> np.ndarray:
 
 def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -> tuple[np.ndarray, np.ndarray]:
     """The laser-frame shake (F, 16, 6) (mm, rad) at the instants of frames starting at
-    ``starts`` and whether each frame meets a shake at all (F,) bool: the shakes of
+    ``starts`` (in time order) and whether each frame meets a shake at all (F,) bool: the shakes of
     ``vibration`` that :meth:`Vibration.active` gives for each frame's exposure, summed in
     its order."""
     t0 = np.asarray(starts, dtype=float)
@@ -81,10 +83,24 @@ def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -
         meets = shake.end >= t0
         if shake.kind != "ringing":
             meets &= shake.start <= t1
-        if meets.any():
-            twist[meets] += shake.twist(times[meets].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
+        hit = np.flatnonzero(meets)
+        if len(hit):
+            # The frames a shake meets follow each other (starts in time order): slice them.
+            frames = slice(hit[0], hit[-1] + 1)
+            twist[frames] += shake.twist(times[frames].reshape(-1)).reshape(-1, EXPOSURE_SAMPLES, 6)
             meets_any |= meets
     return twist, meets_any
+
+
+def _twist_sizes_numpy(tw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per frame of shakes ``tw`` (K, F, 16, 6): the largest entry, translation and rotation
+    (K, F each) over the instants (the reference of the compiled ``twist_sizes``)."""
+    k, f = tw.shape[:2]
+    # Per instant |translation|² and |rotation|² (the three squares summed in order), largest per frame.
+    sq = np.ascontiguousarray(tw.reshape(-1, 6).T)
+    sq = (sq * sq).reshape(2, 3, -1)
+    norms = np.sqrt(np.maximum.reduce(((sq[:, 0] + sq[:, 1]) + sq[:, 2]).reshape(2, k, f, -1), axis=-1))
+    return np.maximum.reduce(np.abs(tw).reshape(k, f, -1), axis=-1), norms[0], norms[1]
 
 
 @dataclass(frozen=True)
@@ -108,6 +124,8 @@ class Shakes:
 
     def of(self, arms: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """The shakes (k, 16, 6) of the given (arm, frame) pairs."""
+        if self.rows is None and self.single is None and self.twist is not None:
+            return self.twist[arms, frames]  # every arm's own twist
         out = np.zeros((len(arms), EXPOSURE_SAMPLES, 6))
         if self.twist is not None:
             rows = self._rows()[arms]
@@ -123,12 +141,15 @@ class Shakes:
         shape = self.meets.shape
         peak, rot, move = np.zeros(shape), np.zeros(shape), np.zeros(shape)
         if self.twist is not None:
-            arms = np.flatnonzero(self._rows() >= 0)
-            tw = self.twist[self._rows()[arms]]
-            peak[arms] = np.abs(tw).max(axis=(2, 3))
-            sq = tw * tw
-            rot[arms] = np.sqrt((sq[..., 3] + sq[..., 4] + sq[..., 5]).max(axis=-1))
-            move[arms] = np.sqrt((sq[..., 0] + sq[..., 1] + sq[..., 2]).max(axis=-1))
+            kernels = compiled_optics()
+            tw_peak, tw_move, tw_rot = (_twist_sizes_numpy(self.twist) if kernels is None
+                                        else kernels.twist_sizes(np.ascontiguousarray(self.twist)))
+            if self.rows is None:
+                peak, move, rot = tw_peak, tw_move, tw_rot
+            else:
+                arms = np.flatnonzero(self.rows >= 0)
+                rows = self.rows[arms]
+                peak[arms], move[arms], rot[arms] = tw_peak[rows], tw_move[rows], tw_rot[rows]
         if self.single is not None and self.wave is not None and self.vector is not None:
             w = np.abs(self.wave).max(axis=-1)  # (N, F); |w v| is largest at the largest |w| and |v|
             v = self.vector
@@ -160,20 +181,22 @@ class ExposureBatch:
     in_view: np.ndarray
     readable: np.ndarray
     shake_peak: np.ndarray
+    _plain: dict = field(default_factory=dict, repr=False, compare=False)  # per arm: its values as Python lists
 
-    def views(self, arm: int) -> list[tuple[FrameView, FrameView]]:
-        """Arm ``arm``'s frames as plain values, per frame (camera 1, camera 2)."""
-        cols = [a[:, arm].tolist() for a in (self.visible, self.smear_mm, self.path_mm, self.in_view, self.readable)]
-        peaks = self.shake_peak[arm].tolist()
-        seen = (~np.isnan(self.truth[:, arm, :, 0])).tolist()
-        mean, truth = self.mean[:, arm], self.truth[:, arm]
-        return [tuple(FrameView(mean[c, k], cols[0][c][k], cols[1][c][k], cols[2][c][k], cols[3][c][k], cols[4][c][k],  # type: ignore[misc]
-                                peaks[k], self.blocked_by[arm][k][c], truth[c, k] if seen[c][k] else None)
-                      for c in (0, 1)) for k in range(self.starts.shape[1])]
+    def view(self, arm: int, frame: int, camera: int) -> FrameView:
+        """Camera ``camera`` (0 or 1)'s view of arm ``arm``'s frame ``frame``, as plain values."""
+        plain = self._plain.get(arm)
+        if plain is None:  # the arm's flags and sizes as lists once: cheaper than indexing per frame
+            plain = self._plain[arm] = (
+                [a[:, arm].tolist() for a in (self.visible, self.smear_mm, self.path_mm, self.in_view, self.readable)],
+                self.shake_peak[arm].tolist(), np.isnan(self.truth[:, arm, :, 0]).tolist())
+        (visible, smear, path, in_view, readable), peaks, unseen = plain
+        c, k = camera, frame
+        return FrameView(self.mean[c, arm, k], visible[c][k], smear[c][k], path[c][k], in_view[c][k], readable[c][k],
+                         peaks[k], self.blocked_by[arm][k][c], None if unseen[c][k] else self.truth[c, arm, k])
 
 
-@dataclass(frozen=True)
-class FrameView:
+class FrameView(NamedTuple):
     """One camera's frame of an :class:`ExposureBatch` (mm, rad; ``truth`` None if unseen)."""
 
     mean: np.ndarray
@@ -201,8 +224,8 @@ def expose(
     peaks, rot, move = shakes.sizes()
     shaken = shakes.meets & (peaks >= NEGLIGIBLE_SHAKE)
     # 1. Every arm at rest, and the probes of the arms with small shakes.
-    probed = np.zeros(0, dtype=int)
-    small = np.zeros(shaken.shape, dtype=bool)
+    probed = _NO_ARMS
+    small = shaken
     if tracer.standard is not None and not tracer.bodies.obstacles and shaken.any():
         small = shaken & (rot <= LINEAR_MAX_RAD) & (rot * move <= LINEAR_MAX_CROSS)
         probed = np.flatnonzero(small.any(axis=1))
@@ -211,7 +234,7 @@ def expose(
         poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
     traced = _read(tracer, poses, cameras, slack_rows=n)
     readings, visible, optical = traced.readings, traced.visible, traced.path  # (2, M, 3), (2, M), (2, M)
-    rest_mean = average_readings(readings[:, :n, None, :])  # (2, N, 3): a frame at rest reads this
+    rest_mean = _at_rest(readings[:, :n])  # (2, N, 3): a frame at rest reads this
     mean = np.repeat(rest_mean[:, :, None, :], f, axis=2)  # (2, N, F, 3)
     seen = np.repeat(visible[:, :n, None], f, axis=2)
     smear = np.zeros((2, n, f))
@@ -220,7 +243,7 @@ def expose(
     if len(probed):
         # 2. Small shakes from the derivatives, where no instant or probe can leave the path.
         probe = readings[:, n:].reshape(2, len(probed), 2, 6, 3)  # camera, arm, ±, direction, reading
-        probe_seen = np.all(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
+        probe_seen = np.logical_and.reduce(visible[:, n:].reshape(2, len(probed), 12), axis=(0, 2))
         bound = SLACK_FACTOR * (np.maximum(move[probed], PROBE)
                                 + (traced.reach[probed, None] + 10.0) * np.maximum(rot[probed], PROBE))
         linear[probed] = small[probed] & (bound < traced.slack[probed, None]) & probe_seen[:, None]
@@ -229,13 +252,11 @@ def expose(
             delta = probe[:, :, 0] - probe[:, :, 1]
             delta[..., 2] = fold_cross_angle(delta[..., 2])  # an angle difference across the ±45° fold
             J = np.swapaxes(delta / (2.0 * PROBE), -1, -2)  # (2, P, 3, 6): d reading / d shake
-            rows_of = np.zeros(n, dtype=int)
-            rows_of[probed] = np.arange(len(probed))
-            Jl = J[:, rows_of[la]]  # (2, L, 3, 6)
-            one = np.zeros(len(la), dtype=bool) if shakes.single is None else shakes.single[la, lf]
+            Jl = J[:, np.searchsorted(probed, la)]  # (2, L, 3, 6)
+            one = None if shakes.single is None else shakes.single[la, lf]
             mean_tw = np.zeros((len(la), 6))
             spread = np.zeros((2, len(la)))  # Σ over instants and x, z of the linear deviations²
-            if one.any():  # one oscillation: mean and spread from the wave alone
+            if one is not None and one.any():  # one oscillation: mean and spread from the wave alone
                 assert shakes.wave is not None and shakes.vector is not None
                 w = shakes.wave[la[one], lf[one]]  # (k, 16)
                 v = shakes.vector[la[one]]  # (k, 6)
@@ -244,11 +265,12 @@ def expose(
                 Jv = (Jl[:, one, :2] @ v[None, :, :, None])[..., 0]  # (2, k, 2)
                 w_dev = w - w_mean[:, None]
                 spread[:, one] = np.add.reduce(w_dev * w_dev, axis=1) * np.add.reduce(Jv * Jv, axis=-1)
-            if (~one).any():
-                tw = shakes.of(la[~one], lf[~one])  # (k, 16, 6)
-                mean_tw[~one] = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
-                dev = (tw - mean_tw[~one][:, None])[None] @ np.swapaxes(Jl[:, ~one, :2], -1, -2)  # (2, k, 16, 2)
-                spread[:, ~one] = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
+            other: slice | np.ndarray = slice(None) if one is None else ~one  # frames with a twist of their own
+            if one is None or not one.all():
+                tw = shakes.of(la[other], lf[other])  # (k, 16, 6)
+                mean_tw[other] = np.add.reduce(tw, axis=1) / EXPOSURE_SAMPLES
+                dev = (tw - mean_tw[other][:, None])[None] @ np.swapaxes(Jl[:, other, :2], -1, -2)  # (2, k, 16, 2)
+                spread[:, other] = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
             lin = readings[:, la] + (Jl @ mean_tw[None, :, :, None])[..., 0]
             lin[..., 2] = fold_cross_angle(lin[..., 2])
             mean[:, la, lf] = lin
@@ -273,15 +295,24 @@ def expose(
             EXPOSURE_SAMPLES + 1)
         path[:, arm, frame] = np.where(all_seen, paths, 0.0)
         blocked_rows = [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
-    half = np.array([camera.half_field_mm for camera in cameras])[:, None, None, :]  # (2, 1, 1, 2)
-    centre = np.abs(mean[..., :2])
+    # Half the image (x, z) per camera, and less the edge margin: (2, 2, 1, 1, 2).
+    inside = 1.0 - 2.0 * edge_margin_fraction
+    half = np.array([[c.half_field_mm for c in cameras], [[h * inside for h in c.half_field_mm] for c in cameras]])
     with np.errstate(invalid="ignore"):
-        in_view = seen & np.all(centre <= half, axis=-1)
-        readable = seen & np.all(centre <= half * (1.0 - 2.0 * edge_margin_fraction), axis=-1)
+        in_view, readable = seen & np.logical_and.reduce(np.abs(mean[..., :2]) <= half[:, :, None, None], axis=-1)
     blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
-    truth = np.broadcast_to(readings[:, :n, None, :], (2, n, f, 3))
+    truth = np.repeat(readings[:, :n, None, :], f, axis=2)
     return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth, blocked, path, in_view, readable,
                          np.where(shaken | shakes.meets, peaks, 0.0))
+
+
+def _at_rest(readings: np.ndarray) -> np.ndarray:
+    """:func:`average_readings` of frames (..., 3) that read one instant (at rest): the same
+    floats (a sum of one term, divided by one), without the reductions."""
+    out = readings.copy()
+    four = 4.0 * readings[..., 2]
+    out[..., 2] = fold_cross_angle(0.25 * np.arctan2(np.sin(four), np.cos(four)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -311,14 +342,13 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
                       [h.blocked_by for h in traced.screens], traced.slack, traced.reach)
     T = tracer.box_frame(poses)
     o, d, z = T[:, :3, 3], T[:, :3, 1], T[:, :3, 2]
-    on_path, split, at1, at2, reflected = path = standard.trace(o, d)
-    rows = slice(0, slack_rows)
-    slack, reach = standard.slack(o[rows], d[rows], tuple(a[rows] for a in path))
-    to_split = np.linalg.norm(split - o, axis=1)
+    beams = standard.trace(o, d, slack_rows)
+    on_path = beams.on_path
     z2 = reflect_directions(z, standard.normal)  # the cross's Z arm, mirrored by the splitter
-    readings = np.stack([cameras[0].readings_at(at1, d, z), cameras[1].readings_at(at2, reflected, z2)])
-    paths = np.stack([to_split + np.linalg.norm(at1 - split, axis=1), to_split + np.linalg.norm(at2 - split, axis=1)])
-    visible = np.broadcast_to(on_path, (2, m)).copy()
+    readings = np.concatenate([cameras[0].readings_at(beams.at1, d, z),
+                               cameras[1].readings_at(beams.at2, beams.reflected, z2)]).reshape(2, m, 3)
+    paths = beams.paths
+    visible = np.concatenate([on_path, on_path]).reshape(2, m)
     blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
     if not on_path.all():
         off = ~on_path
@@ -328,7 +358,7 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
         paths[:, off] = np.stack([h.path_mm for h in cast])
         for k, hits in enumerate(cast):
             blocked[k][off] = hits.blocked_by
-    return _Beams(readings, visible, paths, blocked, slack, reach)
+    return _Beams(readings, visible, paths, blocked, beams.slack, beams.reach)
 
 
 def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:

@@ -26,6 +26,7 @@ path is checked once, from the layout; the result is the ray casts' to ~1e-12 mm
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Protocol
 
 import numpy as np
@@ -33,12 +34,14 @@ import numpy as np
 from drivers.sim.box_bodies import BoxBodies, CollisionPart
 from drivers.sim.box_layout import WALL_MM, BoxLayout, reflect_directions
 from drivers.sim.physics import RayHits
+from linecal_env import kinematics_jit
 from linecal_env.rotations import invert_transform
 
 MAX_RANGE_MM = 20_000.0  # further than any cell is long
 RESTART_MM = 1e-6  # continue a ray this far past a splitter hit so it does not hit it again
 NOTHING = "nothing"
 EDGE_MARGIN_MM = 1e-6  # a beam this close to an edge of the standard path is ray-cast instead
+_MARGINS = 18  # edges a beam on the standard path passes (StandardPath.trace)
 
 
 @dataclass(frozen=True)
@@ -66,9 +69,20 @@ class BeamTrace:
 
     screens: tuple[ScreenHits, ScreenHits]
     segments: list[tuple[np.ndarray, np.ndarray]]
-    # For the poses asked for (LaserTracer.trace's slack_rows): StandardPath.slack's slack and reach (mm).
+    # For the poses asked for (LaserTracer.trace's slack_rows): StandardBeams' slack and reach (mm).
     slack: np.ndarray | None = None
     reach: np.ndarray | None = None
+
+
+def compiled_optics() -> ModuleType | None:
+    """The compiled kernels of the simulator's optics (:mod:`drivers.sim._optics_kernels`: the
+    standard path, shake sizes) while numba's compiled path is on (kinematics_jit's switch:
+    numba installed, ``LINECAL_NUMBA`` not 0), else None (the numpy code, the same floats)."""
+    if not kinematics_jit.available():
+        return None
+    from drivers.sim import _optics_kernels
+
+    return _optics_kernels
 
 
 def _box_bounds(part: CollisionPart) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -107,6 +121,9 @@ class StandardPath:
     normal: np.ndarray = field(init=False)  # splitter normal, in-plane axis, centre
     along: np.ndarray = field(init=False)
     centre: np.ndarray = field(init=False)
+    _faces: np.ndarray = field(init=False, repr=False)  # (2, 1): y of the wall's outer and inner face
+    _outer: float = field(init=False, repr=False)
+    _half_sizes: np.ndarray = field(init=False, repr=False)  # (10, 1), see __post_init__
 
     def __post_init__(self) -> None:
         L = self.layout
@@ -116,6 +133,14 @@ class StandardPath:
         object.__setattr__(self, "normal", L.splitter_normal)
         object.__setattr__(self, "along", L.splitter_axes[0])
         object.__setattr__(self, "centre", L.splitter_centre)
+        outer, inner, wx, wz = self.window
+        (hx, hz), (hu, hv), m = self.screen_half, self.plate_half, EDGE_MARGIN_MM
+        object.__setattr__(self, "_faces", np.array([[outer], [inner]]))
+        object.__setattr__(self, "_outer", outer)
+        # Half sizes less the margin of what trace() measures across: the window at both faces
+        # (x, z), the plate (along, z), screen 1 (x, z), screen 2 (y, z).
+        object.__setattr__(self, "_half_sizes", np.array([[wx - m], [wz - m], [wx - m], [wz - m], [hu - m], [hv - m],
+                                                          [hx - m], [hz - m], [hx - m], [hz - m]]))
 
     @classmethod
     def of(cls, bodies: BoxBodies) -> StandardPath | None:
@@ -144,63 +169,89 @@ class StandardPath:
                         return None  # the part could be in the way
         return cls(layout, lo, hi, float(screen2.centre[0]), y2)
 
-    def trace(self, o: np.ndarray, d: np.ndarray):
-        """Beams from origins o along unit directions d (M, 3): a mask (M,) of those on the
-        path and, for all, the splitter point, both screen points (M, 3) and the reflected
-        direction (M, 3) (meaningless where the mask is False)."""
-        m = EDGE_MARGIN_MM
-        outer, inner, wx, wz = self.window
-        hx, hz = self.screen_half
-        hu, hv = self.plate_half
+    def trace(self, o: np.ndarray, d: np.ndarray, slack_rows: int = 0) -> StandardBeams:
+        """Beams from origins o along unit directions d (M, 3): which are on the path and, for
+        all (meaningless where off it), the splitter point, both screen points, the reflected
+        direction and the legs' lengths; with the slack of the first ``slack_rows`` beams.
+
+        With numba (the ``fast`` extra, :func:`linecal_env.kinematics_jit.available`) the
+        elementwise arithmetic runs compiled (:mod:`drivers.sim._optics_kernels`): the same
+        floats as this numpy code, in a fifth of the time for a step's few beams."""
+        kernels = compiled_optics()
+        if kernels is None:
+            return self._trace_numpy(o, d, slack_rows)
+        n, u = self.normal, self.along
+        dn = d @ n  # the products by numpy, as _trace_numpy computes them
+        t, split, q, at1, r, at2 = kernels.path_points(o, d, dn, (self.centre - o) @ n, n, self.centre, self.screen2_x)
+        ok, legs, slack = kernels.path_margins(o, d, dn, t, split, q, q @ u, q[:slack_rows] @ u, at1, r, at2,
+                                               self._faces, self._half_sizes, self._outer, self.lo, self.hi,
+                                               self.screen2_y, MAX_RANGE_MM)
+        return StandardBeams(ok, split, at1, at2, r, legs, slack)
+
+    def _trace_numpy(self, o: np.ndarray, d: np.ndarray, slack_rows: int) -> StandardBeams:
+        """:meth:`trace` in numpy (the reference)."""
         n, u, centre = self.normal, self.along, self.centre
         with np.errstate(divide="ignore", invalid="ignore"):
             dy = d[:, 1]
-            ok = (dy > 0.0) & (o[:, 1] < outer)
-            for y in (outer, inner):  # both faces of the front wall, in the window
-                s = (y - o[:, 1]) / dy
-                ok &= (np.abs(o[:, 0] + s * d[:, 0]) < wx - m) & (np.abs(o[:, 2] + s * d[:, 2]) < wz - m)
+            s = (self._faces - o[:, 1]) / dy  # (2, M): to both faces of the front wall
+            window = o[:, 0::2].T + s[:, None] * d[:, 0::2].T  # (2, 2, M): face, x/z, beam
             dn = d @ n
-            s = ((centre - o) @ n) / dn
-            ok &= (s > 0.0) & (s <= MAX_RANGE_MM)
-            split = o + s[:, None] * d
+            t = ((centre - o) @ n) / dn
+            split = o + t[:, None] * d
             q = split - centre
-            ok &= (np.abs(q @ u) < hu - m) & (np.abs(q[:, 2]) < hv - m)
-            ok &= np.all((split > self.lo) & (split < self.hi), axis=1) & (split[:, 1] < 0.0)
             at1 = split + (-split[:, 1] / dy)[:, None] * d  # transmitted, onto y = 0
-            ok &= (np.abs(at1[:, 0]) < hx - m) & (np.abs(at1[:, 2]) < hz - m)
             r = d - 2.0 * dn[:, None] * n
             at2 = split + ((self.screen2_x - split[:, 0]) / r[:, 0])[:, None] * r  # reflected, onto x = screen2_x
-            ok &= (r[:, 0] > 0.0) & (np.abs(at2[:, 1] - self.screen2_y) < hx - m) & (np.abs(at2[:, 2]) < hz - m)
-        return ok, split, at1, at2, r
+            # How far each beam is inside each edge it must pass (rows: _MARGINS), then what
+            # else must be positive on the path: the beam's y direction, the splitter's
+            # distance along it and the reflected beam's x direction.
+            across = np.concatenate([window.reshape(4, -1), (q @ u)[None], q[None, :, 2], at1[:, 0::2].T,
+                                     at2[None, :, 1] - self.screen2_y, at2[None, :, 2]])
+            positive = np.concatenate([self._half_sizes - np.abs(across), self._outer - o[None, :, 1], -split[None, :, 1],
+                                       (split - self.lo).T, (self.hi - split).T, dy[None], t[None], r[None, :, 0]])
+            ok = np.logical_and.reduce(positive > 0.0, axis=0) & (t <= MAX_RANGE_MM)
+            legs = np.concatenate([split - o, at1 - split, at2 - split]).reshape(3, -1, 3)
+            legs = np.sqrt(np.add.reduce(legs * legs, axis=2))  # np.linalg.norm's arithmetic, (3, M)
+            k = slice(0, slack_rows)
+            slack = positive[:_MARGINS, k]
+            if slack_rows:
+                # The plate's in-plane margin again from a product of these rows alone: BLAS
+                # rounds a row of a product differently with the number of rows.
+                slack = slack.copy()
+                slack[4] = self._half_sizes[4] - np.abs(q[k] @ u)
+            # Beams nearly along a plane (the wall faces, the plate, the screens) are left to
+            # the ray casts: their hit points move too much for a small change of direction.
+            steep = (dy[k] > 0.1) & (np.abs(dn[k]) > 0.1) & (r[k, 0] > 0.1)
+            slack = np.where(ok[k] & steep, slack.min(axis=0), -np.inf)
+        return StandardBeams(ok, split, at1, at2, r, legs, slack)
 
-    def slack(self, o: np.ndarray, d: np.ndarray, traced: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """How far (mm) beams (M, 3) are inside every edge of the path — the smallest margin of
-        :meth:`trace`'s tests, −inf for beams off the path or nearly parallel to a part — and
-        how far they travel to the farther screen (mm). A beam moved by less than the slack
-        at every plane it crosses stays on the path. ``traced``: :meth:`trace`'s result for
-        these beams, if at hand."""
-        ok, split, at1, at2, r = self.trace(o, d) if traced is None else traced
-        outer, inner, wx, wz = self.window
-        hx, hz = self.screen_half
-        hu, hv = self.plate_half
-        m = EDGE_MARGIN_MM
-        with np.errstate(divide="ignore", invalid="ignore"):
-            dy = d[:, 1]
-            slacks = [outer - o[:, 1]]
-            for y in (outer, inner):
-                s = (y - o[:, 1]) / dy
-                slacks += [wx - m - np.abs(o[:, 0] + s * d[:, 0]), wz - m - np.abs(o[:, 2] + s * d[:, 2])]
-            q = split - self.centre
-            slacks += [hu - m - np.abs(q @ self.along), hv - m - np.abs(q[:, 2]), -split[:, 1]]
-            slacks += list((split - self.lo).T) + list((self.hi - split).T)
-            slacks += [hx - m - np.abs(at1[:, 0]), hz - m - np.abs(at1[:, 2]),
-                       hx - m - np.abs(at2[:, 1] - self.screen2_y), hz - m - np.abs(at2[:, 2])]
-            out = np.min(np.stack(slacks), axis=0)
-        # Beams nearly along a plane (the wall faces, the plate, the screens) are left to the
-        # ray casts: their hit points move too much for a small change of direction.
-        steep = (dy > 0.1) & (np.abs(d @ self.normal) > 0.1) & (r[:, 0] > 0.1)
-        reach = np.linalg.norm(split - o, axis=1) + np.linalg.norm(at2 - split, axis=1)
-        return np.where(ok & steep, out, -np.inf), reach
+
+@dataclass(frozen=True)
+class StandardBeams:
+    """Beams on the standard path (:meth:`StandardPath.trace`), box frame, mm: ``on_path``
+    (M,); the splitter point ``split``, screen points ``at1``, ``at2`` and the reflected
+    direction ``reflected`` (M, 3); ``legs`` (3, M) the lengths laser → splitter → screen 1,
+    screen 2; ``slack`` (S,) of the first S beams: how far they are inside every edge of the
+    path, −inf off it or nearly parallel to a part (a beam moved by less than the slack at
+    every plane it crosses stays on the path)."""
+
+    on_path: np.ndarray
+    split: np.ndarray
+    at1: np.ndarray
+    at2: np.ndarray
+    reflected: np.ndarray
+    legs: np.ndarray
+    slack: np.ndarray
+
+    @property
+    def paths(self) -> np.ndarray:
+        """Optical paths (2, M) laser → screen 1, screen 2 (mm)."""
+        return self.legs[0] + self.legs[1:]
+
+    @property
+    def reach(self) -> np.ndarray:
+        """How far (mm) the first S beams travel to the farther screen (screen 2)."""
+        return self.legs[0, : len(self.slack)] + self.legs[2, : len(self.slack)]
 
 
 class RayCaster(Protocol):
@@ -259,19 +310,14 @@ class LaserTracer:
             return BeamTrace(cast.screens, cast.segments, np.full(slack_rows, -np.inf), np.zeros(slack_rows))
         T = self._box_from_base @ poses
         o, d = T[:, :3, 3], T[:, :3, 1]
-        traced = self.standard.trace(o, d)
-        on_path, split, at1, at2, reflected = traced
-        slack = reach = None
-        if slack_rows:
-            k = slice(0, slack_rows)
-            slack, reach = self.standard.slack(o[k], d[k], tuple(a[k] for a in traced))
+        traced = self.standard.trace(o, d, slack_rows)
+        on_path, split, at1, at2 = traced.on_path, traced.split, traced.at1, traced.at2
         arm_x, arm_z = T[:, :3, 0], T[:, :3, 2]
         n_box = self.bodies.layout.splitter_normal
-        to_split = np.linalg.norm(split - o, axis=1)
+        paths = traced.paths
         standard = [
-            (at1, d, arm_x, arm_z, to_split + np.linalg.norm(at1 - split, axis=1)),
-            (at2, reflected, reflect_directions(arm_x, n_box), reflect_directions(arm_z, n_box),
-             to_split + np.linalg.norm(at2 - split, axis=1)),
+            (at1, d, arm_x, arm_z, paths[0]),
+            (at2, traced.reflected, reflect_directions(arm_x, n_box), reflect_directions(arm_z, n_box), paths[1]),
         ]
         if on_path.all():
             screens = tuple(ScreenHits(np.ones(len(T), dtype=bool), p, dd, ax, az, path,
@@ -286,6 +332,7 @@ class LaserTracer:
                         (split_w, at2[0] @ W[:3, :3].T + W[:3, 3])]
         else:
             segments = cast.segments
+        slack, reach = (traced.slack, traced.reach) if slack_rows else (None, None)
         return BeamTrace(screens, segments, slack, reach)  # type: ignore[arg-type]
 
     @staticmethod

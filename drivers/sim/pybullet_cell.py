@@ -54,7 +54,7 @@ from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, pl
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
-from drivers.sim.exposure import FRAME_BATCH, FrameView, Shakes, expose, frame_shakes, frame_starts
+from drivers.sim.exposure import FRAME_BATCH, ExposureBatch, FrameView, Shakes, expose, frame_shakes, frame_starts
 from drivers.sim.faults import FaultInjector, camera_timeout
 from drivers.sim.laser import LaserTracer
 from drivers.sim.physics import PhysicsClient
@@ -71,6 +71,7 @@ FLOOR_RGBA = (0.78, 0.78, 0.76, 1.0)
 BEAM_RGB = (255, 30, 30)  # the beam drawn onto render() output
 STREAMS = ("robot", "vibration", "camera1", "camera2", "faults")
 POINT_STREAMS = ("robot", "camera1", "camera2", "faults")  # drawn afresh for every point (begin_point)
+_CAMERA_STREAMS = ("camera1", "camera2")
 
 
 class CellClosedError(BackendError):
@@ -213,8 +214,8 @@ class PyBulletCell(Backend):
         self._laser_block: int | None = None
         self._transmission = 1.0  # of the laser light that reaches the screens (dim_laser)
         self._q_true = self.controller.joints
-        # Frames computed ahead, by exposure time and then start (both cameras' views of each).
-        self._exposures: dict[float, dict[float, tuple[FrameView, FrameView]]] = {}
+        # Frames computed ahead, by exposure time: the batch and its frames' index by start.
+        self._exposures: dict[float, tuple[ExposureBatch, dict[float, int]]] = {}
         self._last_stop = -np.inf  # at rest since long ago
         self.speed_percent = motion.speed_percent
         self._exposure_s = [float(self.config.cameras.exposure_s)] * 2
@@ -328,11 +329,10 @@ class PyBulletCell(Backend):
         seen = self._exposure(t0, camera, exposure)
         c = camera - 1
         self.clock.advance(exposure)
-        frame = CameraFrame(camera=camera, time=self.clock.now)
-        frame.truth = None if seen.truth is None else seen.truth.copy()
-        frame.info = {"visible": seen.visible, "blocked_by": seen.blocked_by, "shake_peak": seen.shake_peak,
-                      "smear_mm": seen.smear_mm, "mode": self.config.readings.mode, "exposure_s": exposure}
-        rng = self._streams[f"camera{camera}"]
+        frame = CameraFrame(camera=camera, time=self.clock.now, truth=None if seen.truth is None else seen.truth.copy(),
+                            info={"visible": seen.visible, "blocked_by": seen.blocked_by, "shake_peak": seen.shake_peak,
+                                  "smear_mm": seen.smear_mm, "mode": self.config.readings.mode, "exposure_s": exposure})
+        rng = self._streams[_CAMERA_STREAMS[c]]
         if self.config.readings.mode == "analytic":
             noise = rng.normal(size=3) * self.reading_sigma[c]
             frame.reading = seen.mean + noise if seen.readable else None
@@ -355,7 +355,7 @@ class PyBulletCell(Backend):
         taken in turn with the other's (auto-exposure may set the two apart)."""
         cam = self.config.cameras
         ahead = self._exposures.get(exposure_s)
-        if ahead is None or t0 not in ahead:
+        if ahead is None or t0 not in ahead[1]:
             # Ray-cast through PyBullet only when obstacles are in the cell; the box's own parts
             # are traced in numpy.
             tracer = self.tracer if self.bodies.obstacles else self.box_tracer
@@ -374,8 +374,8 @@ class PyBulletCell(Backend):
                            self.config.readings.edge_margin_fraction)
             for old in [e for e in self._exposures if e not in self._exposure_s]:
                 del self._exposures[old]  # for an exposure time no camera has any more
-            ahead = self._exposures[exposure_s] = dict(zip(starts, batch.views(0)))
-        return ahead[t0][camera - 1]
+            ahead = self._exposures[exposure_s] = batch, {t: k for k, t in enumerate(starts)}
+        return ahead[0].view(0, ahead[1][t0], camera - 1)
 
     # -- ExposureControl ------------------------------------------------------------------------
     @_serialised
