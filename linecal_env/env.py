@@ -170,6 +170,7 @@ class LineCalEnv(gym.Env):
         self._point = 0
         self._target = BoxReading(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._last_obs = np.zeros(6, dtype=np.float32)
+        self._last_joints = np.full(6, np.nan)  # the controller's last answer (rad)
 
     # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -198,7 +199,7 @@ class LineCalEnv(gym.Env):
             self._fail(exc.reason, str(exc))
             return self._last_obs, self._info(None, success=False)
         reading = self._read_both()
-        if reading is None:
+        if reading is None or not self._ask_joints():
             return self._last_obs, self._info(None, success=False)
         obs, success = self._observe(reading)
         return obs, self._info(reading, success=success)
@@ -225,7 +226,7 @@ class LineCalEnv(gym.Env):
             return self._last_obs, self.session.step_reward(None, False), True, False, self._info(None, success=False)
         self._steps += 1
         reading = self._read_both()
-        if reading is None:
+        if reading is None or not self._ask_joints():
             return self._last_obs, self.session.step_reward(None, False), True, False, self._info(None, success=False)
         obs, success = self._observe(reading)
         reward = self.session.step_reward(obs, success)
@@ -423,13 +424,23 @@ class LineCalEnv(gym.Env):
         self._quality = fused
         return BoxReading.from_cameras(fused[0].mean, fused[1].mean)
 
+    def _ask_joints(self) -> bool:
+        """Ask the controller for its joints (kept for :meth:`_info`); False, with the failure
+        recorded, if it cannot answer (a reading without its joints is no pose to store)."""
+        try:
+            self._last_joints = self.backend.joints().copy()
+        except BackendError as exc:
+            self._fail(exc.reason, f"joints: {exc}")
+            return False
+        return True
+
     def _info(self, reading: BoxReading | None, success: bool) -> dict:
         failed = reading is None
         info = {
-            "is_success": bool(success),
+            "is_success": bool(success) and not failed,
             "point": self._point,
             "roll_deg": self._roll,
-            "joints": self.backend.joints().copy(),
+            "joints": self._last_joints.copy(),  # read with the reading; after a failure, the last known
             "moves": self._moves,
             "images": self._images,
             "steps": self._steps,

@@ -98,7 +98,8 @@ def test_resume_after_kill_9_loses_and_duplicates_nothing(tmp_path):
         keys = [(p["set_id"], p["line"], p["roll"], p["point"]) for p in store.poses()]
         assert len(keys) == len(set(keys)) == store.count_sets("done") * len(ROLLS) * POINTS
         assert store.count_sets("done") == SETS
-        assert any(e["kind"] == "resume" for e in store.events()) or len(stored_before) == 0
+        # (a loaded machine may kill every run before its first pose: nothing to resume then)
+        assert any(e["kind"] == "resume" for e in store.events()) or not any(stored_before)
 
 
 def test_faults_are_survived_and_logged(tmp_path):
