@@ -264,3 +264,30 @@ def test_env_settings_beyond_the_backends_jog_limits_are_refused():
         assert np.linalg.norm(moved[:3, 3]) == pytest.approx(2.0, rel=1e-6)
     finally:
         cell.close()
+
+
+def test_a_connection_lost_when_the_joints_are_asked_fails_the_point_and_raises_nothing(monkeypatch):
+    """The joints are asked for with every reading; a lost link there is a failure the campaign
+    acts on (reconnect, retry), not an exception out of reset or step."""
+    e = make_sim_env(points=4, cell_overrides=SMALL)
+    try:
+        _, info = e.reset(seed=0, options={"point": 1, "roll": 0.0})
+        assert info["read_failure"] is None
+        known = info["joints"]
+        read = e._read_both
+
+        def read_then_lose_the_link(*args, **kwargs):
+            monkeypatch.setattr(e, "_read_both", read)
+            reading = read(*args, **kwargs)
+            e.backend.lose_connection()  # the simulated controller's own fault: its next call raises
+            return reading
+
+        monkeypatch.setattr(e, "_read_both", read_then_lose_the_link)
+        _, _, terminated, _, info = e.step(np.zeros(6, dtype=np.float32))
+        assert terminated and not info["is_success"] and info["read_failure"] is Failure.CONNECTION_LOST
+        assert "joints" in info["read_failure_detail"]
+        np.testing.assert_array_equal(info["joints"], known)  # the last the controller said
+        _, info = e.reset(options={"point": 1, "roll": 0.0})  # the link is back
+        assert info["read_failure"] is None and np.all(np.isfinite(info["joints"]))
+    finally:
+        e.close()
