@@ -171,6 +171,7 @@ class LineCalEnv(gym.Env):
         self._target = BoxReading(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._last_obs = np.zeros(6, dtype=np.float32)
         self._last_joints = np.full(6, np.nan)  # the controller's last answer (rad)
+        self._joints_asked = False  # in this reset or step
 
     # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -188,6 +189,7 @@ class LineCalEnv(gym.Env):
         self._target = self._episode_target(options.get("target"))
         self._reset_counters()
         self._last_obs = np.zeros(6, dtype=np.float32)
+        self._joints_asked = False
         self.session.acceptance = self._acceptance()  # settings may have changed between episodes
         try:
             if self.session.nominal(self._roll) is None:
@@ -208,6 +210,7 @@ class LineCalEnv(gym.Env):
         action = np.asarray(action, dtype=float).reshape(6)
         if not np.isfinite(action).all():
             raise ValueError("action contains NaN or infinity")
+        self._joints_asked = False
         if self.session.nominal(self._roll) is None:
             # The reset could not take this roll's nominal reading: there is no constraint to
             # adjust to, so the episode is over before anything moves.
@@ -432,7 +435,20 @@ class LineCalEnv(gym.Env):
         except BackendError as exc:
             self._fail(exc.reason, f"joints: {exc}")
             return False
+        finally:
+            self._joints_asked = True
         return True
+
+    def _joints_for_info(self) -> np.ndarray:
+        """The joints the step's info reports: asked once per reset or step (after a failure
+        too: where the arm stopped), the last known if the controller cannot say."""
+        if not self._joints_asked:
+            self._joints_asked = True
+            try:
+                self._last_joints = self.backend.joints().copy()
+            except BackendError:
+                pass  # the step's own failure is what the info reports
+        return self._last_joints.copy()
 
     def _info(self, reading: BoxReading | None, success: bool) -> dict:
         failed = reading is None
@@ -440,7 +456,7 @@ class LineCalEnv(gym.Env):
             "is_success": bool(success) and not failed,
             "point": self._point,
             "roll_deg": self._roll,
-            "joints": self._last_joints.copy(),  # read with the reading; after a failure, the last known
+            "joints": self._joints_for_info(),
             "moves": self._moves,
             "images": self._images,
             "steps": self._steps,
