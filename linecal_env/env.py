@@ -203,7 +203,11 @@ class LineCalEnv(gym.Env):
         reading = self._read_both()
         if reading is None or not self._ask_joints():
             return self._last_obs, self._info(None, success=False)
-        obs, success = self._observe(reading)
+        try:
+            obs, success = self._observe(reading)  # asks the controller for the pose on acceptance
+        except BackendError as exc:
+            self._fail(exc.reason, str(exc))
+            return self._last_obs, self._info(None, success=False)
         return obs, self._info(reading, success=success)
 
     def step(self, action):
@@ -231,7 +235,11 @@ class LineCalEnv(gym.Env):
         reading = self._read_both()
         if reading is None or not self._ask_joints():
             return self._last_obs, self.session.step_reward(None, False), True, False, self._info(None, success=False)
-        obs, success = self._observe(reading)
+        try:
+            obs, success = self._observe(reading)
+        except BackendError as exc:
+            self._fail(exc.reason, str(exc))
+            return self._last_obs, self.session.step_reward(None, False), True, False, self._info(None, success=False)
         reward = self.session.step_reward(obs, success)
         truncated = not success and self._steps >= self.settings.max_steps
         return obs, reward, success, truncated, self._info(reading, success=success)
