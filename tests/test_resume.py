@@ -114,14 +114,15 @@ def run_reference(folder: Path, readings: str, **changes) -> tuple[dict, float]:
     return contents(db), collected
 
 
-def interrupt(path: Path, db: Path, sig: int, after_s: float) -> int:
+def interrupt(path: Path, db: Path, sig: int, after_s: float, after_first_pose: bool = False) -> int:
     """Start the night and send it ``sig``: a SIGKILL ``after_s`` s after the night started
     (its start/resume event: imports and the cell are ready); a polite signal (SIGTERM,
-    SIGINT) ``after_s`` s after this run stored its first pose, so that it arrives mid-night.
+    SIGINT), or any signal with ``after_first_pose``, ``after_s`` s after this run stored its
+    first pose, so that it arrives mid-night however loaded the machine is.
     Returns the exit code (negative: killed by that signal)."""
     events, poses = events_count(db), stored_poses(db)
     proc = subprocess.Popen(night(path), env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    if sig == signal.SIGKILL:
+    if sig == signal.SIGKILL and not after_first_pose:
         wait_for(proc, lambda: events_count(db) > events)
     else:
         wait_for(proc, lambda: stored_poses(db) > poses)
@@ -245,7 +246,7 @@ def test_killed_five_times_then_sigterm_and_ctrl_c_ends_as_the_uninterrupted_nig
     replays = [e["message"] for e in resumed["events"] if e["kind"] == "replay"]
     assert replays and all("restored" in m for m in replays), replays
     # Where the kills land depends on the machine's load; a kill in the middle of a point is
-    # exercised by the rendered test below (a kill at half the night, most likely inside a point).
+    # exercised by the rendered test below (half a point after its first stored pose).
 
 
 def test_rendered_night_killed_mid_point_ends_as_the_uninterrupted_night(tmp_path):
@@ -253,7 +254,9 @@ def test_rendered_night_killed_mid_point_ends_as_the_uninterrupted_night(tmp_pat
     reference, wall = run_reference(tmp_path / "reference", "rendered", sets=1)
     path = write_config(tmp_path / "interrupted", "rendered", sets=1)
     db = tmp_path / "interrupted" / "out" / "campaign.sqlite"
-    code = interrupt(path, db, signal.SIGKILL, after_s=0.5 * wall)
+    # Half a point's time after the first stored pose: most likely inside the second point, and
+    # timed against this run's progress, not its start, so that load cannot move it before the first.
+    code = interrupt(path, db, signal.SIGKILL, after_s=0.5 * wall / len(reference["poses"]), after_first_pose=True)
     assert code == -signal.SIGKILL
     assert 0 < stored_poses(db) < len(reference["poses"])
     done = subprocess.run(night(path), env=ENV, capture_output=True, text=True, timeout=300)
