@@ -203,11 +203,7 @@ class LineCalEnv(gym.Env):
         reading = self._read_both()
         if reading is None or not self._ask_joints():
             return self._last_obs, self._info(None, success=False)
-        try:
-            obs, success = self._observe(reading)  # asks the controller for the pose on acceptance
-        except BackendError as exc:
-            self._fail(exc.reason, str(exc))
-            return self._last_obs, self._info(None, success=False)
+        obs, success = self._observe(reading)
         return obs, self._info(reading, success=success)
 
     def step(self, action):
@@ -235,11 +231,7 @@ class LineCalEnv(gym.Env):
         reading = self._read_both()
         if reading is None or not self._ask_joints():
             return self._last_obs, self.session.step_reward(None, False), True, False, self._info(None, success=False)
-        try:
-            obs, success = self._observe(reading)
-        except BackendError as exc:
-            self._fail(exc.reason, str(exc))
-            return self._last_obs, self.session.step_reward(None, False), True, False, self._info(None, success=False)
+        obs, success = self._observe(reading)
         reward = self.session.step_reward(obs, success)
         truncated = not success and self._steps >= self.settings.max_steps
         return obs, reward, success, truncated, self._info(reading, success=success)
@@ -361,12 +353,13 @@ class LineCalEnv(gym.Env):
         return BoxReading.from_target(target)
 
     def _observe(self, reading: BoxReading) -> tuple[np.ndarray, bool]:
-        """Observation of an absolute reading; an accepted pose is remembered for the next points."""
+        """Observation of an absolute reading; an accepted pose (the nominal FK of the joints
+        just read with it, as :meth:`Backend.tool_pose` would answer) is remembered for the next points."""
         obs = (self.session.relative(reading, self._roll) - self._target).observation()
         self._last_obs = obs
         success = self.session.accepts(obs)
         if success:
-            self.session.accept(self._roll, self._point, self.backend.tool_pose())
+            self.session.accept(self._roll, self._point, self.backend.robot.fk(self._last_joints))
         return obs, success
 
     def _approach(self, T_target: np.ndarray, jog: bool = False, planned: np.ndarray | None = None) -> None:
@@ -438,24 +431,27 @@ class LineCalEnv(gym.Env):
     def _ask_joints(self) -> bool:
         """Ask the controller for its joints (kept for :meth:`_info`); False, with the failure
         recorded, if it cannot answer (a reading without its joints is no pose to store)."""
+        failed = self._query_joints()
+        if failed is not None:
+            self._fail(failed.reason, f"joints: {failed}")
+        return failed is None
+
+    def _query_joints(self) -> BackendError | None:
+        """Ask the controller for its joints once in this reset or step; they are kept in
+        ``_last_joints`` (rad). Returns what stopped the answer, if anything."""
+        self._joints_asked = True
         try:
             self._last_joints = self.backend.joints().copy()
         except BackendError as exc:
-            self._fail(exc.reason, f"joints: {exc}")
-            return False
-        finally:
-            self._joints_asked = True
-        return True
+            return exc
+        return None
 
     def _joints_for_info(self) -> np.ndarray:
         """The joints the step's info reports: asked once per reset or step (after a failure
-        too: where the arm stopped), the last known if the controller cannot say."""
+        too: where the arm stopped), the last known if the controller cannot say (the step's
+        own failure is what the info reports)."""
         if not self._joints_asked:
-            self._joints_asked = True
-            try:
-                self._last_joints = self.backend.joints().copy()
-            except BackendError:
-                pass  # the step's own failure is what the info reports
+            self._query_joints()
         return self._last_joints.copy()
 
     def _info(self, reading: BoxReading | None, success: bool) -> dict:
