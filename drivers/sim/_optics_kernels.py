@@ -120,3 +120,187 @@ def twist_sizes(tw: np.ndarray) -> tuple:
                 rot2 = max(rot2, (x[3] * x[3] + x[4] * x[4]) + x[5] * x[5])
             peak[a, b], move[a, b], rot[a, b] = largest, math.sqrt(move2), math.sqrt(rot2)
     return peak, move, rot
+
+
+@jit
+def shake_classes(meets: np.ndarray, peaks: np.ndarray, rot: np.ndarray, move: np.ndarray, negligible: float,
+                  max_rad: float, max_cross: float, on_standard: bool) -> tuple:
+    """Per frame (N, F): ``shaken`` (meets a shake of at least ``negligible``) and ``small``
+    (shaken, and linear by the bounds: every shaken frame where the path is not standard), and
+    the arms with a small frame (expose's step 1)."""
+    n, f = meets.shape
+    shaken = np.empty((n, f), dtype=np.bool_)
+    small = np.empty((n, f), dtype=np.bool_)
+    any_shaken = False
+    for a in range(n):
+        for k in range(f):
+            shaken[a, k] = meets[a, k] and peaks[a, k] >= negligible
+            any_shaken = any_shaken or shaken[a, k]
+    probed = np.empty(n, dtype=np.int64)
+    count = 0
+    for a in range(n):
+        has = False
+        for k in range(f):
+            if on_standard and any_shaken:
+                small[a, k] = shaken[a, k] and rot[a, k] <= max_rad and rot[a, k] * move[a, k] <= max_cross
+            else:
+                small[a, k] = shaken[a, k]
+            has = has or small[a, k]
+        if has and on_standard and any_shaken:
+            probed[count] = a
+            count += 1
+    return shaken, small, probed[:count]
+
+
+@jit
+def linear_frames(readings: np.ndarray, visible: np.ndarray, optical: np.ndarray, rest_mean: np.ndarray,
+                  slack: np.ndarray, reach: np.ndarray, f: int, probed: np.ndarray, small: np.ndarray,
+                  move: np.ndarray, rot: np.ndarray, twist: np.ndarray, slack_factor: float, probe: float) -> tuple:
+    """expose's step 2 up to the products: from both cameras' readings (2, M, 3), visibility and
+    optical paths (2, M) of the N rest beams and then 12 probes per probed arm, the frames at rest
+    (``mean`` (2, N, F, 3), ``seen``, ``smear`` (zero), ``path`` (2, N, F)), which frames are
+    ``linear`` (N, F) and, for those (la, lf in row-major order), the derivatives' differences
+    over 2h ``D`` (2, P, 6, 3), the index of each one's arm among the probed, its mean shake
+    (L, 6) and the shake less its mean (L, 16, 6)."""
+    n = rest_mean.shape[1]
+    p = probed.shape[0]
+    mean = np.empty((2, n, f, 3))
+    seen = np.empty((2, n, f), dtype=np.bool_)
+    smear = np.zeros((2, n, f))
+    path = np.empty((2, n, f))
+    for c in range(2):
+        for a in range(n):
+            for k in range(f):
+                for j in range(3):
+                    mean[c, a, k, j] = rest_mean[c, a, j]  # np.repeat(rest_mean[:, :, None, :], f, axis=2)
+                seen[c, a, k] = visible[c, a]
+                path[c, a, k] = optical[c, a] if visible[c, a] else 0.0  # np.where(seen, optical[:, :n, None], 0.0)
+    linear = np.zeros((n, f), dtype=np.bool_)
+    for i in range(p):
+        a = probed[i]
+        probe_seen = True  # np.logical_and.reduce(visible[:, n:].reshape(2, P, 12), axis=(0, 2))
+        for c in range(2):
+            for j in range(12):
+                probe_seen = probe_seen and visible[c, n + 12 * i + j]
+        for k in range(f):
+            # bound = SLACK_FACTOR * (max(move, PROBE) + (reach + 10.0) * max(rot, PROBE))
+            bound = slack_factor * (max(move[a, k], probe) + (reach[a] + 10.0) * max(rot[a, k], probe))
+            linear[a, k] = small[a, k] and bound < slack[a] and probe_seen
+    D = np.empty((2, p, 6, 3))
+    two_h = 2.0 * probe
+    quarter = 0.25 * np.pi
+    turn = 0.5 * np.pi
+    for c in range(2):
+        for i in range(p):
+            for s in range(6):
+                plus, minus = n + 12 * i + s, n + 12 * i + 6 + s  # probe[:, :, 0] - probe[:, :, 1]
+                for j in range(3):
+                    d = readings[c, plus, j] - readings[c, minus, j]
+                    if j == 2:  # fold_cross_angle: -((-x + π/4) % (π/2) - π/4)
+                        d = -((-d + quarter) % turn - quarter)
+                    D[c, i, s, j] = d / two_h
+    count = 0
+    for a in range(n):
+        for k in range(f):
+            if linear[a, k]:
+                count += 1
+    la = np.empty(count, dtype=np.int64)
+    lf = np.empty(count, dtype=np.int64)
+    row = np.empty(count, dtype=np.int64)  # np.searchsorted(probed, la)
+    mean_tw = np.empty((count, 6))
+    centred = np.empty((count, twist.shape[2], 6))
+    samples = twist.shape[2]
+    m = 0
+    for i in range(p):  # probed is ascending: la in row-major order
+        a = probed[i]
+        for k in range(f):
+            if linear[a, k]:
+                la[m], lf[m], row[m] = a, k, i
+                for j in range(6):  # np.add.reduce(tw, axis=1) / 16: the instants summed in order
+                    total = twist[a, k, 0, j]
+                    for s in range(1, samples):
+                        total += twist[a, k, s, j]
+                    mean_tw[m, j] = total / samples
+                for s in range(samples):
+                    for j in range(6):
+                        centred[m, s, j] = twist[a, k, s, j] - mean_tw[m, j]
+                m += 1
+    return mean, seen, smear, path, linear, D, la, lf, row, mean_tw, centred
+
+
+@jit
+def finish_frames(mean: np.ndarray, smear: np.ndarray, seen: np.ndarray, readings: np.ndarray, la: np.ndarray,
+                  lf: np.ndarray, moved: np.ndarray, spread: np.ndarray, samples: int, half: np.ndarray) -> tuple:
+    """expose after the products: the linear frames' mean (rest reading + J · mean shake
+    ``moved`` (2, L, 3), its angle folded) and smear from ``spread`` (2, L) (in place), then every
+    frame's ``in_view`` and ``readable`` (2, N, F) by the half fields ``half`` (2, 2, 2) (whole,
+    inside the edge margin; camera; x, z) and ``truth`` (2, N, F, 3), the rest readings."""
+    quarter = 0.25 * np.pi
+    turn = 0.5 * np.pi
+    for c in range(2):
+        for m in range(la.shape[0]):
+            a, k = la[m], lf[m]
+            for j in range(3):
+                v = readings[c, a, j] + moved[c, m, j]  # readings[:, la] + (Jl @ mean_tw)
+                if j == 2:
+                    v = -((-v + quarter) % turn - quarter)
+                mean[c, a, k, j] = v
+            smear[c, a, k] = math.sqrt(0.5 * spread[c, m] / samples)
+    _, n, f = seen.shape
+    in_view = np.empty((2, n, f), dtype=np.bool_)
+    readable = np.empty((2, n, f), dtype=np.bool_)
+    truth = np.empty((2, n, f, 3))
+    for c in range(2):
+        for a in range(n):
+            for k in range(f):
+                x, z = abs(mean[c, a, k, 0]), abs(mean[c, a, k, 1])
+                in_view[c, a, k] = seen[c, a, k] and x <= half[0, c, 0] and z <= half[0, c, 1]
+                readable[c, a, k] = seen[c, a, k] and x <= half[1, c, 0] and z <= half[1, c, 1]
+                for j in range(3):
+                    truth[c, a, k, j] = readings[c, a, j]
+    return in_view, readable, truth
+
+
+@jit
+def reflect_rows(v: np.ndarray, vn: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Directions v (M, 3) mirrored across the plane of unit ``normal``, from v · n (M,):
+    box_layout.reflect_directions, ``v - 2.0 * (v @ n)[..., None] * n``."""
+    out = np.empty((v.shape[0], 3))
+    for i in range(v.shape[0]):
+        k = 2.0 * vn[i]
+        for j in range(3):
+            out[i, j] = v[i, j] - k * normal[j]
+    return out
+
+
+@jit
+def screen_arms(point: np.ndarray, centre: np.ndarray, direction: np.ndarray, arm_z: np.ndarray, zn: np.ndarray,
+                dn: np.ndarray) -> tuple:
+    """For ScreenCamera.displayed_at: the offsets ``point - centre`` of beams meeting a screen
+    and the laser Z arm moved along the beam into the screen plane, ``arm_z - (zn / dn)[:, None]
+    * direction`` (M, 3 each), from arm_z · n and direction · n (M,)."""
+    m = point.shape[0]
+    offset, arm = np.empty((m, 3)), np.empty((m, 3))
+    for i in range(m):
+        k = zn[i] / dn[i]
+        for j in range(3):
+            offset[i, j] = point[i, j] - centre[j]
+            arm[i, j] = arm_z[i, j] - k * direction[i, j]
+    return offset, arm
+
+
+@jit
+def screen_readings(out: np.ndarray, x: np.ndarray, z: np.ndarray, angle: np.ndarray, mirrored: bool) -> None:
+    """ScreenCamera.readings_at's last lines into ``out`` (M, 3): x, z (mm) and the angle (rad)
+    folded into (−45°, 45°], the mirror image undone (x and the angle negated, folded again)."""
+    quarter = 0.25 * np.pi
+    turn = 0.5 * np.pi
+    for i in range(out.shape[0]):
+        g = -((-angle[i] + quarter) % turn - quarter)
+        if mirrored:
+            out[i, 0] = -x[i]
+            g = -((g + quarter) % turn - quarter)  # fold(-g)
+        else:
+            out[i, 0] = x[i]
+        out[i, 1] = z[i]
+        out[i, 2] = g

@@ -17,6 +17,7 @@ Z axis) cuts the screen.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -50,6 +51,13 @@ class ScreenCamera:
     @property
     def mirrored(self) -> bool:
         return self.placement.mirrored
+
+    @cached_property
+    def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """The screen's centre and normal, the image's right and up directions (box frame) and
+        whether the image is mirrored, once (the placement's properties compute them per call)."""
+        p = self.placement
+        return p.screen.centre, p.screen.normal, p.image_right, p.up, p.mirrored
 
     @property
     def centre_px(self) -> tuple[float, float]:

@@ -219,7 +219,14 @@ def expose(
     edge_margin_fraction: float,
 ) -> ExposureBatch:
     """Frames starting at ``starts`` (N, F) of arms whose lasers rest at ``rest_poses`` (N, 4, 4,
-    base frame), shaken by ``shakes``."""
+    base frame), shaken by ``shakes``.
+
+    With numba, shakes of the arms' own (``twist`` only: the single cell's) take
+    :func:`_expose_compiled`, the same floats."""
+    kernels = compiled_optics()
+    if kernels is not None and shakes.twist is not None and shakes.rows is None and shakes.single is None:
+        return _expose_compiled(kernels, starts, rest_poses, shakes.meets, shakes.twist, tracer, cameras,
+                                edge_margin_fraction)
     n, f = starts.shape
     peaks, rot, move = shakes.sizes()
     shaken = shakes.meets & (peaks >= NEGLIGIBLE_SHAKE)
@@ -279,31 +286,95 @@ def expose(
     arm, frame = np.nonzero(shaken & ~linear)
     blocked_rows = None
     if len(arm):
-        tw = shakes.of(arm, frame).reshape(-1, 6)
-        moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
-        sampled = _read(tracer, moved, cameras)
-        r, v, p = sampled.readings, sampled.visible, sampled.path
-        rows = r.reshape(2, len(arm), EXPOSURE_SAMPLES, 3)
-        all_seen = visible[:, arm] & v.reshape(2, len(arm), EXPOSURE_SAMPLES).all(axis=-1)  # rest and instants
-        means = average_readings(rows)
-        d = rows[..., :2] - means[..., None, :2]
-        mean[:, arm, frame] = means
-        seen[:, arm, frame] = all_seen
-        smear[:, arm, frame] = np.where(
-            all_seen, np.sqrt(0.5 * np.add.reduce(np.add.reduce(d * d, axis=-1), axis=-1) / EXPOSURE_SAMPLES), 0.0)
-        paths = (optical[:, arm] + np.add.reduce(p.reshape(2, len(arm), EXPOSURE_SAMPLES), axis=-1)) / (
-            EXPOSURE_SAMPLES + 1)
-        path[:, arm, frame] = np.where(all_seen, paths, 0.0)
-        blocked_rows = [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
+        blocked_rows = _trace_instants(arm, frame, shakes.of(arm, frame), rest_poses, visible, optical, tracer,
+                                       cameras, mean, seen, smear, path)
     # Half the image (x, z) per camera, and less the edge margin: (2, 2, 1, 1, 2).
-    inside = 1.0 - 2.0 * edge_margin_fraction
-    half = np.array([[c.half_field_mm for c in cameras], [[h * inside for h in c.half_field_mm] for c in cameras]])
+    half = _half_fields(cameras, edge_margin_fraction)[:, :, None, None]
     with np.errstate(invalid="ignore"):
-        in_view, readable = seen & np.logical_and.reduce(np.abs(mean[..., :2]) <= half[:, :, None, None], axis=-1)
+        in_view, readable = seen & np.logical_and.reduce(np.abs(mean[..., :2]) <= half, axis=-1)
     blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
     truth = np.repeat(readings[:, :n, None, :], f, axis=2)
     return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth, blocked, path, in_view, readable,
                          np.where(shaken | shakes.meets, peaks, 0.0))
+
+
+def _expose_compiled(kernels, starts: np.ndarray, rest_poses: np.ndarray, meets: np.ndarray, twist: np.ndarray,
+                     tracer: LaserTracer, cameras: Sequence[ScreenCamera], edge_margin_fraction: float) -> ExposureBatch:
+    """:func:`expose` of shakes ``twist`` (N, F, 16, 6) meeting frames ``meets`` (N, F), its
+    elementwise arithmetic in :mod:`drivers.sim._optics_kernels`: the same operations in the same
+    order, the products (matrix by vector) and sin, cos, arctan2 still numpy's on the same
+    arrays, so the same floats."""
+    n, f = starts.shape
+    twist = np.ascontiguousarray(twist)
+    peaks, move, rot = kernels.twist_sizes(twist)
+    on_standard = tracer.standard is not None and not tracer.bodies.obstacles
+    shaken, small, probed = kernels.shake_classes(meets, peaks, rot, move, NEGLIGIBLE_SHAKE, LINEAR_MAX_RAD,
+                                                  LINEAR_MAX_CROSS, on_standard)
+    poses = rest_poses
+    if len(probed):
+        poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
+    traced = _read(tracer, poses, cameras, slack_rows=n)
+    readings, visible, optical = traced.readings, traced.visible, traced.path
+    mean, seen, smear, path, linear, D, la, lf, row, mean_tw, centred = kernels.linear_frames(
+        readings, visible, optical, _at_rest(readings[:, :n]), traced.slack, traced.reach, f, probed, small, move, rot,
+        twist, SLACK_FACTOR, PROBE)
+    moved, spread = _NO_MOVES, _NO_SPREAD
+    if len(la):
+        J = np.swapaxes(D, -1, -2)  # (2, P, 3, 6): d reading / d shake
+        Jl = J[:, row]  # (2, L, 3, 6)
+        dev = centred[None] @ np.swapaxes(Jl[:, :, :2], -1, -2)  # (2, L, 16, 2)
+        spread = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
+        moved = (Jl @ mean_tw[None, :, :, None])[..., 0]
+    arm, frame = np.nonzero(shaken & ~linear)
+    blocked_rows = None
+    if len(arm):
+        blocked_rows = _trace_instants(arm, frame, twist[arm, frame], rest_poses, visible, optical, tracer, cameras,
+                                       mean, seen, smear, path)
+    in_view, readable, truth = kernels.finish_frames(mean, smear, seen, readings, la, lf, moved, spread,
+                                                     EXPOSURE_SAMPLES, _half_fields(cameras, edge_margin_fraction))
+    return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth,
+                         _blocked(traced, blocked_rows, arm, frame, n, f), path, in_view, readable,
+                         np.where(meets, peaks, 0.0))
+
+
+_NO_MOVES, _NO_SPREAD = np.zeros((2, 0, 3)), np.zeros((2, 0))  # no linear frames
+_HALF_FIELDS: dict[tuple, np.ndarray] = {}
+
+
+def _half_fields(cameras: Sequence[ScreenCamera], edge_margin_fraction: float) -> np.ndarray:
+    """Half the image (x, z) per camera, and less the edge margin: (2, 2, 2) mm (whole, inside
+    the margin; camera; x, z), computed once per cameras' fields and margin."""
+    fields = tuple(c.half_field_mm for c in cameras)
+    key = (fields, edge_margin_fraction)
+    half = _HALF_FIELDS.get(key)
+    if half is None:
+        inside = 1.0 - 2.0 * edge_margin_fraction
+        half = _HALF_FIELDS[key] = np.array([list(fields), [[h * inside for h in field] for field in fields]])
+    return half
+
+
+def _trace_instants(arm: np.ndarray, frame: np.ndarray, tw: np.ndarray, rest_poses: np.ndarray,
+                    visible: np.ndarray, optical: np.ndarray, tracer: LaserTracer, cameras: Sequence[ScreenCamera],
+                    mean: np.ndarray, seen: np.ndarray, smear: np.ndarray, path: np.ndarray) -> list[np.ndarray]:
+    """Frames (``arm``, ``frame``) shaken by ``tw`` (k, 16, 6) traced instant by instant: their
+    mean, visibility, smear and optical path written into the batch's arrays; returns what
+    stopped the beam at each instant per camera (k, 16)."""
+    tw = tw.reshape(-1, 6)
+    moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
+    sampled = _read(tracer, moved, cameras)
+    r, v, p = sampled.readings, sampled.visible, sampled.path
+    rows = r.reshape(2, len(arm), EXPOSURE_SAMPLES, 3)
+    all_seen = visible[:, arm] & v.reshape(2, len(arm), EXPOSURE_SAMPLES).all(axis=-1)  # rest and instants
+    means = average_readings(rows)
+    d = rows[..., :2] - means[..., None, :2]
+    mean[:, arm, frame] = means
+    seen[:, arm, frame] = all_seen
+    smear[:, arm, frame] = np.where(
+        all_seen, np.sqrt(0.5 * np.add.reduce(np.add.reduce(d * d, axis=-1), axis=-1) / EXPOSURE_SAMPLES), 0.0)
+    paths = (optical[:, arm] + np.add.reduce(p.reshape(2, len(arm), EXPOSURE_SAMPLES), axis=-1)) / (
+        EXPOSURE_SAMPLES + 1)
+    path[:, arm, frame] = np.where(all_seen, paths, 0.0)
+    return [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
 
 
 def _at_rest(readings: np.ndarray) -> np.ndarray:
@@ -344,9 +415,13 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
     o, d, z = T[:, :3, 3], T[:, :3, 1], T[:, :3, 2]
     beams = standard.trace(o, d, slack_rows)
     on_path = beams.on_path
-    z2 = reflect_directions(z, standard.normal)  # the cross's Z arm, mirrored by the splitter
-    readings = np.concatenate([cameras[0].readings_at(beams.at1, d, z),
-                               cameras[1].readings_at(beams.at2, beams.reflected, z2)]).reshape(2, m, 3)
+    kernels = compiled_optics()
+    if kernels is None:
+        z2 = reflect_directions(z, standard.normal)  # the cross's Z arm, mirrored by the splitter
+        readings = np.concatenate([cameras[0].readings_at(beams.at1, d, z),
+                                   cameras[1].readings_at(beams.at2, beams.reflected, z2)]).reshape(2, m, 3)
+    else:
+        readings = _standard_readings(kernels, beams, d, z, standard.normal, cameras)
     paths = beams.paths
     visible = np.concatenate([on_path, on_path]).reshape(2, m)
     blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
@@ -359,6 +434,22 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
         for k, hits in enumerate(cast):
             blocked[k][off] = hits.blocked_by
     return _Beams(readings, visible, paths, blocked, beams.slack, beams.reach)
+
+
+def _standard_readings(kernels, beams, d: np.ndarray, z: np.ndarray, normal: np.ndarray,
+                       cameras: Sequence[ScreenCamera]) -> np.ndarray:
+    """Both cameras' readings (2, M, 3) of beams on the standard path leaving along d with the
+    laser Z axis z (M, 3): ScreenCamera.readings_at of screen 1's hits and of screen 2's (the
+    beam and the Z arm mirrored by the splitter), its elementwise arithmetic compiled; the
+    products and arctan2 numpy's on the same arrays (the same floats)."""
+    z2 = kernels.reflect_rows(z, z @ normal, normal)  # the cross's Z arm, mirrored by the splitter
+    out = np.empty((2, len(d), 3))
+    for c, (point, direction, arm_z) in enumerate(((beams.at1, d, z), (beams.at2, beams.reflected, z2))):
+        centre, screen_normal, right, up, mirrored = cameras[c].axes
+        offset, arm = kernels.screen_arms(point, centre, direction, arm_z, arm_z @ screen_normal,
+                                          direction @ screen_normal)
+        kernels.screen_readings(out[c], offset @ right, offset @ up, np.arctan2(-(arm @ right), arm @ up), mirrored)
+    return out
 
 
 def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:

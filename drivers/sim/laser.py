@@ -78,11 +78,17 @@ def compiled_optics() -> ModuleType | None:
     """The compiled kernels of the simulator's optics (:mod:`drivers.sim._optics_kernels`: the
     standard path, shake sizes) while numba's compiled path is on (kinematics_jit's switch:
     numba installed, ``LINECAL_NUMBA`` not 0), else None (the numpy code, the same floats)."""
+    global _optics
     if not kinematics_jit.available():
         return None
-    from drivers.sim import _optics_kernels
+    if _optics is None:
+        from drivers.sim import _optics_kernels
 
-    return _optics_kernels
+        _optics = _optics_kernels
+    return _optics
+
+
+_optics: ModuleType | None = None  # the kernels module, once imported
 
 
 def _box_bounds(part: CollisionPart) -> list[tuple[np.ndarray, np.ndarray]]:
