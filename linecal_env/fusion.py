@@ -212,7 +212,7 @@ class ReadingFuser:
             first.append(np.asarray(reading, dtype=float).reshape(DIM).tolist())
         # Robust start: gate the first frames against their median (whose own variance is
         # about π/2 · σ²/n), then fuse the ones that pass from an uninformative prior.
-        start = [_median([z[i] for z in first]) for i in range(DIM)]
+        start = [_median(list(column)) for column in zip(*first)]
         r = self._r
         x = list(start)
         P = [1e6 * v for v in r]
@@ -256,9 +256,11 @@ class ReadingFuser:
                 frames_rejected=rejected,
                 frames_failed=failed,
             )
+        cov = np.zeros((DIM, DIM))
+        cov.flat[:: DIM + 1] = P  # np.diag(P), without its overhead
         return FusedReading(
             mean=np.array(x),
-            cov=np.diag(P),
+            cov=cov,
             frames_used=used,
             frames_rejected=rejected,
             frames_failed=failed,

@@ -304,3 +304,59 @@ def screen_readings(out: np.ndarray, x: np.ndarray, z: np.ndarray, angle: np.nda
             out[i, 0] = x[i]
         out[i, 1] = z[i]
         out[i, 2] = g
+
+
+@jit
+def exposure_instants(t0: np.ndarray, exposure_s: float, samples: int) -> np.ndarray:
+    """exposure.exposure_times: ``samples`` instants (F, S) of exposures from ``t0`` (F,), in
+    np.linspace's arithmetic: i · ((t1 − t0) / (S − 1)) + t0, the last one t1."""
+    out = np.empty((t0.shape[0], samples))
+    for k in range(t0.shape[0]):
+        t1 = t0[k] + exposure_s
+        step = (t1 - t0[k]) / (samples - 1)
+        for i in range(samples - 1):
+            out[k, i] = float(i) * step + t0[k]
+        out[k, samples - 1] = t1
+    return out
+
+
+@jit
+def ringing_arguments(times: np.ndarray, t0: np.ndarray, end: float, start: float, duration: float,
+                      omega: float, phase: float) -> tuple:
+    """For exposure.frame_shakes and a ringing (Oscillation.twist, kind "ringing"): the frames
+    it meets (``end >= t0``), the first and one past the last of them, and at their instants
+    (row-major) the time since its start s, the exponent −max(s, 0) / duration and the sine's
+    argument ω s + phase."""
+    f, samples = times.shape
+    meets = np.empty(f, dtype=np.bool_)
+    first, last = -1, -1
+    for k in range(f):
+        meets[k] = end >= t0[k]
+        if meets[k]:
+            if first < 0:
+                first = k
+            last = k
+    count = 0 if first < 0 else (last + 1 - first) * samples
+    s, decay, angle = np.empty(count), np.empty(count), np.empty(count)
+    m = 0
+    for k in range(max(first, 0), last + 1):
+        for i in range(samples):
+            si = times[k, i] - start
+            s[m] = si
+            decay[m] = -(si if si >= 0.0 else 0.0) / duration  # -np.maximum(s, 0.0) / duration
+            angle[m] = omega * si + phase  # 2 * np.pi * frequency * s + phase
+            m += 1
+    return meets, first, last + 1, s, decay, angle
+
+
+@jit
+def add_ringing(twist: np.ndarray, first: int, s: np.ndarray, envelope: np.ndarray, sine: np.ndarray,
+                vector: np.ndarray) -> None:
+    """twist[first:] += the ringing's twist at the instants of :func:`ringing_arguments`, in
+    place: envelope (exp(decay) where s >= 0, else 0) × sine × the peak vector (6,)."""
+    samples = twist.shape[1]
+    for m in range(s.shape[0]):
+        k, i = first + m // samples, m % samples
+        wave = (envelope[m] if s[m] >= 0 else 0.0) * sine[m]
+        for j in range(6):
+            twist[k, i, j] += wave * vector[j]

@@ -96,6 +96,11 @@ class Oscillation:
         """(1, 6): the peak translation and rotation side by side."""
         return np.concatenate([self.translation, self.rotation])[None, :]
 
+    @property
+    def vector(self) -> np.ndarray:
+        """(6,): the peak translation (mm) and rotation (rad) side by side."""
+        return self._vector[0]
+
     def envelope(self, t: np.ndarray) -> np.ndarray:
         return self._envelope(t - self.start)
 

@@ -76,10 +76,20 @@ def frame_shakes(starts: list[float], exposure_s: float, vibration: Vibration) -
     its order."""
     t0 = np.asarray(starts, dtype=float)
     t1 = t0 + exposure_s
-    times = exposure_times(t0, exposure_s)
+    kernels = compiled_optics()
+    times = exposure_times(t0, exposure_s) if kernels is None else kernels.exposure_instants(t0, exposure_s,
+                                                                                            EXPOSURE_SAMPLES)
     twist = np.zeros((len(t0), EXPOSURE_SAMPLES, 6))
     meets_any = np.zeros(len(t0), bool)
     for shake in vibration.active(float(t0[0]), float(t1[-1])):
+        if kernels is not None and shake.kind == "ringing":
+            # Oscillation.twist's arithmetic compiled, np.exp and np.sin numpy's on the same instants.
+            meets, first, stop, s, decay, angle = kernels.ringing_arguments(
+                times, t0, shake.end, shake.start, shake.duration, 2 * np.pi * shake.frequency, shake.phase)
+            if stop > first:
+                kernels.add_ringing(twist, first, s, np.exp(decay), np.sin(angle), shake.vector)
+                meets_any |= meets
+            continue
         meets = shake.end >= t0
         if shake.kind != "ringing":
             meets &= shake.start <= t1
