@@ -23,8 +23,7 @@ Angles in radians, lengths in mm, times in seconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from functools import cached_property
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -83,23 +82,19 @@ class Oscillation:
     phase: float
     kind: str
 
-    @cached_property
-    def end(self) -> float:
-        """Time after which the shake is negligible (s)."""
+    # Once per shake (properties cost more than the arithmetic, and a stop makes a new ringing).
+    end: float = field(init=False, repr=False, compare=False)  # after this the shake is negligible (s)
+    vector: np.ndarray = field(init=False, repr=False, compare=False)  # (6,) translation and rotation side by side
+
+    def __post_init__(self) -> None:
         if self.kind in ("burst", "steady"):
-            return self.start + self.duration
-        peak = max(np.abs(self.translation).max(), np.abs(self.rotation).max(), NEGLIGIBLE_SHAKE)
-        return self.start + self.duration * np.log(peak / NEGLIGIBLE_SHAKE)
-
-    @cached_property
-    def _vector(self) -> np.ndarray:
-        """(1, 6): the peak translation and rotation side by side."""
-        return np.concatenate([self.translation, self.rotation])[None, :]
-
-    @property
-    def vector(self) -> np.ndarray:
-        """(6,): the peak translation (mm) and rotation (rad) side by side."""
-        return self._vector[0]
+            end = self.start + self.duration
+        else:  # decays below NEGLIGIBLE_SHAKE: the same floats as np.abs(...).max() and np.log of them
+            peak = max(max(map(abs, self.translation.tolist())), max(map(abs, self.rotation.tolist())),
+                       NEGLIGIBLE_SHAKE)
+            end = self.start + self.duration * np.log(peak / NEGLIGIBLE_SHAKE)
+        object.__setattr__(self, "end", end)
+        object.__setattr__(self, "vector", np.concatenate([self.translation, self.rotation]))
 
     def envelope(self, t: np.ndarray) -> np.ndarray:
         return self._envelope(t - self.start)
@@ -117,7 +112,7 @@ class Oscillation:
         """(M, 6) displacement at times ``t`` (M,)."""
         s = t - self.start
         wave = self._envelope(s) * np.sin(2 * np.pi * self.frequency * s + self.phase)
-        return wave[:, None] * self._vector
+        return wave[:, None] * self.vector[None, :]
 
 
 def _random_direction(rng: np.random.Generator) -> np.ndarray:
