@@ -153,26 +153,31 @@ def shake_classes(meets: np.ndarray, peaks: np.ndarray, rot: np.ndarray, move: n
 
 
 @jit
-def linear_frames(readings: np.ndarray, visible: np.ndarray, optical: np.ndarray, rest_mean: np.ndarray,
+def linear_frames(readings: np.ndarray, visible: np.ndarray, optical: np.ndarray, rest_angle: np.ndarray,
                   slack: np.ndarray, reach: np.ndarray, f: int, probed: np.ndarray, small: np.ndarray,
                   move: np.ndarray, rot: np.ndarray, twist: np.ndarray, slack_factor: float, probe: float) -> tuple:
     """expose's step 2 up to the products: from both cameras' readings (2, M, 3), visibility and
-    optical paths (2, M) of the N rest beams and then 12 probes per probed arm, the frames at rest
-    (``mean`` (2, N, F, 3), ``seen``, ``smear`` (zero), ``path`` (2, N, F)), which frames are
+    optical paths (2, M) of the N rest beams and then 12 probes per probed arm, and
+    ``rest_angle`` (2, N) = arctan2(sin 4γ, cos 4γ) of the rest readings' angles γ: the frames at
+    rest (``mean`` (2, N, F, 3): exposure._at_rest, ``seen``, ``smear`` (zero), ``path`` (2, N, F)), which frames are
     ``linear`` (N, F) and, for those (la, lf in row-major order), the derivatives' differences
     over 2h ``D`` (2, P, 6, 3), the index of each one's arm among the probed, its mean shake
     (L, 6) and the shake less its mean (L, 16, 6)."""
-    n = rest_mean.shape[1]
+    n = rest_angle.shape[1]
     p = probed.shape[0]
     mean = np.empty((2, n, f, 3))
     seen = np.empty((2, n, f), dtype=np.bool_)
     smear = np.zeros((2, n, f))
     path = np.empty((2, n, f))
+    quarter = 0.25 * np.pi
+    turn = 0.5 * np.pi
     for c in range(2):
         for a in range(n):
+            gamma = -((-(0.25 * rest_angle[c, a]) + quarter) % turn - quarter)  # fold_cross_angle(0.25 * ...)
             for k in range(f):
-                for j in range(3):
-                    mean[c, a, k, j] = rest_mean[c, a, j]  # np.repeat(rest_mean[:, :, None, :], f, axis=2)
+                mean[c, a, k, 0] = readings[c, a, 0]  # np.repeat(rest_mean[:, :, None, :], f, axis=2)
+                mean[c, a, k, 1] = readings[c, a, 1]
+                mean[c, a, k, 2] = gamma
                 seen[c, a, k] = visible[c, a]
                 path[c, a, k] = optical[c, a] if visible[c, a] else 0.0  # np.where(seen, optical[:, :n, None], 0.0)
     linear = np.zeros((n, f), dtype=np.bool_)
@@ -188,8 +193,6 @@ def linear_frames(readings: np.ndarray, visible: np.ndarray, optical: np.ndarray
             linear[a, k] = small[a, k] and bound < slack[a] and probe_seen
     D = np.empty((2, p, 6, 3))
     two_h = 2.0 * probe
-    quarter = 0.25 * np.pi
-    turn = 0.5 * np.pi
     for c in range(2):
         for i in range(p):
             for s in range(6):

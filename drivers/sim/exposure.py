@@ -325,9 +325,10 @@ def _expose_compiled(kernels, starts: np.ndarray, rest_poses: np.ndarray, meets:
         poses = np.concatenate([rest_poses, (rest_poses[probed][:, None] @ _PROBE_POSES[None]).reshape(-1, 4, 4)])
     traced = _read(tracer, poses, cameras, slack_rows=n)
     readings, visible, optical = traced.readings, traced.visible, traced.path
+    four = 4.0 * readings[:, :n, 2]  # the rest readings' angles on the quarter-turn circle (_at_rest)
     mean, seen, smear, path, linear, D, la, lf, row, mean_tw, centred = kernels.linear_frames(
-        readings, visible, optical, _at_rest(readings[:, :n]), traced.slack, traced.reach, f, probed, small, move, rot,
-        twist, SLACK_FACTOR, PROBE)
+        readings, visible, optical, np.arctan2(np.sin(four), np.cos(four)), traced.slack, traced.reach, f, probed,
+        small, move, rot, twist, SLACK_FACTOR, PROBE)
     moved, spread = _NO_MOVES, _NO_SPREAD
     if len(la):
         J = np.swapaxes(D, -1, -2)  # (2, P, 3, 6): d reading / d shake
@@ -365,10 +366,10 @@ def _half_fields(cameras: Sequence[ScreenCamera], edge_margin_fraction: float) -
 
 def _trace_instants(arm: np.ndarray, frame: np.ndarray, tw: np.ndarray, rest_poses: np.ndarray,
                     visible: np.ndarray, optical: np.ndarray, tracer: LaserTracer, cameras: Sequence[ScreenCamera],
-                    mean: np.ndarray, seen: np.ndarray, smear: np.ndarray, path: np.ndarray) -> list[np.ndarray]:
+                    mean: np.ndarray, seen: np.ndarray, smear: np.ndarray, path: np.ndarray) -> list[np.ndarray] | None:
     """Frames (``arm``, ``frame``) shaken by ``tw`` (k, 16, 6) traced instant by instant: their
     mean, visibility, smear and optical path written into the batch's arrays; returns what
-    stopped the beam at each instant per camera (k, 16)."""
+    stopped the beam at each instant per camera (k, 16), None if nothing did."""
     tw = tw.reshape(-1, 6)
     moved = np.repeat(rest_poses[arm], EXPOSURE_SAMPLES, axis=0) @ homogeneous(rotation_exp(tw[:, 3:]), tw[:, :3])
     sampled = _read(tracer, moved, cameras)
@@ -384,6 +385,8 @@ def _trace_instants(arm: np.ndarray, frame: np.ndarray, tw: np.ndarray, rest_pos
     paths = (optical[:, arm] + np.add.reduce(p.reshape(2, len(arm), EXPOSURE_SAMPLES), axis=-1)) / (
         EXPOSURE_SAMPLES + 1)
     path[:, arm, frame] = np.where(all_seen, paths, 0.0)
+    if sampled.blocked_by is None:
+        return None
     return [b.reshape(len(arm), EXPOSURE_SAMPLES) for b in sampled.blocked_by]
 
 
@@ -399,13 +402,13 @@ def _at_rest(readings: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class _Beams:
     """Both cameras' view of traced laser poses: readings (2, M, 3), visibility (2, M), optical
-    paths (2, M), what stopped each beam (2 object arrays (M,)), and the standard path's slack
-    and reach (mm) of the first poses asked for."""
+    paths (2, M), what stopped each beam (2 object arrays (M,), None when every beam took the
+    standard path), and the standard path's slack and reach (mm) of the first poses asked for."""
 
     readings: np.ndarray
     visible: np.ndarray
     path: np.ndarray
-    blocked_by: list[np.ndarray]
+    blocked_by: list[np.ndarray] | None
     slack: np.ndarray
     reach: np.ndarray
 
@@ -434,9 +437,10 @@ def _read(tracer: LaserTracer, poses: np.ndarray, cameras: Sequence[ScreenCamera
         readings = _standard_readings(kernels, beams, d, z, standard.normal, cameras)
     paths = beams.paths
     visible = np.concatenate([on_path, on_path]).reshape(2, m)
-    blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
+    blocked = None  # nothing stopped a beam on the standard path
     if not on_path.all():
         off = ~on_path
+        blocked = [np.full(m, "", dtype=object), np.full(m, "", dtype=object)]
         cast = tracer.trace(poses[off]).screens
         readings[:, off] = np.stack([c.readings(h) for h, c in zip(cast, cameras)])
         visible[:, off] = np.stack([h.visible for h in cast])
@@ -464,7 +468,9 @@ def _standard_readings(kernels, beams, d: np.ndarray, z: np.ndarray, normal: np.
 
 def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:
     """What stopped the beam per arm, frame and camera: at rest, else at the first instant."""
-    rest = [b[:n] for b in traced.blocked_by]
+    if traced.blocked_by is None and blocked_rows is None:
+        return [[("", "")] * f for _ in range(n)]
+    rest = [b[:n] for b in traced.blocked_by] if traced.blocked_by is not None else [np.full(n, "", dtype=object)] * 2
     out = [[(str(rest[0][a]), str(rest[1][a]))] * f for a in range(n)]
     if blocked_rows is not None and not all(np.all(b == "") for b in blocked_rows):
         for j, (a, k) in enumerate(zip(arm, frame)):
