@@ -191,10 +191,15 @@ class ReadingFuser:
             self._kf.update(np.array(z))
             x[:], P[:] = self._kf.x.tolist(), np.diag(self._kf.P).tolist()
             return
-        for i in range(DIM):
-            k = P[i] / (P[i] + self._r[i])
-            x[i] += k * (z[i] - x[i])
-            P[i] = (1.0 - k) ** 2 * P[i] + k * k * self._r[i]
+        r0, r1, r2 = self._r  # the three filters written out (a loop costs more than their arithmetic)
+        p0, p1, p2 = P
+        k0, k1, k2 = p0 / (p0 + r0), p1 / (p1 + r1), p2 / (p2 + r2)
+        x[0] += k0 * (z[0] - x[0])
+        x[1] += k1 * (z[1] - x[1])
+        x[2] += k2 * (z[2] - x[2])
+        P[0] = (1.0 - k0) ** 2 * p0 + k0 * k0 * r0
+        P[1] = (1.0 - k1) ** 2 * p1 + k1 * k1 * r1
+        P[2] = (1.0 - k2) ** 2 * p2 + k2 * k2 * r2
 
     def fuse(self, take_frame: Callable[[], np.ndarray | None]) -> FusedReading:
         cfg = self.config

@@ -27,6 +27,7 @@ class EmulatedController:
         self.max_jog_joint_step = float(max_jog_joint_step)
         lo, hi = model.joint_limits.T
         self._lowest, self._highest = lo - LIMIT_TOLERANCE, hi + LIMIT_TOLERANCE
+        self._lo_list, self._hi_list = self._lowest.tolist(), self._highest.tolist()
         self._q = self.check_joints(np.asarray(q0, dtype=float), "initial joints")
 
     @property
@@ -43,8 +44,9 @@ class EmulatedController:
         q = np.asarray(q, dtype=float)
         if q.shape != (6,) or not np.isfinite(q).all():
             raise UnreachableError(f"{what} must be 6 finite joint angles (rad), got {q!r}")
-        outside = (q < self._lowest) | (q > self._highest)
-        if outside.any():
+        # Six floats: Python's comparisons cost less than numpy's calls (the same comparisons).
+        if not all(lo <= v <= hi for lo, v, hi in zip(self._lo_list, q.tolist(), self._hi_list)):
+            outside = (q < self._lowest) | (q > self._highest)
             lo, hi = self.model.joint_limits.T
             j = int(np.flatnonzero(outside)[0])
             raise UnreachableError(
