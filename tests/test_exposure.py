@@ -122,3 +122,64 @@ def test_compiled_shake_sizes_are_the_numpy_ones_bit_for_bit():
         tw[0, 0, :, :3] = 0.0  # a pure rotation
         for a, b in zip(_optics_kernels.twist_sizes(tw), exposure._twist_sizes_numpy(tw), strict=True):
             assert a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _numpy_path(monkeypatch) -> None:
+    """Run drivers.sim.exposure's numpy code (the reference) from here on."""
+    monkeypatch.setattr(exposure, "compiled_optics", lambda: None)
+
+
+def _assert_same_batch(a: exposure.ExposureBatch, b: exposure.ExposureBatch) -> None:
+    for name in ("starts", "mean", "smear_mm", "visible", "truth", "path_mm", "in_view", "readable", "shake_peak"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
+    assert a.blocked_by == b.blocked_by
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
+def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
+    """The single cell's exposures with numba (exposure._expose_compiled, the ringing's twist and
+    the exposure instants in frame_shakes) give the numpy code's floats exactly: 1 and 3 arms
+    near and far from the nominal pose (beams lost, on the standard path or ray-cast), tiny
+    shakes taken from the derivatives, a burst traced instant by instant, and everything traced."""
+    from drivers.sim import laser
+
+    if laser.compiled_optics() is None:
+        pytest.skip("the compiled path is switched off (LINECAL_NUMBA=0)")
+    rng = np.random.default_rng(8)
+    cam = cell.config.cameras
+    compared = linear = 0
+    limits = (exposure.LINEAR_MAX_RAD, -1.0)  # derivatives where they may, then every instant traced
+    for case in range(24):
+        spread = (0.2, 3.0)[case % 2]  # degrees: near the nominal pose; far (beams lost or off the path)
+        arms = 1 if case % 3 else 3
+        if case == 20:
+            cell.force_vibration(cell.clock.now, duration_s=5.0)
+        rest, twists, meets, starts_all = [], [], [], []
+        for _ in range(arms):
+            cell.approach_joints(cell.nominal_joints + np.radians(spread) * rng.normal(size=6), np.radians(0.25))
+            starts = exposure.frame_starts(cell.clock.now + cell.config.motion.settle_time_s * rng.uniform(0.2, 1.0),
+                                           exposure.FRAME_BATCH, cam.exposure_s, cam.transfer_s)
+            compiled_shakes = exposure.frame_shakes(starts, cam.exposure_s, cell.vibration)
+            with monkeypatch.context() as m:
+                _numpy_path(m)
+                numpy_shakes = exposure.frame_shakes(starts, cam.exposure_s, cell.vibration)
+            for x, y in zip(compiled_shakes, numpy_shakes, strict=True):
+                assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
+            rest.append(cell.true_robot.laser_pose(cell._q_true))
+            twists.append(compiled_shakes[0])
+            meets.append(compiled_shakes[1])
+            starts_all.append(starts)
+        args = (np.array(starts_all), np.stack(rest), exposure.Shakes(np.stack(meets), np.stack(twists)),
+                cell.box_tracer, cell.cameras, cell.config.readings.edge_margin_fraction)
+        for limit in limits:
+            monkeypatch.setattr(exposure, "LINEAR_MAX_RAD", limit)
+            compiled = exposure.expose(*args)
+            with monkeypatch.context() as m:
+                _numpy_path(m)
+                reference = exposure.expose(*args)
+            _assert_same_batch(compiled, reference)
+            compared += 1
+            linear += int(limit > 0 and bool((compiled.smear_mm > 0).any()))
+        monkeypatch.setattr(exposure, "LINEAR_MAX_RAD", limits[0])
+    assert compared == 48 and linear >= 8

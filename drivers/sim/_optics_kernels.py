@@ -123,6 +123,15 @@ def twist_sizes(tw: np.ndarray) -> tuple:
 
 
 @jit
+def _fold(x: float) -> float:
+    """fold_cross_angle of one angle (rad) into (−45°, 45°]: −((−x + π/4) % (π/2) − π/4). A NaN
+    (an unseen beam) comes out as numpy's arithmetic hands it through, sign bit included."""
+    if x != x:
+        return x
+    return -((-x + 0.25 * np.pi) % (0.5 * np.pi) - 0.25 * np.pi)
+
+
+@jit
 def shake_classes(meets: np.ndarray, peaks: np.ndarray, rot: np.ndarray, move: np.ndarray, negligible: float,
                   max_rad: float, max_cross: float, on_standard: bool) -> tuple:
     """Per frame (N, F): ``shaken`` (meets a shake of at least ``negligible``) and ``small``
@@ -169,11 +178,9 @@ def linear_frames(readings: np.ndarray, visible: np.ndarray, optical: np.ndarray
     seen = np.empty((2, n, f), dtype=np.bool_)
     smear = np.zeros((2, n, f))
     path = np.empty((2, n, f))
-    quarter = 0.25 * np.pi
-    turn = 0.5 * np.pi
     for c in range(2):
         for a in range(n):
-            gamma = -((-(0.25 * rest_angle[c, a]) + quarter) % turn - quarter)  # fold_cross_angle(0.25 * ...)
+            gamma = _fold(0.25 * rest_angle[c, a])  # fold_cross_angle(0.25 * arctan2(...))
             for k in range(f):
                 mean[c, a, k, 0] = readings[c, a, 0]  # np.repeat(rest_mean[:, :, None, :], f, axis=2)
                 mean[c, a, k, 1] = readings[c, a, 1]
@@ -199,8 +206,8 @@ def linear_frames(readings: np.ndarray, visible: np.ndarray, optical: np.ndarray
                 plus, minus = n + 12 * i + s, n + 12 * i + 6 + s  # probe[:, :, 0] - probe[:, :, 1]
                 for j in range(3):
                     d = readings[c, plus, j] - readings[c, minus, j]
-                    if j == 2:  # fold_cross_angle: -((-x + π/4) % (π/2) - π/4)
-                        d = -((-d + quarter) % turn - quarter)
+                    if j == 2:  # an angle difference across the ±45° fold
+                        d = _fold(d)
                     D[c, i, s, j] = d / two_h
     count = 0
     for a in range(n):
@@ -238,15 +245,13 @@ def finish_frames(mean: np.ndarray, smear: np.ndarray, seen: np.ndarray, reading
     ``moved`` (2, L, 3), its angle folded) and smear from ``spread`` (2, L) (in place), then every
     frame's ``in_view`` and ``readable`` (2, N, F) by the half fields ``half`` (2, 2, 2) (whole,
     inside the edge margin; camera; x, z) and ``truth`` (2, N, F, 3), the rest readings."""
-    quarter = 0.25 * np.pi
-    turn = 0.5 * np.pi
     for c in range(2):
         for m in range(la.shape[0]):
             a, k = la[m], lf[m]
             for j in range(3):
                 v = readings[c, a, j] + moved[c, m, j]  # readings[:, la] + (Jl @ mean_tw)
                 if j == 2:
-                    v = -((-v + quarter) % turn - quarter)
+                    v = _fold(v)
                 mean[c, a, k, j] = v
             smear[c, a, k] = math.sqrt(0.5 * spread[c, m] / samples)
     _, n, f = seen.shape
@@ -296,13 +301,11 @@ def screen_arms(point: np.ndarray, centre: np.ndarray, direction: np.ndarray, ar
 def screen_readings(out: np.ndarray, x: np.ndarray, z: np.ndarray, angle: np.ndarray, mirrored: bool) -> None:
     """ScreenCamera.readings_at's last lines into ``out`` (M, 3): x, z (mm) and the angle (rad)
     folded into (−45°, 45°], the mirror image undone (x and the angle negated, folded again)."""
-    quarter = 0.25 * np.pi
-    turn = 0.5 * np.pi
     for i in range(out.shape[0]):
-        g = -((-angle[i] + quarter) % turn - quarter)
+        g = _fold(angle[i])
         if mirrored:
             out[i, 0] = -x[i]
-            g = -((g + quarter) % turn - quarter)  # fold(-g)
+            g = _fold(-g)
         else:
             out[i, 0] = x[i]
         out[i, 1] = z[i]
