@@ -300,7 +300,7 @@ def _as_joint_batch(q: np.ndarray) -> tuple[np.ndarray, bool]:
         single = False
     else:
         raise ValueError(f"joint angles must have shape (6,) or (N, 6), got {q.shape}")
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise ValueError("joint angles contain NaN or infinity")
     return q, single
 
@@ -309,6 +309,6 @@ def _as_transform(T: np.ndarray) -> np.ndarray:
     T = np.asarray(T, dtype=float)
     if T.shape[-2:] != (4, 4) or T.ndim not in (2, 3):
         raise ValueError(f"target transforms must have shape (4, 4) or (N, 4, 4), got {T.shape}")
-    if not np.all(np.isfinite(T)):
+    if not np.isfinite(T).all():
         raise ValueError("target transform contains NaN or infinity")
     return T
