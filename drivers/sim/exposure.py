@@ -331,9 +331,9 @@ def _expose_compiled(kernels, starts: np.ndarray, rest_poses: np.ndarray, meets:
         small, move, rot, twist, SLACK_FACTOR, PROBE)
     moved, spread = _NO_MOVES, _NO_SPREAD
     if len(la):
-        J = np.swapaxes(D, -1, -2)  # (2, P, 3, 6): d reading / d shake
+        J = D.swapaxes(-1, -2)  # (2, P, 3, 6): d reading / d shake
         Jl = J[:, row]  # (2, L, 3, 6)
-        dev = centred[None] @ np.swapaxes(Jl[:, :, :2], -1, -2)  # (2, L, 16, 2)
+        dev = centred[None] @ Jl[:, :, :2].swapaxes(-1, -2)  # (2, L, 16, 2)
         spread = np.add.reduce(np.add.reduce(dev * dev, axis=-1), axis=-1)
         moved = (Jl @ mean_tw[None, :, :, None])[..., 0]
     arm, frame = np.nonzero(shaken & ~linear)
