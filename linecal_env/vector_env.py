@@ -108,6 +108,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._success = np.zeros(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
         self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
+        self._nominal_rows: list[tuple[BoxReading, np.ndarray] | None] = [None] * n  # per arm: a nominal, its array
         self._closed = False
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -372,10 +373,14 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         return success
 
     def _nominal_of(self, arm: int) -> np.ndarray:
-        """The absolute nominal reading (6,) of the arm's roll (taken: the arm has read)."""
+        """The absolute nominal reading (6,) of the arm's roll (taken: the arm has read), as an
+        array made once per reading (the session's BoxReading, looked up each time)."""
         nominal = self.sessions[arm].nominal(self._roll[arm])
         assert nominal is not None
-        return nominal.as_array()
+        cached = self._nominal_rows[arm]
+        if cached is None or cached[0] is not nominal:
+            cached = self._nominal_rows[arm] = (nominal, nominal.as_array())
+        return cached[1]
 
     def _rewards(self, obs: np.ndarray, success: np.ndarray) -> np.ndarray:
         """:class:`~linecal_env.session.Reward` of each row (observations in mm, deg)."""

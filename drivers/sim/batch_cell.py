@@ -35,6 +35,47 @@ from drivers.sim.pybullet_cell import STREAMS, PyBulletCell
 from linecal_env.backend import UnreachableError
 from linecal_env.rotations import jog_transforms
 
+NORMALS_BLOCK = 576  # standard normal draws fetched at once per arm and stream (a few steps' worth)
+
+
+class ArmNormals:
+    """Standard normal draws of one random stream per arm, fetched ``block`` at a time.
+
+    ``Generator.normal`` fills its output draw by draw, so a block cut into pieces is the
+    sequence the separate calls would give: each arm gets the values, in the order, it would
+    draw one call at a time — in far fewer Python calls across many arms. Only the stream's
+    position runs ahead, which nothing else sees (the stream is this buffer's alone)."""
+
+    def __init__(self, n: int, block: int):
+        self.block = int(block)
+        self._buffer = np.zeros((n, self.block))
+        self._next = np.full(n, self.block)  # index of each arm's next unused draw (block: none left)
+
+    def clear(self, arms: np.ndarray) -> None:
+        """Forget the buffered draws of ``arms`` (their streams start afresh)."""
+        self._next[arms] = self.block
+
+    def take(self, arms: np.ndarray, streams: list[np.random.Generator], size: int) -> np.ndarray:
+        """The next ``size`` draws (len(arms), size) of each arm a's stream ``streams[a]``."""
+        out = np.empty((len(arms), size))
+        at = self._next[arms]
+        buffered = np.ones(len(arms), dtype=bool)
+        for j in np.flatnonzero(at + size > self.block):
+            a, left = arms[j], self.block - at[j]
+            if size > self.block:  # more than a block: what is left, then straight from the stream
+                out[j, :left] = self._buffer[a, at[j]:]
+                out[j, left:] = streams[a].normal(size=size - left)
+                buffered[j] = False
+                self._next[a] = self.block
+                continue
+            self._buffer[a, :left] = self._buffer[a, at[j]:].copy()
+            self._buffer[a, left:] = streams[a].normal(size=self.block - left)
+            at[j] = 0
+        rows = np.flatnonzero(buffered)
+        out[rows] = self._buffer[arms[rows, None], at[rows, None] + np.arange(size)]
+        self._next[arms[rows]] = at[rows] + size
+        return out
+
 
 class BatchedCell:
     """``n`` arms in copies of the cell ``config`` (shipped name, YAML path or CellConfig)."""
@@ -71,6 +112,10 @@ class BatchedCell:
         self.ring_twist = np.zeros(shape6)  # peak translation (mm) and rotation (rad) of the ringing
         self.moves, self.frames = np.zeros(self.n, dtype=int), np.zeros(self.n, dtype=int)
         self._streams: list[dict[str, np.random.Generator]] = [{} for _ in range(self.n)]
+        # The robot's and the cameras' draws, buffered per arm (the same values in the same order).
+        self._normals = {name: ArmNormals(self.n, NORMALS_BLOCK) for name in ("robot", "camera1", "camera2")}
+        self._stream_of: dict[str, list[np.random.Generator]] = {name: [None] * self.n  # type: ignore[list-item]
+                                                                 for name in self._normals}  # per arm
         self._vibration: list[Vibration] = [None] * self.n  # type: ignore[list-item]
         self._burst_start, self._burst_end = np.full(self.n, np.inf), np.full(self.n, -np.inf)
         self._batch_starts = np.full((self.n, FRAME_BATCH), np.nan)
@@ -87,6 +132,9 @@ class BatchedCell:
             if seed is not None or not self._streams[arm]:
                 root = np.random.default_rng(int(seed if seed is not None else self.config.seed))
                 self._streams[arm] = dict(zip(STREAMS, root.spawn(len(STREAMS))))
+                for name, normals in self._normals.items():
+                    normals.clear(arm)
+                    self._stream_of[name][arm] = self._streams[arm][name]
             self._vibration[arm] = Vibration(self.config.vibration, motion, self._streams[arm]["vibration"])
         arms = np.asarray(arms, dtype=int)
         home = self.cell.home_joints
@@ -129,9 +177,11 @@ class BatchedCell:
         draws = 6 + (6 if self._rings else 0)  # repeatability, then the ringing's two directions
         counts = done.sum(axis=0)
         normals = np.zeros((len(targets), len(arms), draws))
-        for row, arm in enumerate(arms):  # the arm's robot stream, as the cell draws it move by move
-            if counts[row]:
-                normals[: counts[row], row] = self._streams[arm]["robot"].normal(size=counts[row] * draws).reshape(-1, draws)
+        for count in range(1, len(targets) + 1):  # the arms' robot streams, as the cell draws them move by move
+            rows = np.flatnonzero(counts == count)
+            if len(rows):
+                drawn = self._normals["robot"].take(arms[rows], self._stream_of["robot"], count * draws)
+                normals[:count, rows] = drawn.reshape(len(rows), count, draws).swapaxes(0, 1)
         for m, target in enumerate(targets):
             go = done[m]
             self._execute(arms[go], target[go], normals[m, go])
@@ -211,7 +261,7 @@ class BatchedCell:
         arms = np.asarray(arms, dtype=int)
         c = camera - 1
         stream = f"camera{camera}"
-        noise = np.stack([self._streams[a][stream].normal(size=3 * count) for a in arms]).reshape(len(arms), count, 3)
+        noise = self._normals[stream].take(arms, self._stream_of[stream], 3 * count).reshape(len(arms), count, 3)
         noise *= self._sigma[c]
         out = np.full((len(arms), count, 3), np.nan)
         cam = self.config.cameras
