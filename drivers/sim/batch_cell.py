@@ -301,10 +301,14 @@ class BatchedCell:
         if self._rings:  # the ringing of the last stop (Oscillation.twist of kind "ringing"): wave × vector
             single = self.ring_end[arms][:, None] >= starts  # (k, F)
             if single.any():
+                # Only at the frames it meets (elsewhere the wave is never read: zero), the same
+                # elementwise floats as over all frames.
                 m = self.config.motion
-                s = exposure_times(starts, cam.exposure_s) - self.ring_start[arms][:, None, None]
+                ring_start = np.broadcast_to(self.ring_start[arms][:, None], single.shape)[single]
+                s = exposure_times(starts[single], cam.exposure_s) - ring_start[:, None]
                 envelope = np.where(s >= 0, np.exp(-np.maximum(s, 0.0) / m.ringing_decay_s), 0.0)
-                wave = envelope * np.sin(2 * np.pi * m.ringing_hz * s + 0.0)
+                wave = np.zeros((len(arms), FRAME_BATCH, EXPOSURE_SAMPLES))
+                wave[single] = envelope * np.sin(2 * np.pi * m.ringing_hz * s + 0.0)
                 meets |= single
         # Bursts, only for arms whose batch a burst could meet (the cell adds them before the
         # ringing: burst + ring, summed in its order).

@@ -146,6 +146,18 @@ class Shakes:
             out[one] = self.wave[arms[one], frames[one], :, None] * self.vector[arms[one], None, :]
         return out
 
+    def own_twist(self) -> np.ndarray | None:
+        """Every arm's ``twist`` (N, F, 16, 6), zero for arms without one, when no frame is
+        shaken by one oscillation alone (``single``); else None."""
+        if self.twist is None or (self.single is not None and self.single.any()):
+            return None
+        if self.rows is None:
+            return self.twist
+        out = np.zeros((*self.meets.shape, EXPOSURE_SAMPLES, 6))
+        has = np.flatnonzero(self.rows >= 0)
+        out[has] = self.twist[self.rows[has]]
+        return out
+
     def sizes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per frame (N, F): the largest entry (mm or rad), rotation (rad) and translation (mm)."""
         shape = self.meets.shape
@@ -231,12 +243,13 @@ def expose(
     """Frames starting at ``starts`` (N, F) of arms whose lasers rest at ``rest_poses`` (N, 4, 4,
     base frame), shaken by ``shakes``.
 
-    With numba, shakes of the arms' own (``twist`` only: the single cell's) take
-    :func:`_expose_compiled`, the same floats."""
+    With numba, shakes of the arms' own (:meth:`Shakes.own_twist`: the single cell's, and the
+    batched cell's where no frame is shaken by the ringing alone) take :func:`_expose_compiled`,
+    the same floats."""
     kernels = compiled_optics()
-    if kernels is not None and shakes.twist is not None and shakes.rows is None and shakes.single is None:
-        return _expose_compiled(kernels, starts, rest_poses, shakes.meets, shakes.twist, tracer, cameras,
-                                edge_margin_fraction)
+    own = None if kernels is None else shakes.own_twist()
+    if own is not None:
+        return _expose_compiled(kernels, starts, rest_poses, shakes.meets, own, tracer, cameras, edge_margin_fraction)
     n, f = starts.shape
     peaks, rot, move = shakes.sizes()
     shaken = shakes.meets & (peaks >= NEGLIGIBLE_SHAKE)
@@ -300,8 +313,9 @@ def expose(
                                        cameras, mean, seen, smear, path)
     # Half the image (x, z) per camera, and less the edge margin: (2, 2, 1, 1, 2).
     half = _half_fields(cameras, edge_margin_fraction)[:, :, None, None]
+    x, z = np.abs(mean[..., 0]), np.abs(mean[..., 1])
     with np.errstate(invalid="ignore"):
-        in_view, readable = seen & np.logical_and.reduce(np.abs(mean[..., :2]) <= half, axis=-1)
+        in_view, readable = seen & (x <= half[..., 0]) & (z <= half[..., 1])
     blocked = _blocked(traced, blocked_rows, arm, frame, n, f)
     truth = np.repeat(readings[:, :n, None, :], f, axis=2)
     return ExposureBatch(np.asarray(starts, dtype=float), mean, smear, seen, truth, blocked, path, in_view, readable,
