@@ -102,7 +102,7 @@ class BatchFusion:
 
     @property
     def ok(self) -> np.ndarray:
-        return np.array([f is None for f in self.failure], dtype=bool)
+        return np.equal(self.failure, None)  # elementwise `is None` of the object array
 
 
 class FusionError(RuntimeError):
@@ -129,6 +129,14 @@ def _median(values: list[float]) -> float:
     return v[mid] if len(v) % 2 else (v[mid - 1] + v[mid]) / 2.0
 
 
+def _median_rows(frames: np.ndarray) -> np.ndarray:
+    """np.median(frames, axis=1) of frames (k, n, 3) without NaN: the middle value, or the two
+    middle ones' mean (their sum halved, as np.mean computes it), of each sorted column."""
+    ordered = np.sort(frames, axis=1)
+    mid = frames.shape[1] // 2
+    return ordered[:, mid] if frames.shape[1] % 2 else (ordered[:, mid - 1] + ordered[:, mid]) / 2.0
+
+
 class _Prefetched:
     """A ``take_frames(arms, k)`` that has fetched every arm's first ``certain`` frames in one
     call (frames the fusion takes in any case) and serves them before asking for more."""
@@ -141,7 +149,7 @@ class _Prefetched:
     def __call__(self, arms: np.ndarray, k: int) -> np.ndarray:
         out = np.empty((len(arms), k, DIM))
         start = self.next[arms]
-        buffered = np.clip(self.buffer.shape[1] - start, 0, k)
+        buffered = np.minimum(np.maximum(self.buffer.shape[1] - start, 0), k)  # np.clip, without its wrapper
         for have in np.unique(buffered):
             rows = np.flatnonzero(buffered == have)
             if have:
@@ -307,7 +315,7 @@ class ReadingFuser:
             active = active[(n_first[active] < cfg.min_frames) & (failed[active] <= cfg.max_failed_reads)]
         going = np.flatnonzero(failure == None)  # noqa: E711  (object array of None / Failure)
         # 2. Gate the first frames against their median, fuse those that pass.
-        start = np.median(first[going], axis=1)
+        start = _median_rows(first[going])
         x = np.full((count, DIM), np.nan)
         P = np.full((count, DIM), np.nan)
         x[going], P[going] = start, 1e6 * r
