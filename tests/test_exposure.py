@@ -141,14 +141,15 @@ def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
     """The single cell's exposures with numba (exposure._expose_compiled, the ringing's twist and
     the exposure instants in frame_shakes) give the numpy code's floats exactly: 1 and 3 arms
     near and far from the nominal pose (beams lost, on the standard path or ray-cast), tiny
-    shakes taken from the derivatives, a burst traced instant by instant, and everything traced."""
+    shakes taken from the derivatives, a burst traced instant by instant, and everything traced;
+    and so do the batched cell's shakes by rows without a frame ringing alone (Shakes.own_twist)."""
     from drivers.sim import laser
 
     if laser.compiled_optics() is None:
         pytest.skip("the compiled path is switched off (LINECAL_NUMBA=0)")
     rng = np.random.default_rng(8)
     cam = cell.config.cameras
-    compared = linear = 0
+    compared = linear = by_rows = 0
     limits = (exposure.LINEAR_MAX_RAD, -1.0)  # derivatives where they may, then every instant traced
     for case in range(24):
         spread = (0.2, 3.0)[case % 2]  # degrees: near the nominal pose; far (beams lost or off the path)
@@ -182,4 +183,19 @@ def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
             compared += 1
             linear += int(limit > 0 and bool((compiled.smear_mm > 0).any()))
         monkeypatch.setattr(exposure, "LINEAR_MAX_RAD", limits[0])
-    assert compared == 48 and linear >= 8
+        if arms == 3:
+            # The batched cell's form (BatchedCell._expose) where no frame rings alone: twists of
+            # arms 0 and 2 by rows, arm 1 without one (nothing meets it), zero ringing.
+            batched_meets = np.stack(meets)
+            batched_meets[1] = False
+            batched = exposure.Shakes(batched_meets, np.stack(twists)[[0, 2]], np.array([0, -1, 1]),
+                                      np.zeros_like(batched_meets), np.zeros((3, exposure.FRAME_BATCH,
+                                                                              exposure.EXPOSURE_SAMPLES)), np.zeros((3, 6)))
+            batched_args = (args[0], args[1], batched, *args[3:])
+            compiled = exposure.expose(*batched_args)
+            with monkeypatch.context() as m:
+                _numpy_path(m)
+                reference = exposure.expose(*batched_args)
+            _assert_same_batch(compiled, reference)
+            by_rows += 1
+    assert compared == 48 and linear >= 8 and by_rows == 8

@@ -140,3 +140,22 @@ def test_a_start_offset_in_reset_moves_the_start_pose_by_that_tool_jog():
 def test_what_only_the_single_env_simulates_is_refused_with_a_reason(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gym.make_vec("LineCal-Sim-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def test_buffered_normals_are_the_stream_drawn_call_by_call():
+    """BatchedCell's per-arm normal draws in blocks (ArmNormals) give each arm exactly the values
+    its stream gives call by call: refills across a block's end, a request larger than a block,
+    arms asking at different times, and a cleared arm starting its new stream afresh."""
+    from drivers.sim.batch_cell import ArmNormals
+
+    block, sizes = 10, [3, 4, 6, 12, 1, 25, 2, 9]
+    buffered, direct = [np.random.default_rng(s) for s in range(3)], [np.random.default_rng(s) for s in range(3)]
+    normals = ArmNormals(3, block)
+    for step, size in enumerate(sizes):
+        arms = np.array([0, 2] if step % 3 == 1 else [0, 1, 2])
+        got = normals.take(arms, buffered, size)
+        want = np.stack([direct[a].normal(size=size) for a in arms])
+        assert got.tobytes() == want.tobytes(), step
+        if step == 4:
+            buffered[1], direct[1] = np.random.default_rng(7), np.random.default_rng(7)
+            normals.clear(np.array([1]))
