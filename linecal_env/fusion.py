@@ -102,7 +102,7 @@ class BatchFusion:
 
     @property
     def ok(self) -> np.ndarray:
-        return np.equal(self.failure, None)  # elementwise `is None` of the object array
+        return np.asarray(self.failure == None, dtype=bool)  # noqa: E711  (elementwise, object array of None / Failure)
 
 
 class FusionError(RuntimeError):
