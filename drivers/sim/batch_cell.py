@@ -57,24 +57,24 @@ class ArmNormals:
 
     def take(self, arms: np.ndarray, streams: list[np.random.Generator], size: int) -> np.ndarray:
         """The next ``size`` draws (len(arms), size) of each arm a's stream ``streams[a]``."""
-        out = np.empty((len(arms), size))
+        block, buffer = self.block, self._buffer
         at = self._next[arms]
-        buffered = np.ones(len(arms), dtype=bool)
-        for j in np.flatnonzero(at + size > self.block):
-            a, left = arms[j], self.block - at[j]
-            if size > self.block:  # more than a block: what is left, then straight from the stream
-                out[j, :left] = self._buffer[a, at[j]:]
+        if size > block:  # more than a block: what is left, then straight from the stream
+            out = np.empty((len(arms), size))
+            for j, a in enumerate(arms.tolist()):
+                left = block - int(at[j])
+                out[j, :left] = buffer[a, block - left:]
                 out[j, left:] = streams[a].normal(size=size - left)
-                buffered[j] = False
-                self._next[a] = self.block
-                continue
-            self._buffer[a, :left] = self._buffer[a, at[j]:].copy()
-            self._buffer[a, left:] = streams[a].normal(size=self.block - left)
+            self._next[arms] = block
+            return out
+        for j in np.flatnonzero(at + size > block).tolist():  # refill: the rest moved to the front
+            a, start = int(arms[j]), int(at[j])
+            row = buffer[a]
+            row[: block - start] = row[start:].copy()
+            row[block - start:] = streams[a].normal(size=start)
             at[j] = 0
-        rows = np.flatnonzero(buffered)
-        out[rows] = self._buffer[arms[rows, None], at[rows, None] + np.arange(size)]
-        self._next[arms[rows]] = at[rows] + size
-        return out
+        self._next[arms] = at + size
+        return np.take(buffer, (arms * block + at)[:, None] + np.arange(size))
 
 
 class BatchedCell:
