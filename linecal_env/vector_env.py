@@ -151,7 +151,8 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         resetting = np.flatnonzero(self._autoreset)
         stepping = np.flatnonzero(~self._autoreset)
-        no_nominal = np.array([self.sessions[a].nominal(self._roll[a]) is None for a in stepping], dtype=bool)
+        rolls = self._roll.tolist()
+        no_nominal = np.array([self.sessions[a].nominal(rolls[a]) is None for a in stepping.tolist()], dtype=bool)
         for a in stepping[no_nominal]:
             # The reset could not take this roll's nominal reading: the episode is over.
             if self._failure[a] is None:
@@ -355,7 +356,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         """:meth:`LineCalEnv._observe` of arms with a fresh reading: observations and success."""
         if not len(arms):
             return np.zeros(0, dtype=bool)
-        nominal = np.array([self._nominal_of(a) for a in arms])
+        nominal = self._nominals_of(arms)
         d = self._reading[arms] - nominal
         d[:, [2, 5]] = np.degrees(d[:, [2, 5]])
         obs = d.astype(np.float32)
@@ -372,15 +373,19 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 self.sessions[a].accept(self._roll[a], self._point[a], pose)
         return success
 
-    def _nominal_of(self, arm: int) -> np.ndarray:
-        """The absolute nominal reading (6,) of the arm's roll (taken: the arm has read), as an
-        array made once per reading (the session's BoxReading, looked up each time)."""
-        nominal = self.sessions[arm].nominal(self._roll[arm])
-        assert nominal is not None
-        cached = self._nominal_rows[arm]
-        if cached is None or cached[0] is not nominal:
-            cached = self._nominal_rows[arm] = (nominal, nominal.as_array())
-        return cached[1]
+    def _nominals_of(self, arms: np.ndarray) -> np.ndarray:
+        """The absolute nominal readings (k, 6) of the arms' rolls (taken: the arms have read),
+        each arm's as an array made once per reading (the session's BoxReading, looked up each time)."""
+        sessions, rolls, cache = self.sessions, self._roll.tolist(), self._nominal_rows
+        rows = []
+        for a in arms.tolist():
+            nominal = sessions[a].nominal(rolls[a])
+            cached = cache[a]
+            if cached is None or cached[0] is not nominal:
+                assert nominal is not None
+                cached = cache[a] = (nominal, nominal.as_array())
+            rows.append(cached[1])
+        return np.array(rows)
 
     def _rewards(self, obs: np.ndarray, success: np.ndarray) -> np.ndarray:
         """:class:`~linecal_env.session.Reward` of each row (observations in mm, deg)."""
