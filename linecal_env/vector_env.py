@@ -108,6 +108,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._success = np.zeros(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
         self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
+        self._nominal_rows: list[tuple[BoxReading, np.ndarray] | None] = [None] * n  # per arm: a nominal, its array
         self._closed = False
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -150,7 +151,8 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         resetting = np.flatnonzero(self._autoreset)
         stepping = np.flatnonzero(~self._autoreset)
-        no_nominal = np.array([self.sessions[a].nominal(self._roll[a]) is None for a in stepping], dtype=bool)
+        rolls = self._roll.tolist()
+        no_nominal = np.array([self.sessions[a].nominal(rolls[a]) is None for a in stepping.tolist()], dtype=bool)
         for a in stepping[no_nominal]:
             # The reset could not take this roll's nominal reading: the episode is over.
             if self._failure[a] is None:
@@ -247,10 +249,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                        f"point {self._point[a]} at roll {self._roll[a]:g}° is not reachable inside the joint limits")
         back = float(np.radians(self.settings.backlash_approach_deg))
         going = np.flatnonzero(ok)
-        for j, e in zip(going, self.backend.approach(arms[going], q[going], back)):
-            if e is not None:
-                ok[j] = False
-                self._fail(arms[j], Failure.UNREACHABLE, e)
+        errors = self.backend.approach(arms[going], q[going], back)
+        for i, e in [(i, e) for i, e in enumerate(errors) if e is not None]:  # the few that stopped
+            j = going[i]
+            ok[j] = False
+            self._fail(arms[j], Failure.UNREACHABLE, e)
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
 
@@ -354,7 +357,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         """:meth:`LineCalEnv._observe` of arms with a fresh reading: observations and success."""
         if not len(arms):
             return np.zeros(0, dtype=bool)
-        nominal = np.array([self._nominal_of(a) for a in arms])
+        nominal = self._nominals_of(arms)
         d = self._reading[arms] - nominal
         d[:, [2, 5]] = np.degrees(d[:, [2, 5]])
         obs = d.astype(np.float32)
@@ -371,11 +374,19 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 self.sessions[a].accept(self._roll[a], self._point[a], pose)
         return success
 
-    def _nominal_of(self, arm: int) -> np.ndarray:
-        """The absolute nominal reading (6,) of the arm's roll (taken: the arm has read)."""
-        nominal = self.sessions[arm].nominal(self._roll[arm])
-        assert nominal is not None
-        return nominal.as_array()
+    def _nominals_of(self, arms: np.ndarray) -> np.ndarray:
+        """The absolute nominal readings (k, 6) of the arms' rolls (taken: the arms have read),
+        each arm's as an array made once per reading (the session's BoxReading, looked up each time)."""
+        sessions, rolls, cache = self.sessions, self._roll.tolist(), self._nominal_rows
+        rows = []
+        for a in arms.tolist():
+            nominal = sessions[a].nominal(rolls[a])
+            cached = cache[a]
+            if cached is None or cached[0] is not nominal:
+                assert nominal is not None
+                cached = cache[a] = (nominal, nominal.as_array())
+            rows.append(cached[1])
+        return np.array(rows)
 
     def _rewards(self, obs: np.ndarray, success: np.ndarray) -> np.ndarray:
         """:class:`~linecal_env.session.Reward` of each row (observations in mm, deg)."""
