@@ -249,11 +249,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                        f"point {self._point[a]} at roll {self._roll[a]:g}° is not reachable inside the joint limits")
         back = float(np.radians(self.settings.backlash_approach_deg))
         going = np.flatnonzero(ok)
-        errors = self.backend.approach(arms[going], q[going], back)
-        for i, e in [(i, e) for i, e in enumerate(errors) if e is not None]:  # the few that stopped
-            j = going[i]
-            ok[j] = False
-            self._fail(arms[j], Failure.UNREACHABLE, e)
+        for i, e in enumerate(self.backend.approach(arms[going], q[going], back)):
+            if e is not None:  # the few that stopped
+                j = going[i]
+                ok[j] = False
+                self._fail(arms[j], Failure.UNREACHABLE, e)
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
 
