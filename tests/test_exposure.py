@@ -129,6 +129,14 @@ def _numpy_path(monkeypatch) -> None:
     monkeypatch.setattr(exposure, "compiled_optics", lambda: None)
 
 
+def _compiled_and_numpy(monkeypatch, fn, *args):
+    """``fn(*args)`` on the compiled path, then on the numpy path (the reference)."""
+    compiled = fn(*args)
+    with monkeypatch.context() as m:
+        _numpy_path(m)
+        return compiled, fn(*args)
+
+
 def _assert_same_batch(a: exposure.ExposureBatch, b: exposure.ExposureBatch) -> None:
     for name in ("starts", "mean", "smear_mm", "visible", "truth", "path_mm", "in_view", "readable", "shake_peak"):
         x, y = getattr(a, name), getattr(b, name)
@@ -161,10 +169,8 @@ def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
             cell.approach_joints(cell.nominal_joints + np.radians(spread) * rng.normal(size=6), np.radians(0.25))
             starts = exposure.frame_starts(cell.clock.now + cell.config.motion.settle_time_s * rng.uniform(0.2, 1.0),
                                            exposure.FRAME_BATCH, cam.exposure_s, cam.transfer_s)
-            compiled_shakes = exposure.frame_shakes(starts, cam.exposure_s, cell.vibration)
-            with monkeypatch.context() as m:
-                _numpy_path(m)
-                numpy_shakes = exposure.frame_shakes(starts, cam.exposure_s, cell.vibration)
+            compiled_shakes, numpy_shakes = _compiled_and_numpy(monkeypatch, exposure.frame_shakes, starts,
+                                                                cam.exposure_s, cell.vibration)
             for x, y in zip(compiled_shakes, numpy_shakes, strict=True):
                 assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
             rest.append(cell.true_robot.laser_pose(cell._q_true))
@@ -175,10 +181,7 @@ def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
                 cell.box_tracer, cell.cameras, cell.config.readings.edge_margin_fraction)
         for limit in limits:
             monkeypatch.setattr(exposure, "LINEAR_MAX_RAD", limit)
-            compiled = exposure.expose(*args)
-            with monkeypatch.context() as m:
-                _numpy_path(m)
-                reference = exposure.expose(*args)
+            compiled, reference = _compiled_and_numpy(monkeypatch, exposure.expose, *args)
             _assert_same_batch(compiled, reference)
             compared += 1
             linear += int(limit > 0 and bool((compiled.smear_mm > 0).any()))
@@ -192,10 +195,6 @@ def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
                                       np.zeros_like(batched_meets), np.zeros((3, exposure.FRAME_BATCH,
                                                                               exposure.EXPOSURE_SAMPLES)), np.zeros((3, 6)))
             batched_args = (args[0], args[1], batched, *args[3:])
-            compiled = exposure.expose(*batched_args)
-            with monkeypatch.context() as m:
-                _numpy_path(m)
-                reference = exposure.expose(*batched_args)
-            _assert_same_batch(compiled, reference)
+            _assert_same_batch(*_compiled_and_numpy(monkeypatch, exposure.expose, *batched_args))
             by_rows += 1
     assert compared == 48 and linear >= 8 and by_rows == 8
