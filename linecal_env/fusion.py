@@ -26,11 +26,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Literal
 
 import numpy as np
 from scipy.stats import chi2
 
+from linecal_env import kinematics_jit
 from linecal_env.failures import Failure
 
 DIM = 3  # x, z, gamma
@@ -159,6 +161,16 @@ class _Prefetched:
                 out[rows, have:] = self.take_frames(arms[rows], int(k - have))
         self.next[arms] += k
         return out
+
+
+def _compiled_fusion() -> ModuleType | None:
+    """:mod:`linecal_env._fusion_kernels` while numba's compiled path is on (kinematics_jit's
+    switch), else None."""
+    if not kinematics_jit.available():
+        return None
+    from linecal_env import _fusion_kernels
+
+    return _fusion_kernels
 
 
 def _filterpy_filter(r: list[float]):
@@ -347,12 +359,50 @@ class ReadingFuser:
             self._update_batch(x, P, arms[passes], z[passes])
             used[arms[passes]] += 1
             active = active[failed[active] <= cfg.max_failed_reads]
-        shaken = (failure == None) & (used < max(1, cfg.min_frames // 2 + 1))  # noqa: E711
+        shaken = (failure == None) & ((used < max(1, cfg.min_frames // 2 + 1))  # noqa: E711
+                                      | (rejected > cfg.max_rejection * (used + rejected)))
         failure[shaken] = Failure.VIBRATION
         bad = failure != None  # noqa: E711
         x[bad] = np.nan
         P[bad] = np.nan
         return BatchFusion(x, P, used, rejected, failed, failure)
+
+    def fuse_rows(self, frames: np.ndarray, count: np.ndarray) -> tuple[BatchFusion, np.ndarray, np.ndarray]:
+        """:meth:`fuse` of each row of frames known in advance: row i's first ``count[i]`` of
+        ``frames`` (k, W, 3) (NaN: no cross), taken in order. Returns the results, the frames
+        each fusion took (k,), and whether it ended within its frames (k,) bool (where not,
+        the row's result is not one: give it more frames and fuse it again).
+
+        With numba, :mod:`linecal_env._fusion_kernels` runs :meth:`fuse`'s loop row by row;
+        without, :meth:`fuse_batch` serves the rows (the same floats)."""
+        frames = np.asarray(frames, dtype=float)
+        count = np.asarray(count, dtype=np.int64)
+        kernels = _compiled_fusion()
+        if kernels is None:
+            return self._fuse_rows_numpy(frames, count)
+        cfg = self.config
+        x, P, used, rejected, failed, taken, outcome = kernels.fuse_rows(
+            frames, count, np.array(self._r), np.array(self._target), self._gate, 1.0 + 0.5 * np.pi / cfg.min_frames,
+            cfg.min_frames, cfg.max_frames, cfg.max_failed_reads, cfg.max_rejection, max(1, cfg.min_frames // 2 + 1))
+        failure = np.full(len(frames), None, dtype=object)
+        failure[outcome == kernels.NO_CROSS] = Failure.NO_CROSS
+        failure[outcome == kernels.VIBRATION] = Failure.VIBRATION
+        return BatchFusion(x, P, used, rejected, failed, failure), taken, outcome != kernels.INCOMPLETE
+
+    def _fuse_rows_numpy(self, frames: np.ndarray, count: np.ndarray) -> tuple[BatchFusion, np.ndarray, np.ndarray]:
+        """:meth:`fuse_rows` by :meth:`fuse_batch`, served from the rows (NaN past their end)."""
+        taken = np.zeros(len(frames), dtype=np.int64)
+        width = frames.shape[1]
+
+        def take(rows: np.ndarray, k: int) -> np.ndarray:
+            index = taken[rows][:, None] + np.arange(k)
+            out = np.take_along_axis(frames[rows], np.minimum(index, width - 1)[..., None], axis=1)
+            out[index >= count[rows][:, None]] = np.nan
+            taken[rows] += k
+            return out
+
+        result = self.fuse_batch(len(frames), take)
+        return result, taken, taken <= count
 
     def _update_batch(self, x: np.ndarray, P: np.ndarray, arms: np.ndarray, z: np.ndarray) -> None:
         """:meth:`_update` of the rows ``arms`` of x, P (N, 3) with frames z (len(arms), 3)."""

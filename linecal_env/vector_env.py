@@ -65,7 +65,10 @@ class BatchBackend(Protocol):
 
     def jog_tool(self, arms: np.ndarray, jogs: np.ndarray) -> list[str | None]: ...
 
-    def capture(self, arms: np.ndarray, camera: int, count: int) -> np.ndarray: ...
+    def read(self, arms: np.ndarray, camera: int, fuser: ReadingFuser) -> tuple[BatchFusion, np.ndarray]:
+        """``fuser.fuse`` of each arm's frames of ``camera``, taken back to back: the fused
+        readings and the frames each took (len(arms),)."""
+        ...
 
     def camera_calibration(self, camera: int) -> Any: ...
 
@@ -324,16 +327,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         a camera could not be read; camera 2 is not read after camera 1 failed)."""
         self._reading[arms] = np.nan
         going = np.asarray(arms, dtype=int)
-        fused: list[BatchFusion] = []
         for camera in (1, 2):
             if not len(going):
                 return
-
-            def take(rows: np.ndarray, count: int, camera=camera, going=going) -> np.ndarray:
-                self._images[going[rows]] += count
-                return self.backend.capture(going[rows], camera, count)
-
-            result = fuser.fuse_batch(len(going), take)
+            result, taken = self.backend.read(going, camera, fuser)
+            self._images[going] += taken
             for j in np.flatnonzero(~result.ok):
                 a, failure = going[j], result.failure[j]
                 if failure == Failure.NO_CROSS:
@@ -346,7 +344,6 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 [result.frames_used, result.frames_rejected, result.frames_failed], axis=1)
             self._fused_std[going, camera - 1] = np.sqrt(result.var)
             keep = result.ok
-            fused.append(result)
             if camera == 1:
                 first_mean = result.mean[keep]
                 going = going[keep]

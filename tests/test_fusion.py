@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from linecal_env.failures import Failure
-from linecal_env.fusion import FusionConfig, FusionError, ReadingFuser
+from linecal_env.fusion import FusedReading, FusionConfig, FusionError, ReadingFuser
 
 SIGMA = np.array([0.005, 0.005, np.radians(0.005)])
 
@@ -152,14 +152,11 @@ def test_the_closed_form_is_filterpys_kalman_filter(shaken):
         np.testing.assert_allclose(fused.cov, P, rtol=1e-12, atol=1e-30)
 
 
-def test_batch_fusion_takes_the_same_frames_and_gives_the_same_result():
-    """fuse_batch (the vector env's) against fuse (the single env's) on 1500 frame streams:
-    clean, with missing frames, shaken frames, mostly missing, wildly shaken."""
-    rng = np.random.default_rng(11)
-    config = FusionConfig(repeatability=(0.004, 0.004, 1e-4), max_frames=12)
-    fuser = ReadingFuser(config)
+def _streams(rng, count: int = 1500) -> np.ndarray:
+    """Frame streams (count, 20, 3), NaN rows without a cross: clean, with missing frames,
+    shaken frames, mostly missing, wildly shaken."""
     streams = []
-    for i in range(1500):
+    for i in range(count):
         s = 0.3 + rng.normal(size=(20, 3)) * [0.004, 0.004, 1e-4]
         kind = i % 5
         if kind == 1:
@@ -171,16 +168,13 @@ def test_batch_fusion_takes_the_same_frames_and_gives_the_same_result():
         elif kind == 4:
             s += rng.normal(size=(20, 3)) * 0.05 * (rng.random((20, 1)) < 0.5)
         streams.append(s)
-    taken = np.zeros(len(streams), dtype=int)
+    return np.array(streams)
 
-    def take(arms, k):
-        out = np.stack([streams[a][taken[a]:taken[a] + k] for a in arms])
-        taken[arms] += k
-        return out
 
-    batch = fuser.fuse_batch(len(streams), take)
-    kinds = set()
-    for i, stream in enumerate(streams):
+def _fuse_each(fuser: ReadingFuser, streams: np.ndarray) -> list[tuple[FusedReading | Failure, int]]:
+    """fuse (the single env's) of each stream: the result or the failure, and the frames taken."""
+    out = []
+    for stream in streams:
         frames = iter(stream)
         count = {"n": 0}
 
@@ -190,19 +184,75 @@ def test_batch_fusion_takes_the_same_frames_and_gives_the_same_result():
             return None if np.isnan(z[0]) else z
 
         try:
-            fused = fuser.fuse(one)
+            out.append((fuser.fuse(one), count["n"]))
         except FusionError as exc:
-            assert batch.failure[i] == exc.reason
-            kinds.add(exc.reason)
-        else:
-            assert batch.failure[i] is None
-            np.testing.assert_allclose(batch.mean[i], fused.mean, atol=1e-12, rtol=0)
-            np.testing.assert_allclose(batch.var[i], np.diag(fused.cov), rtol=1e-12)
-            assert (batch.frames_used[i], batch.frames_rejected[i], batch.frames_failed[i]) == (
-                fused.frames_used, fused.frames_rejected, fused.frames_failed)
-            kinds.add(None)
-        assert taken[i] == count["n"], f"stream {i}: the batch took {taken[i]} frames, fuse {count['n']}"
+            out.append((exc.reason, count["n"]))
+    return out
+
+
+def _assert_fused_as(batch, i: int, expected: FusedReading | Failure, where: str) -> None:
+    if isinstance(expected, Failure):
+        assert batch.failure[i] == expected, where
+        return
+    assert batch.failure[i] is None, where
+    np.testing.assert_array_equal(batch.mean[i], expected.mean, err_msg=where)
+    np.testing.assert_array_equal(batch.var[i], np.diag(expected.cov), err_msg=where)
+    assert (batch.frames_used[i], batch.frames_rejected[i], batch.frames_failed[i]) == (
+        expected.frames_used, expected.frames_rejected, expected.frames_failed), where
+
+
+CONFIGS = [FusionConfig(repeatability=(0.004, 0.004, 1e-4), max_frames=12),
+           FusionConfig(repeatability=(0.004, 0.004, 1e-4), min_frames=4, max_frames=9, max_rejection=0.3)]
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=["default", "even-start-rejection-limit"])
+def test_batch_fusion_takes_the_same_frames_and_gives_the_same_result(config):
+    """fuse_batch (the vector env's, without numba) against fuse (the single env's) on 1500
+    frame streams, to the last bit."""
+    fuser = ReadingFuser(config)
+    streams = _streams(np.random.default_rng(11))
+    taken = np.zeros(len(streams), dtype=int)
+
+    def take(arms, k):
+        out = np.stack([streams[a][taken[a]:taken[a] + k] for a in arms])
+        taken[arms] += k
+        return out
+
+    batch = fuser.fuse_batch(len(streams), take)
+    kinds = set()
+    for i, (expected, frames_taken) in enumerate(_fuse_each(fuser, streams)):
+        _assert_fused_as(batch, i, expected, f"stream {i}")
+        assert taken[i] == frames_taken, f"stream {i}: the batch took {taken[i]} frames, fuse {frames_taken}"
+        kinds.add(expected if isinstance(expected, Failure) else None)
     assert kinds == {None, Failure.NO_CROSS, Failure.VIBRATION}
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "numpy"])
+@pytest.mark.parametrize("config", CONFIGS, ids=["default", "even-start-rejection-limit"])
+def test_rows_known_in_advance_fuse_as_fuse_takes_them(config, compiled, monkeypatch):
+    """fuse_rows (the batched simulator's) against fuse on 1500 streams cut short at random:
+    where fuse ends within a row's frames, the same result and frames taken to the last bit;
+    where it needs more, the row says it did not end."""
+    if compiled:
+        pytest.importorskip("numba")
+    from linecal_env import kinematics_jit
+
+    monkeypatch.setattr(kinematics_jit, "_kernels", kinematics_jit._import_kernels() if compiled else None)
+    monkeypatch.setattr(kinematics_jit, "_decided", True)
+    fuser = ReadingFuser(config)
+    rng = np.random.default_rng(12)
+    streams = _streams(rng)
+    count = rng.integers(1, 21, len(streams))
+    batch, taken, ended = fuser.fuse_rows(streams, count)
+    outcomes = set()
+    for i, (expected, frames_taken) in enumerate(_fuse_each(fuser, streams)):
+        where = f"stream {i} of {count[i]} frames"
+        assert ended[i] == (frames_taken <= count[i]), where
+        if ended[i]:
+            _assert_fused_as(batch, i, expected, where)
+            assert taken[i] == frames_taken, where
+        outcomes.add("short" if not ended[i] else expected if isinstance(expected, Failure) else None)
+    assert outcomes == {None, Failure.NO_CROSS, Failure.VIBRATION, "short"}
 
 
 def test_a_nights_filterpy_fusion_gives_the_closed_forms_numbers():

@@ -8,12 +8,15 @@ per roll — on the default cell with every disturbance on.
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
 import linecal_env  # noqa: F401  (registers the ids)
+from linecal_env.fusion import FusionConfig, ReadingFuser
 from linecal_env.policies import JacobianPolicy
 from linecal_env.policies.base import PolicyContext
 
@@ -145,17 +148,77 @@ def test_what_only_the_single_env_simulates_is_refused_with_a_reason(kwargs, mes
 def test_buffered_normals_are_the_stream_drawn_call_by_call():
     """BatchedCell's per-arm normal draws in blocks (ArmNormals) give each arm exactly the values
     its stream gives call by call: refills across a block's end, a request larger than a block,
-    arms asking at different times, and a cleared arm starting its new stream afresh."""
+    arms asking at different times, draws looked at (peek) and only partly used (skip), and a
+    cleared arm starting its new stream afresh."""
     from drivers.sim.batch_cell import ArmNormals
 
-    block, sizes = 10, [3, 4, 6, 12, 1, 25, 2, 9]
+    block, sizes = 10, [3, 4, 6, 12, 1, 25, 2, 9, 7, 8]
     buffered, direct = [np.random.default_rng(s) for s in range(3)], [np.random.default_rng(s) for s in range(3)]
     normals = ArmNormals(3, block)
     for step, size in enumerate(sizes):
         arms = np.array([0, 2] if step % 3 == 1 else [0, 1, 2])
+        if step % 3 == 2 and size <= block:  # look at `size` draws, use fewer (a different number per arm)
+            used = np.arange(len(arms)) + 1
+            seen = normals.peek(arms, buffered, size)
+            normals.skip(arms, used)
+            got = np.concatenate([seen[j, :u] for j, u in enumerate(used)])
+            want = np.concatenate([direct[a].normal(size=u) for a, u in zip(arms, used)])
+            assert got.tobytes() == want.tobytes(), step
+            continue
         got = normals.take(arms, buffered, size)
         want = np.stack([direct[a].normal(size=size) for a in arms])
         assert got.tobytes() == want.tobytes(), step
         if step == 4:
             buffered[1], direct[1] = np.random.default_rng(7), np.random.default_rng(7)
             normals.clear(np.array([1]))
+
+
+@pytest.mark.parametrize("fusion", [FusionConfig(), FusionConfig(max_frames=12, target_std_ratio=0.3)],
+                         ids=["default", "past-one-batch"])
+def test_batched_reads_are_the_fused_captures(fusion):
+    """BatchedCell.read (frames fused before they are taken) against ReadingFuser.fuse_batch
+    over BatchedCell.capture (frames taken one call at a time) on twin cells: the same fused
+    readings and frame counts to the last bit, and the cells' clocks, frame counts and noise
+    streams left where the captures leave them, move after move."""
+    from drivers.sim.batch_cell import BatchedCell
+
+    n = 8
+    cells = [BatchedCell(n, "default", {"readings": {"mode": "analytic"}}) for _ in range(2)]
+    rng = np.random.default_rng(3)
+    try:
+        fuser = ReadingFuser(dataclasses.replace(fusion, repeatability=cells[0].reading_repeatability()))
+        for cell in cells:
+            cell.reset(np.arange(n), list(range(n)))
+        arms = np.arange(n)
+        for cell in cells:
+            q = cell.nominal_joints
+            assert all(e is None for e in cell.approach(arms, np.broadcast_to(q, (n, 6)).copy(), 0.0))
+        past_batch = 0
+        for move in range(12):
+            jogs = rng.uniform(-0.3, 0.3, (n, 6)) * [1, 1, 1, 1e-3, 1e-3, 1e-3]
+            assert cells[0].jog_tool(arms, jogs) == cells[1].jog_tool(arms, jogs)
+            for camera in (1, 2):
+                taken = np.zeros(n, dtype=int)
+
+                def take(rows, k, camera=camera, taken=taken):
+                    taken[rows] += k
+                    return cells[0].capture(rows, camera, k)
+
+                frames_before = cells[1].frames.copy()
+                want = fuser.fuse_batch(n, take)
+                got, took = cells[1].read(arms, camera, fuser)
+                where = f"move {move}, camera {camera}"
+                for name in ("mean", "var", "frames_used", "frames_rejected", "frames_failed", "failure"):
+                    np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=f"{where}: {name}")
+                np.testing.assert_array_equal(took, taken, err_msg=where)
+                np.testing.assert_array_equal(cells[1].frames - frames_before, taken, err_msg=where)
+                np.testing.assert_array_equal(cells[1].now, cells[0].now, err_msg=where)
+                past_batch += int(np.sum(taken > 8))
+        for name in ("camera1", "camera2", "robot"):  # the streams' next draws
+            draws = [cell._normals[name].take(arms, cell._stream_of[name], 30) for cell in cells]
+            np.testing.assert_array_equal(draws[0], draws[1], err_msg=name)
+        if fusion.target_std_ratio < 0.5:
+            assert past_batch > 0, "the demanding fusion must read past one exposure batch"
+    finally:
+        for cell in cells:
+            cell.close()

@@ -33,6 +33,7 @@ from drivers.sim.exposure import (
 )
 from drivers.sim.pybullet_cell import STREAMS, PyBulletCell
 from linecal_env.backend import UnreachableError
+from linecal_env.fusion import BatchFusion, ReadingFuser
 from linecal_env.rotations import jog_transforms
 
 NORMALS_BLOCK = 576  # standard normal draws fetched at once per arm and stream (a few steps' worth)
@@ -67,14 +68,27 @@ class ArmNormals:
                 out[j, left:] = streams[a].normal(size=size - left)
             self._next[arms] = block
             return out
+        out = self.peek(arms, streams, size)
+        self._next[arms] += size
+        return out
+
+    def peek(self, arms: np.ndarray, streams: list[np.random.Generator], size: int) -> np.ndarray:
+        """The next ``size`` (≤ block) draws of each arm, as :meth:`take` gives them, left
+        unused (:meth:`skip` uses them)."""
+        block, buffer = self.block, self._buffer
+        at = self._next[arms]
         for j in np.flatnonzero(at + size > block).tolist():  # refill: the rest moved to the front
             a, start = int(arms[j]), int(at[j])
             row = buffer[a]
             row[: block - start] = row[start:].copy()
             row[block - start:] = streams[a].normal(size=start)
             at[j] = 0
-        self._next[arms] = at + size
+        self._next[arms] = at
         return np.take(buffer, (arms * block + at)[:, None] + np.arange(size))
+
+    def skip(self, arms: np.ndarray, counts: np.ndarray) -> None:
+        """Use the next ``counts`` (len(arms),) draws of each arm, just :meth:`peek`-ed."""
+        self._next[arms] += counts
 
 
 class BatchedCell:
@@ -276,6 +290,61 @@ class BatchedCell:
         self.frames[arms] += count
         return out
 
+    def read(self, arms: np.ndarray, camera: int, fuser: ReadingFuser) -> tuple[BatchFusion, np.ndarray]:
+        """``fuser.fuse`` of each arm's frames of ``camera``, as :meth:`capture` takes them one
+        after another: the fused readings, and the frames each took (len(arms),).
+
+        The frames of the arm's exposure batch are known before they are taken (readings and
+        noise), so they are fused first (:meth:`ReadingFuser.fuse_rows`) and then taken, as
+        far as each fusion went: clock, noise stream, frame count. An arm whose fusion needs
+        more frames than its batch holds gets the next batch exposed (where :meth:`capture`
+        would expose it: the fusion took the frame that starts it) and is fused again."""
+        arms = np.asarray(arms, dtype=int)
+        c, cam = camera - 1, self.config.cameras
+        t0 = np.maximum(self.now[arms], self.last_stop[arms] + self.config.motion.settle_time_s)
+        first = self._frames_at(arms, t0)
+        # Each arm's frames from t0: (k, W) start times, (k, W, 3) readings, NaN past the batch.
+        index = np.minimum(first[:, None] + np.arange(FRAME_BATCH), FRAME_BATCH - 1)
+        starts = np.take_along_axis(self._batch_starts[arms], index, axis=1)
+        mean = np.take_along_axis(self._batch_mean[arms, :, c], index[..., None], axis=1)
+        readable = np.take_along_axis(self._batch_readable[arms, :, c], index, axis=1)
+        count = FRAME_BATCH - first
+        rows = np.arange(len(arms))
+        stream = f"camera{camera}"
+        while True:
+            width = starts.shape[1]
+            noise = self._normals[stream].peek(arms[rows], self._stream_of[stream], 3 * width)
+            noise = noise.reshape(len(rows), width, 3) * self._sigma[c]
+            frames = mean[rows] + noise
+            frames[~readable[rows] | (np.arange(width) >= count[rows, None])] = np.nan
+            result, taken, ended = fuser.fuse_rows(frames, count[rows])
+            if len(rows) == len(arms):
+                fused, took = result, taken
+            else:  # the arms fused again replace their rows
+                for name in ("mean", "var", "frames_used", "frames_rejected", "frames_failed", "failure"):
+                    getattr(fused, name)[rows] = getattr(result, name)
+                took[rows] = taken
+            rows = rows[~ended]
+            if not len(rows):
+                break
+            # The arms needing frames past their batch: the next batch, from the start after its last frame.
+            last = starts[rows, count[rows] - 1]
+            self._expose(arms[rows], (last + cam.exposure_s) + cam.transfer_s)
+            grow = np.full((len(arms), FRAME_BATCH), np.nan)
+            starts, mean = np.concatenate([starts, grow], axis=1), np.concatenate([mean, grow[..., None].repeat(3, -1)], axis=1)
+            readable = np.concatenate([readable, np.zeros((len(arms), FRAME_BATCH), dtype=bool)], axis=1)
+            at = count[rows][:, None] + np.arange(FRAME_BATCH)
+            starts[rows[:, None], at] = self._batch_starts[arms[rows]]
+            mean[rows[:, None], at] = self._batch_mean[arms[rows], :, c]
+            readable[rows[:, None], at] = self._batch_readable[arms[rows], :, c]
+            count[rows] += FRAME_BATCH
+        # Take the frames used: the clock after each arm's last frame, the noise drawn.
+        last = np.take_along_axis(starts, (took - 1)[:, None], axis=1)[:, 0]
+        self.now[arms] = (last + cam.exposure_s) + cam.transfer_s
+        self._normals[stream].skip(arms, 3 * took)
+        self.frames[arms] += took
+        return fused, took
+
     def _frames_at(self, arms: np.ndarray, t0: np.ndarray) -> np.ndarray:
         """Index of the frame starting at ``t0`` in each arm's exposure batch, after exposing a
         new batch from ``t0`` for the arms whose batch does not have it."""
@@ -351,3 +420,4 @@ class BatchedCell:
 
     def close(self) -> None:
         self.cell.close()
+
