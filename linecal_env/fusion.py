@@ -190,6 +190,7 @@ class ReadingFuser:
         self._r = [float(v) ** 2 for v in self.config.repeatability]  # R's diagonal
         self._target = [(self.config.target_std_ratio * float(v)) ** 2 for v in self.config.repeatability]
         self._gate = self.config.gate  # once: the chi-square quantile costs more than a frame's update
+        self._r_array, self._target_array = np.array(self._r), np.array(self._target)
         self._kf = _filterpy_filter(self._r) if self.config.kalman == "filterpy" else None
         self._certain = self._certain_frames()
 
@@ -301,8 +302,8 @@ class ReadingFuser:
         the sequential loop takes whatever they show), and gets :meth:`fuse`'s result.
         """
         cfg = self.config
-        r = np.array(self._r)
-        target = np.array(self._target)
+        r = self._r_array
+        target = self._target_array
         take_frames = _Prefetched(count, self._certain, take_frames)
         first = np.zeros((count, cfg.min_frames, DIM))
         n_first = np.zeros(count, dtype=int)
@@ -382,7 +383,7 @@ class ReadingFuser:
             return self._fuse_rows_numpy(frames, count)
         cfg = self.config
         x, P, used, rejected, failed, taken, outcome = kernels.fuse_rows(
-            frames, count, np.array(self._r), np.array(self._target), self._gate, 1.0 + 0.5 * np.pi / cfg.min_frames,
+            frames, count, self._r_array, self._target_array, self._gate, 1.0 + 0.5 * np.pi / cfg.min_frames,
             cfg.min_frames, cfg.max_frames, cfg.max_failed_reads, cfg.max_rejection, max(1, cfg.min_frames // 2 + 1))
         failure = np.full(len(frames), None, dtype=object)
         failure[outcome == kernels.NO_CROSS] = Failure.NO_CROSS
@@ -408,7 +409,7 @@ class ReadingFuser:
         """:meth:`_update` of the rows ``arms`` of x, P (N, 3) with frames z (len(arms), 3)."""
         if not len(arms):
             return
-        r = np.array(self._r)
+        r = self._r_array
         p = P[arms]
         k = p / (p + r)
         x[arms] += k * (z - x[arms])

@@ -36,7 +36,7 @@ from linecal_env.backend import UnreachableError
 from linecal_env.fusion import BatchFusion, ReadingFuser
 from linecal_env.rotations import jog_transforms
 
-NORMALS_BLOCK = 576  # standard normal draws fetched at once per arm and stream (a few steps' worth)
+NORMALS_BLOCK = 2304  # standard normal draws fetched at once per arm and stream (~100 steps of a camera)
 
 
 class ArmNormals:
@@ -304,10 +304,8 @@ class BatchedCell:
         t0 = np.maximum(self.now[arms], self.last_stop[arms] + self.config.motion.settle_time_s)
         first = self._frames_at(arms, t0)
         # Each arm's frames from t0: (k, W) start times, (k, W, 3) readings, NaN past the batch.
-        index = np.minimum(first[:, None] + np.arange(FRAME_BATCH), FRAME_BATCH - 1)
-        starts = np.take_along_axis(self._batch_starts[arms], index, axis=1)
-        mean = np.take_along_axis(self._batch_mean[arms, :, c], index[..., None], axis=1)
-        readable = np.take_along_axis(self._batch_readable[arms, :, c], index, axis=1)
+        at = arms[:, None], np.minimum(first[:, None] + np.arange(FRAME_BATCH), FRAME_BATCH - 1)
+        starts, mean, readable = self._batch_starts[at], self._batch_mean[at][:, :, c], self._batch_readable[at][:, :, c]
         count = FRAME_BATCH - first
         rows = np.arange(len(arms))
         stream = f"camera{camera}"
@@ -339,7 +337,7 @@ class BatchedCell:
             readable[rows[:, None], at] = self._batch_readable[arms[rows], :, c]
             count[rows] += FRAME_BATCH
         # Take the frames used: the clock after each arm's last frame, the noise drawn.
-        last = np.take_along_axis(starts, (took - 1)[:, None], axis=1)[:, 0]
+        last = starts[np.arange(len(arms)), took - 1]
         self.now[arms] = (last + cam.exposure_s) + cam.transfer_s
         self._normals[stream].skip(arms, 3 * took)
         self.frames[arms] += took
