@@ -70,9 +70,13 @@ def fuse_rows(frames: np.ndarray, count: np.ndarray, r: np.ndarray, target: np.n
         if code != OK:
             outcome[a] = code
             continue
-        for i in range(3):  # their median (_median_rows)
-            column[:] = first[:, i]
-            column.sort()
+        for i in range(3):  # their median (_median_rows): the column sorted by insertion (a few values)
+            for j in range(min_frames):
+                v, m = first[j, i], j
+                while m > 0 and column[m - 1] > v:
+                    column[m] = column[m - 1]
+                    m -= 1
+                column[m] = v
             start[i] = column[mid] if min_frames % 2 else (column[mid - 1] + column[mid]) / 2.0
             xa[i] = start[i]
             Pa[i] = 1e6 * r[i]
