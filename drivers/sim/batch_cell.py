@@ -77,6 +77,11 @@ class ArmNormals:
         return np.take(buffer, (arms * block + at)[:, None] + np.arange(size))
 
 
+def _rows(mask: np.ndarray) -> slice | np.ndarray:
+    """Index of the True rows of ``mask``: all of them as a slice (no copies), else their numbers."""
+    return slice(None) if mask.all() else np.flatnonzero(mask)
+
+
 class BatchedCell:
     """``n`` arms in copies of the cell ``config`` (shipped name, YAML path or CellConfig)."""
 
@@ -182,9 +187,7 @@ class BatchedCell:
             if len(rows):
                 drawn = self._normals["robot"].take(arms[rows], self._stream_of["robot"], count * draws)
                 normals[:count, rows] = drawn.reshape(len(rows), count, draws).swapaxes(0, 1)
-        for m, target in enumerate(targets):
-            go = done[m]
-            self._execute(arms[go], target[go], normals[m, go])
+        self._execute(arms, targets, done, normals)
         errors: list[str | None] = [None] * len(arms)
         for j in np.flatnonzero(~done[-1]):
             failing = int(np.argmin(done[:, j]))
@@ -223,27 +226,50 @@ class BatchedCell:
         q = sols[np.arange(len(T)), best]
         return q, ok, [None] * len(T)
 
-    def _execute(self, arms: np.ndarray, q_target: np.ndarray, normals: np.ndarray) -> None:
-        """:meth:`PyBulletCell._execute` of checked moves, with the arms' random draws (k, 6 or 12)."""
-        if not len(arms):
+    def _execute(self, arms: np.ndarray, targets: list[np.ndarray], done: np.ndarray, normals: np.ndarray) -> None:
+        """:meth:`PyBulletCell._execute` of checked moves, one after the other: move m takes the
+        arms ``done[m]`` (a prefix of the moves per arm) to ``targets[m]`` (k, 6) rad, with their
+        robot draws ``normals[m]`` (k, 6 or 12: repeatability, then the ringing's directions).
+
+        The arms' state is gathered once and written back once; the pose noise and the ringing,
+        which the next move overwrites, are worked out for each arm's last move only (the same
+        floats as move by move)."""
+        if not len(arms) or not done[0].any():
             return
-        q_now = self.q[arms]
-        self.now[arms] += self._durations(q_now, q_target)
-        self.offset[arms] = np.clip(self.offset[arms] - (q_target - q_now), -self._half_play, self._half_play)
-        self.q_true[arms] = q_target + self.offset[arms] + normals[:, :6] * self._joint_sigma
-        self.q[arms] = q_target
-        self.last_stop[arms] = self.now[arms]
-        if self._rings:
-            m = self.config.motion
-            d = normals[:, 6:].reshape(-1, 2, 3)
-            d = d / np.sqrt(np.einsum("kij,kij->ki", d, d))[..., None]
-            twist = np.concatenate([m.ringing_mm * d[:, 0], 1e-3 * m.ringing_mrad * d[:, 1]], axis=1)
-            self.ring_twist[arms] = twist
-            self.ring_start[arms] = self.now[arms]
-            peak = np.maximum(np.abs(twist).max(axis=1), NEGLIGIBLE_SHAKE)
-            self.ring_end[arms] = self.now[arms] + m.ringing_decay_s * np.log(peak / NEGLIGIBLE_SHAKE)
-        self.moves[arms] += 1
-        self._batch_starts[arms] = np.nan
+        q, now, offset = self.q[arms], self.now[arms], self.offset[arms]
+        for m, target in enumerate(targets):
+            rows = _rows(done[m])
+            q_from, q_to = q[rows], target[rows]
+            now[rows] += self._durations(q_from, q_to)
+            offset[rows] = np.clip(offset[rows] - (q_to - q_from), -self._half_play, self._half_play)
+            q[rows] = q_to
+        counts = done.sum(axis=0)
+        moved = counts > 0
+        self.q[arms], self.now[arms], self.offset[arms] = q, now, offset
+        self.last_stop[arms[moved]] = now[moved]
+        self.moves[arms] += counts
+        self._batch_starts[arms[moved]] = np.nan
+        for m in range(len(targets)):  # the arms whose last move was move m
+            rows = _rows(counts == m + 1)
+            last = normals[m, rows]
+            if not len(last):
+                continue
+            stopped = arms[rows]
+            self.q_true[stopped] = q[rows] + offset[rows] + last[:, :6] * self._joint_sigma
+            if self._rings:
+                self._ring(stopped, now[rows], last[:, 6:])
+
+    def _ring(self, arms: np.ndarray, stop: np.ndarray, normals: np.ndarray) -> None:
+        """The ringing of ``arms`` after their stop at ``stop`` (k,) s: peak twist (mm, rad) along
+        the directions of the draws ``normals`` (k, 6) and when it decays below notice."""
+        m = self.config.motion
+        d = normals.reshape(-1, 2, 3)
+        d = d / np.sqrt(np.einsum("kij,kij->ki", d, d))[..., None]
+        twist = np.concatenate([m.ringing_mm * d[:, 0], 1e-3 * m.ringing_mrad * d[:, 1]], axis=1)
+        self.ring_twist[arms] = twist
+        self.ring_start[arms] = stop
+        peak = np.maximum(np.abs(twist).max(axis=1), NEGLIGIBLE_SHAKE)
+        self.ring_end[arms] = stop + m.ringing_decay_s * np.log(peak / NEGLIGIBLE_SHAKE)
 
     def _durations(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
         """:meth:`MotionTiming.duration` of moves (k, 6) → (k,) s at the cell's speed override."""
