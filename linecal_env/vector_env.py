@@ -42,6 +42,8 @@ from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import jog_transforms
 from linecal_env.session import ERROR_CLIP, LineSession
 
+PLANNED_IK_MEMO = 4096  # (pose, reference) pairs whose IK a vector env remembers (a few MB at most)
+
 
 class BatchBackend(Protocol):
     """N robots with two cameras each, commanded together (arms: index arrays into 0..n-1)."""
@@ -109,6 +111,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
         self._nominal_rows: list[tuple[BoxReading, np.ndarray] | None] = [None] * n  # per arm: a nominal, its array
+        self._planned_solutions: dict[bytes, tuple[np.ndarray, bool]] = {}  # see _planned_ik
         self._closed = False
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -240,10 +243,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._moves[arms[ok]] += 1
         return ok
 
-    def _approach(self, arms: np.ndarray, T: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    def _approach(self, arms: np.ndarray, T: np.ndarray, reference: np.ndarray, from_plan: bool = False) -> np.ndarray:
         """:meth:`LineCalEnv._approach` of ``arms`` to tool poses T (k, 4, 4), on the IK solution
-        nearest ``reference`` (k, 6); returns which arrived (the others have failed)."""
-        q, ok, _ = self.backend.nearest_ik(T, reference)
+        nearest ``reference`` (k, 6); returns which arrived (the others have failed).
+        ``from_plan``: T and reference are a reset's planned poses and joints (see :meth:`_planned_ik`)."""
+        q, ok = self._planned_ik(T, reference) if from_plan else self.backend.nearest_ik(T, reference)[:2]
         for a in arms[~ok]:
             self._fail(a, Failure.UNREACHABLE,
                        f"point {self._point[a]} at roll {self._roll[a]:g}° is not reachable inside the joint limits")
@@ -256,6 +260,28 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 self._fail(arms[j], Failure.UNREACHABLE, e)
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
+
+    def _planned_ik(self, T: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`BatchBackend.nearest_ik` (angles (k, 6) rad, whether found (k,)) of the poses T
+        (k, 4, 4) nearest ``reference`` (k, 6), remembered per distinct pair.
+
+        Resets approach the same planned poses from the same planned joints episode after
+        episode, and all arms of a roll share them; a planned pose's own joints make its
+        wrist-flipped solution a tie, which the kinematics solve on the numpy code (~1 ms per
+        call). Each distinct pair is solved once (IK is a function of the pair alone)."""
+        memo = self._planned_solutions
+        keys = [t.tobytes() + r.tobytes() for t, r in zip(T, reference)]
+        new = list(dict.fromkeys(k for k in keys if k not in memo))
+        if new:
+            if len(memo) + len(new) > PLANNED_IK_MEMO:
+                memo.clear()  # unbounded start offsets would never repeat: forget, keep it small
+            first = {k: j for j, k in reversed(list(enumerate(keys)))}
+            rows = np.array([first[k] for k in new], dtype=np.intp)
+            q, ok = self.backend.nearest_ik(T[rows], reference[rows])[:2]
+            memo.update(zip(new, zip(q, ok.tolist())))
+        solutions = [memo[k] for k in keys]
+        return (np.array([q for q, _ in solutions]).reshape(len(keys), 6),
+                np.array([ok for _, ok in solutions], dtype=bool))
 
     def _reset_arms(self, arms: np.ndarray, read_with: np.ndarray | None = None) -> None:
         """:meth:`LineCalEnv.reset` (after its seeding) of ``arms``; also reads the cameras of
@@ -279,7 +305,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         if len(need):
             targets, planned, ok = self._plan(need, [0] * len(need))
             going = need[ok]
-            arrived = self._approach(going, targets[ok], planned[ok])
+            arrived = self._approach(going, targets[ok], planned[ok], from_plan=True)
             taking = going[arrived]
             self._read(taking, self._nominal_fuser)
             for a in going[arrived]:
@@ -295,7 +321,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             targets, planned, ok = self._plan(starting, [int(self._point[a]) for a in starting], predicted=True)
             targets = targets @ jog_transforms(self._offset[starting])
             starting = starting[ok]
-            arrived = self._approach(starting, targets[ok], planned[ok])
+            arrived = self._approach(starting, targets[ok], planned[ok], from_plan=True)
             starting = starting[arrived]
         readers = starting if read_with is None else np.concatenate([starting, read_with])
         self._read(readers, self._fuser)
