@@ -110,7 +110,10 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._success = np.zeros(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
         self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
-        self._nominal_rows: list[tuple[BoxReading, np.ndarray] | None] = [None] * n  # per arm: a nominal, its array
+        # Each arm's nominal reading at its roll (mm, rad; the session's, as an array) and whether
+        # it has one: both change in resets only.
+        self._nominal = np.full((n, 6), np.nan)
+        self._has_nominal = np.zeros(n, dtype=bool)
         self._planned_solutions: dict[bytes, tuple[np.ndarray, bool]] = {}  # see _planned_ik
         self._closed = False
 
@@ -154,8 +157,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         resetting = np.flatnonzero(self._autoreset)
         stepping = np.flatnonzero(~self._autoreset)
-        rolls = self._roll.tolist()
-        no_nominal = np.array([self.sessions[a].nominal(rolls[a]) is None for a in stepping.tolist()], dtype=bool)
+        no_nominal = ~self._has_nominal[stepping]
         for a in stepping[no_nominal]:
             # The reset could not take this roll's nominal reading: the episode is over.
             if self._failure[a] is None:
@@ -314,6 +316,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 else:
                     self.sessions[a].set_nominal(float(self._roll[a]), BoxReading.from_array(self._reading[a]))
             self._reading[need] = np.nan
+        self._sync_nominals(arms)
         # 2. The episode's start: the predicted pose of the point, on its planned branch, moved
         # by the start offset jog.
         starting = np.array([a for a in arms if self._failure[a] is None], dtype=int)
@@ -383,8 +386,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         """:meth:`LineCalEnv._observe` of arms with a fresh reading: observations and success."""
         if not len(arms):
             return np.zeros(0, dtype=bool)
-        nominal = self._nominals_of(arms)
-        d = self._reading[arms] - nominal
+        d = self._reading[arms] - self._nominal[arms]  # (the arms have read, so have a nominal)
         d[:, [2, 5]] = np.degrees(d[:, [2, 5]])
         obs = d.astype(np.float32)
         self._obs[arms] = obs
@@ -400,19 +402,13 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 self.sessions[a].accept(self._roll[a], self._point[a], pose)
         return success
 
-    def _nominals_of(self, arms: np.ndarray) -> np.ndarray:
-        """The absolute nominal readings (k, 6) of the arms' rolls (taken: the arms have read),
-        each arm's as an array made once per reading (the session's BoxReading, looked up each time)."""
-        sessions, rolls, cache = self.sessions, self._roll.tolist(), self._nominal_rows
-        rows = []
+    def _sync_nominals(self, arms: np.ndarray) -> None:
+        """Copy the sessions' nominal readings of the arms' rolls into ``_nominal`` and
+        ``_has_nominal`` (after a reset has taken, kept or forgotten them)."""
         for a in arms.tolist():
-            nominal = sessions[a].nominal(rolls[a])
-            cached = cache[a]
-            if cached is None or cached[0] is not nominal:
-                assert nominal is not None
-                cached = cache[a] = (nominal, nominal.as_array())
-            rows.append(cached[1])
-        return np.array(rows)
+            nominal = self.sessions[a].nominal(float(self._roll[a]))
+            self._has_nominal[a] = nominal is not None
+            self._nominal[a] = np.nan if nominal is None else nominal.as_array()
 
     def _rewards(self, obs: np.ndarray, success: np.ndarray) -> np.ndarray:
         """:class:`~linecal_env.session.Reward` of each row (observations in mm, deg)."""
