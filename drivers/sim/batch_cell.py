@@ -50,6 +50,7 @@ class ArmNormals:
         self.block = int(block)
         self._buffer = np.zeros((n, self.block))
         self._next = np.full(n, self.block)  # index of each arm's next unused draw (block: none left)
+        self._windows: dict[int, np.ndarray] = {}  # size -> view (n, block - size + 1, size) of the buffer
 
     def clear(self, arms: np.ndarray) -> None:
         """Forget the buffered draws of ``arms`` (their streams start afresh)."""
@@ -74,7 +75,16 @@ class ArmNormals:
             row[block - start:] = streams[a].normal(size=start)
             at[j] = 0
         self._next[arms] = at + size
-        return np.take(buffer, (arms * block + at)[:, None] + np.arange(size))
+        windows = self._windows.get(size)
+        if windows is None:  # every run of `size` draws of every row, as a view (one gather per take)
+            windows = self._windows[size] = np.lib.stride_tricks.sliding_window_view(buffer, size, axis=1)
+        return windows[arms, at]
+
+
+def _row_max(x: np.ndarray) -> np.ndarray:
+    """The largest value of each row of x (k, m) → (k,), over the transposed copy: numpy is slow
+    at reducing a short last axis, fast at whole rows (a max is exact in any order)."""
+    return x.T.copy().max(axis=0)
 
 
 def _rows(mask: np.ndarray) -> slice | np.ndarray:
@@ -265,20 +275,22 @@ class BatchedCell:
         m = self.config.motion
         d = normals.reshape(-1, 2, 3)
         d = d / np.sqrt(np.einsum("kij,kij->ki", d, d))[..., None]
-        twist = np.concatenate([m.ringing_mm * d[:, 0], 1e-3 * m.ringing_mrad * d[:, 1]], axis=1)
+        twist = (d * np.array([[m.ringing_mm], [1e-3 * m.ringing_mrad]])).reshape(-1, 6)  # mm, rad
         self.ring_twist[arms] = twist
         self.ring_start[arms] = stop
-        peak = np.maximum(np.abs(twist).max(axis=1), NEGLIGIBLE_SHAKE)
+        peak = np.maximum(_row_max(np.abs(twist)), NEGLIGIBLE_SHAKE)
         self.ring_end[arms] = stop + m.ringing_decay_s * np.log(peak / NEGLIGIBLE_SHAKE)
 
     def _durations(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
         """:meth:`MotionTiming.duration` of moves (k, 6) → (k,) s at the cell's speed override."""
         timing = self.cell.timing
-        distance = np.abs(q_to - q_from)
-        v = timing.speeds * (self.cell.speed_percent / 100.0)
+        v = timing.speeds[:, None] * (self.cell.speed_percent / 100.0)
         a = timing.acceleration
+        # Joint by joint (6, k): the slowest joint is then a max over six whole rows (numpy is slow
+        # at reducing a short last axis).
+        distance = np.abs(q_to - q_from).T.copy()
         t = np.where(distance >= v * v / a, distance / v + v / a, 2.0 * np.sqrt(distance / a))
-        return t.max(axis=1) + timing.overhead_s
+        return t.max(axis=0) + timing.overhead_s
 
     # -- cameras ------------------------------------------------------------------------------
     def capture(self, arms: np.ndarray, camera: int, count: int) -> np.ndarray:
