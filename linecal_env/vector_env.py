@@ -255,11 +255,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                        f"point {self._point[a]} at roll {self._roll[a]:g}° is not reachable inside the joint limits")
         back = float(np.radians(self.settings.backlash_approach_deg))
         going = np.flatnonzero(ok)
-        for i, e in enumerate(self.backend.approach(arms[going], q[going], back)):
-            if e is not None:  # the few that stopped
-                j = going[i]
-                ok[j] = False
-                self._fail(arms[j], Failure.UNREACHABLE, e)
+        errors = self.backend.approach(arms[going], q[going], back)
+        for i in [i for i, e in enumerate(errors) if e is not None]:  # the few that stopped
+            j = going[i]
+            ok[j] = False
+            self._fail(arms[j], Failure.UNREACHABLE, errors[i])
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
 
@@ -433,7 +433,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             "images": self._images.copy(),
             "steps": self._steps.copy(),
             "sim_time": self.backend.now.copy(),
-            "threshold_mm": np.broadcast_to(self.threshold_mm, (n, 2)).copy(),
+            "threshold_mm": np.tile(self.threshold_mm, (n, 1)),
             "read_failure": np.where(failed, self._failure, np.full(n, None, dtype=object)),
             "read_failure_detail": np.where(failed, self._detail, ""),
             "reading": self._reading.copy(),
@@ -442,7 +442,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             "frames_failed": self._quality[:, :, 2].copy(),
             "fused_std": self._fused_std.copy(),
         }
-        masks = {f"_{key}": np.ones(n, dtype=bool) for key in info}
+        masks = {f"_{key}": row for key, row in zip(info, np.ones((len(info), n), dtype=bool))}  # (one allocation)
         for key in ("reading", "frames_used", "frames_rejected", "frames_failed", "fused_std"):
             masks[f"_{key}"] = ~failed
         return {**info, **masks}

@@ -185,10 +185,10 @@ class BatchedCell:
         """:meth:`Backend.approach_joints` per arm: joint moves to ``q - back_rad`` (if > 0) and
         to ``q`` (k, 6). Returns per arm None, or why it stopped (then the moves before stayed)."""
         arms = np.asarray(arms, dtype=int)
-        targets = [q - back_rad, q] if back_rad > 0 else [q]
+        targets = np.stack([q - back_rad, q] if back_rad > 0 else [q])  # (moves, k, 6)
         lo, hi = self._limits[:, 0] - 1e-12, self._limits[:, 1] + 1e-12
-        inside = [np.all(np.isfinite(t) & (t >= lo) & (t <= hi), axis=1) for t in targets]
-        done = np.cumprod(np.stack(inside), axis=0).astype(bool)  # (moves, k): move m happens
+        inside = (np.isfinite(targets) & (targets >= lo) & (targets <= hi)).all(axis=2)
+        done = np.logical_and.accumulate(inside, axis=0)  # (moves, k): move m happens
         draws = 6 + (6 if self._rings else 0)  # repeatability, then the ringing's two directions
         counts = done.sum(axis=0)
         normals = np.zeros((len(targets), len(arms), draws))
@@ -201,7 +201,7 @@ class BatchedCell:
         errors: list[str | None] = [None] * len(arms)
         for j in np.flatnonzero(~done[-1]):
             failing = int(np.argmin(done[:, j]))
-            errors[j] = self._limit_error(targets[failing][j], "joint target")
+            errors[j] = self._limit_error(targets[failing, j], "joint target")
         return errors
 
     def jog_tool(self, arms: np.ndarray, jogs: np.ndarray) -> list[str | None]:
@@ -236,7 +236,7 @@ class BatchedCell:
         q = sols[np.arange(len(T)), best]
         return q, ok, [None] * len(T)
 
-    def _execute(self, arms: np.ndarray, targets: list[np.ndarray], done: np.ndarray, normals: np.ndarray) -> None:
+    def _execute(self, arms: np.ndarray, targets: np.ndarray, done: np.ndarray, normals: np.ndarray) -> None:
         """:meth:`PyBulletCell._execute` of checked moves, one after the other: move m takes the
         arms ``done[m]`` (a prefix of the moves per arm) to ``targets[m]`` (k, 6) rad, with their
         robot draws ``normals[m]`` (k, 6 or 12: repeatability, then the ringing's directions).
