@@ -256,10 +256,10 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         back = float(np.radians(self.settings.backlash_approach_deg))
         going = np.flatnonzero(ok)
         errors = self.backend.approach(arms[going], q[going], back)
-        for i in [i for i, e in enumerate(errors) if e is not None]:  # the few that stopped
+        for i, e in [(i, e) for i, e in enumerate(errors) if e is not None]:  # the few that stopped
             j = going[i]
             ok[j] = False
-            self._fail(arms[j], Failure.UNREACHABLE, errors[i])
+            self._fail(arms[j], Failure.UNREACHABLE, e)
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
 
