@@ -66,6 +66,7 @@ class LinePlan:
     roll_joints: tuple[np.ndarray, ...] | None = None
     off_line: OffLinePoses | None = None
     _paths: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _poses: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # see target_pose
     _off: tuple = field(default=(), init=False, repr=False, compare=False)  # (base point, target) per off-line pose
 
     def __post_init__(self) -> None:
@@ -133,7 +134,17 @@ class LinePlan:
 
     def target_pose(self, robot: RobotModel, point: int, roll_deg: float = 0.0) -> np.ndarray:
         """Controller tool pose (4, 4) of ``point`` at ``roll_deg`` (off the line: its point on
-        the line moved across the beam until both screens would read its target)."""
+        the line moved across the beam until both screens would read its target).
+
+        Memoised per robot, point, roll and kinematics path (compiled or numpy FK, whose last
+        bits may differ): every episode's start and nominal reading asks for it again."""
+        key = (id(robot), int(point), float(roll_deg), kinematics_jit.available())
+        cached = self._poses.get(key)
+        if cached is None or cached[0] is not robot:
+            cached = self._poses[key] = (robot, self._target_pose(robot, point, roll_deg))
+        return cached[1].copy()
+
+    def _target_pose(self, robot: RobotModel, point: int, roll_deg: float) -> np.ndarray:
         self._check_point(point)
         T0 = robot.fk(self.nominal_joints)
         base = self.base_point(point)
