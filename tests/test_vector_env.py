@@ -159,3 +159,45 @@ def test_buffered_normals_are_the_stream_drawn_call_by_call():
         if step == 4:
             buffered[1], direct[1] = np.random.default_rng(7), np.random.default_rng(7)
             normals.clear(np.array([1]))
+
+
+def test_an_approach_the_joint_limits_stop_moves_and_draws_as_the_single_cell():
+    """BatchedCell.approach of arms whose back-off move (arm 1) or final move (arm 2) leaves the
+    joint limits: each arm makes the moves before the refused one, with the clock, backlash,
+    pose noise and ringing draws of the single cell doing the same, and fails with its
+    message; a later approach of all three then lands where the single cells land."""
+    from drivers.sim.batch_cell import BatchedCell
+    from drivers.sim.pybullet_cell import PyBulletCell
+    from linecal_env.backend import UnreachableError
+
+    overrides = {"readings": {"mode": "analytic"}}
+    batch = BatchedCell(3, "default", overrides)
+    singles = [PyBulletCell("default", overrides) for _ in range(3)]
+    try:
+        seeds = [11, 12, 13]
+        batch.reset(np.arange(3), seeds)
+        for cell, seed in zip(singles, seeds):
+            cell.reset(seed)
+        back = np.radians(0.25)
+        lo, hi = batch.robot.joint_limits[:, 0], batch.robot.joint_limits[:, 1]
+        first = batch.joints(np.arange(3)) + 0.01
+        first[1, 1] = lo[1] + 0.5 * back  # the back-off move is below the limit
+        first[2, 2] = hi[2] + 0.5 * back  # the back-off move is inside, the target above
+        second = batch.joints(np.arange(3)) - 0.02
+        for q, stops in ((first, [False, True, True]), (second, [False, False, False])):
+            errors = batch.approach(np.arange(3), q, back)
+            for arm, cell in enumerate(singles):
+                try:
+                    cell.approach_joints(q[arm], back)
+                    message = None
+                except UnreachableError as exc:
+                    message = str(exc)
+                assert (errors[arm] is not None) == stops[arm] and errors[arm] == message
+                np.testing.assert_array_equal(batch.joints(np.array([arm]))[0], cell.joints())
+                np.testing.assert_allclose(batch.q_true[arm], cell.true_joints(), rtol=0, atol=1e-15)
+                assert batch.now[arm] == pytest.approx(cell.clock.now, rel=1e-15) and batch.moves[arm] == cell.moves
+        assert batch.moves.tolist() == [4, 2, 3]  # arm 1: none, then two; arm 2: the back-off, then two
+    finally:
+        batch.close()
+        for cell in singles:
+            cell.close()
