@@ -138,7 +138,8 @@ class LinePlan:
 
         Memoised per robot, point, roll and kinematics path (compiled or numpy FK, whose last
         bits may differ): every episode's start and nominal reading asks for it again."""
-        key = (id(robot), int(point), float(roll_deg), kinematics_jit.available())
+        # Point and roll as given, with their types: a float32 roll is rounded otherwise.
+        key = (id(robot), point, type(point), roll_deg, type(roll_deg), kinematics_jit.available())
         cached = self._poses.get(key)
         if cached is None or cached[0] is not robot:
             cached = self._poses[key] = (robot, self._target_pose(robot, point, roll_deg))
