@@ -42,6 +42,8 @@ from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import jog_transforms
 from linecal_env.session import ERROR_CLIP, LineSession
 
+PLANNED_IK_MEMO = 4096  # (pose, reference) pairs whose IK a vector env remembers (a few MB at most)
+
 
 class BatchBackend(Protocol):
     """N robots with two cameras each, commanded together (arms: index arrays into 0..n-1)."""
@@ -111,7 +113,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._success = np.zeros(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
         self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
-        self._nominal_rows: list[tuple[BoxReading, np.ndarray] | None] = [None] * n  # per arm: a nominal, its array
+        # Each arm's nominal reading at its roll (mm, rad; the session's, as an array) and whether
+        # it has one: both change in resets only.
+        self._nominal = np.full((n, 6), np.nan)
+        self._has_nominal = np.zeros(n, dtype=bool)
+        self._planned_solutions: dict[bytes, tuple[np.ndarray, bool]] = {}  # see _planned_ik
         self._closed = False
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -154,8 +160,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         resetting = np.flatnonzero(self._autoreset)
         stepping = np.flatnonzero(~self._autoreset)
-        rolls = self._roll.tolist()
-        no_nominal = np.array([self.sessions[a].nominal(rolls[a]) is None for a in stepping.tolist()], dtype=bool)
+        no_nominal = ~self._has_nominal[stepping]
         for a in stepping[no_nominal]:
             # The reset could not take this roll's nominal reading: the episode is over.
             if self._failure[a] is None:
@@ -243,22 +248,45 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._moves[arms[ok]] += 1
         return ok
 
-    def _approach(self, arms: np.ndarray, T: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    def _approach(self, arms: np.ndarray, T: np.ndarray, reference: np.ndarray, from_plan: bool = False) -> np.ndarray:
         """:meth:`LineCalEnv._approach` of ``arms`` to tool poses T (k, 4, 4), on the IK solution
-        nearest ``reference`` (k, 6); returns which arrived (the others have failed)."""
-        q, ok, _ = self.backend.nearest_ik(T, reference)
+        nearest ``reference`` (k, 6); returns which arrived (the others have failed).
+        ``from_plan``: T and reference are a reset's planned poses and joints (see :meth:`_planned_ik`)."""
+        q, ok = self._planned_ik(T, reference) if from_plan else self.backend.nearest_ik(T, reference)[:2]
         for a in arms[~ok]:
             self._fail(a, Failure.UNREACHABLE,
                        f"point {self._point[a]} at roll {self._roll[a]:g}° is not reachable inside the joint limits")
         back = float(np.radians(self.settings.backlash_approach_deg))
         going = np.flatnonzero(ok)
-        for i, e in enumerate(self.backend.approach(arms[going], q[going], back)):
-            if e is not None:  # the few that stopped
-                j = going[i]
-                ok[j] = False
-                self._fail(arms[j], Failure.UNREACHABLE, e)
+        errors = self.backend.approach(arms[going], q[going], back)
+        for i, e in [(i, e) for i, e in enumerate(errors) if e is not None]:  # the few that stopped
+            j = going[i]
+            ok[j] = False
+            self._fail(arms[j], Failure.UNREACHABLE, e)
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
+
+    def _planned_ik(self, T: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`BatchBackend.nearest_ik` (angles (k, 6) rad, whether found (k,)) of the poses T
+        (k, 4, 4) nearest ``reference`` (k, 6), remembered per distinct pair.
+
+        Resets approach the same planned poses from the same planned joints episode after
+        episode, and all arms of a roll share them; a planned pose's own joints make its
+        wrist-flipped solution a tie, which the kinematics solve on the numpy code (~1 ms per
+        call). Each distinct pair is solved once (IK is a function of the pair alone)."""
+        memo = self._planned_solutions
+        keys = [t.tobytes() + r.tobytes() for t, r in zip(T, reference)]
+        new = list(dict.fromkeys(k for k in keys if k not in memo))
+        if new:
+            if len(memo) + len(new) > PLANNED_IK_MEMO:
+                memo.clear()  # unbounded start offsets would never repeat: forget, keep it small
+            first = {k: j for j, k in reversed(list(enumerate(keys)))}
+            rows = np.array([first[k] for k in new], dtype=np.intp)
+            q, ok = self.backend.nearest_ik(T[rows], reference[rows])[:2]
+            memo.update(zip(new, zip(q, ok.tolist())))
+        solutions = [memo[k] for k in keys]
+        return (np.array([q for q, _ in solutions]).reshape(len(keys), 6),
+                np.array([ok for _, ok in solutions], dtype=bool))
 
     def _reset_arms(self, arms: np.ndarray, read_with: np.ndarray | None = None) -> None:
         """:meth:`LineCalEnv.reset` (after its seeding) of ``arms``; also reads the cameras of
@@ -282,7 +310,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         if len(need):
             targets, planned, ok = self._plan(need, [0] * len(need))
             going = need[ok]
-            arrived = self._approach(going, targets[ok], planned[ok])
+            arrived = self._approach(going, targets[ok], planned[ok], from_plan=True)
             taking = going[arrived]
             self._read(taking, self._nominal_fuser)
             for a in going[arrived]:
@@ -291,6 +319,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 else:
                     self.sessions[a].set_nominal(float(self._roll[a]), BoxReading.from_array(self._reading[a]))
             self._reading[need] = np.nan
+        self._sync_nominals(arms)
         # 2. The episode's start: the predicted pose of the point, on its planned branch, moved
         # by the start offset jog.
         starting = np.array([a for a in arms if self._failure[a] is None], dtype=int)
@@ -298,7 +327,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             targets, planned, ok = self._plan(starting, [int(self._point[a]) for a in starting], predicted=True)
             targets = targets @ jog_transforms(self._offset[starting])
             starting = starting[ok]
-            arrived = self._approach(starting, targets[ok], planned[ok])
+            arrived = self._approach(starting, targets[ok], planned[ok], from_plan=True)
             starting = starting[arrived]
         readers = starting if read_with is None else np.concatenate([starting, read_with])
         self._read(readers, self._fuser)
@@ -354,8 +383,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         """:meth:`LineCalEnv._observe` of arms with a fresh reading: observations and success."""
         if not len(arms):
             return np.zeros(0, dtype=bool)
-        nominal = self._nominals_of(arms)
-        d = self._reading[arms] - nominal
+        d = self._reading[arms] - self._nominal[arms]  # (the arms have read, so have a nominal)
         d[:, [2, 5]] = np.degrees(d[:, [2, 5]])
         obs = d.astype(np.float32)
         self._obs[arms] = obs
@@ -371,19 +399,13 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 self.sessions[a].accept(self._roll[a], self._point[a], pose)
         return success
 
-    def _nominals_of(self, arms: np.ndarray) -> np.ndarray:
-        """The absolute nominal readings (k, 6) of the arms' rolls (taken: the arms have read),
-        each arm's as an array made once per reading (the session's BoxReading, looked up each time)."""
-        sessions, rolls, cache = self.sessions, self._roll.tolist(), self._nominal_rows
-        rows = []
+    def _sync_nominals(self, arms: np.ndarray) -> None:
+        """Copy the sessions' nominal readings of the arms' rolls into ``_nominal`` and
+        ``_has_nominal`` (after a reset has taken, kept or forgotten them)."""
         for a in arms.tolist():
-            nominal = sessions[a].nominal(rolls[a])
-            cached = cache[a]
-            if cached is None or cached[0] is not nominal:
-                assert nominal is not None
-                cached = cache[a] = (nominal, nominal.as_array())
-            rows.append(cached[1])
-        return np.array(rows)
+            nominal = self.sessions[a].nominal(float(self._roll[a]))
+            self._has_nominal[a] = nominal is not None
+            self._nominal[a] = np.nan if nominal is None else nominal.as_array()
 
     def _rewards(self, obs: np.ndarray, success: np.ndarray) -> np.ndarray:
         """:class:`~linecal_env.session.Reward` of each row (observations in mm, deg)."""
@@ -408,7 +430,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             "images": self._images.copy(),
             "steps": self._steps.copy(),
             "sim_time": self.backend.now.copy(),
-            "threshold_mm": np.broadcast_to(self.threshold_mm, (n, 2)).copy(),
+            "threshold_mm": np.tile(self.threshold_mm, (n, 1)),
             "read_failure": np.where(failed, self._failure, np.full(n, None, dtype=object)),
             "read_failure_detail": np.where(failed, self._detail, ""),
             "reading": self._reading.copy(),
@@ -417,7 +439,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             "frames_failed": self._quality[:, :, 2].copy(),
             "fused_std": self._fused_std.copy(),
         }
-        masks = {f"_{key}": np.ones(n, dtype=bool) for key in info}
+        masks = {f"_{key}": row for key, row in zip(info, np.ones((len(info), n), dtype=bool))}  # (one allocation)
         for key in ("reading", "frames_used", "frames_rejected", "frames_failed", "fused_std"):
             masks[f"_{key}"] = ~failed
         return {**info, **masks}
