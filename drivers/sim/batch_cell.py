@@ -342,8 +342,8 @@ class BatchedCell:
         t0 = np.maximum(self.now[arms], self.last_stop[arms] + self.config.motion.settle_time_s)
         first = self._frames_at(arms, t0)
         # Each arm's frames from t0: (k, W) start times, (k, W, 3) readings, NaN past the batch.
-        at = arms[:, None], np.minimum(first[:, None] + np.arange(FRAME_BATCH), FRAME_BATCH - 1)
-        starts, mean, readable = self._batch_starts[at], self._batch_mean[at][:, :, c], self._batch_readable[at][:, :, c]
+        a, k = arms[:, None], np.minimum(first[:, None] + np.arange(FRAME_BATCH), FRAME_BATCH - 1)
+        starts, mean, readable = self._batch_starts[a, k], self._batch_mean[a, k, c], self._batch_readable[a, k, c]
         count = FRAME_BATCH - first
         rows = np.arange(len(arms))
         stream = f"camera{camera}"

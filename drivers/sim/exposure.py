@@ -282,7 +282,8 @@ def expose(
             delta = probe[:, :, 0] - probe[:, :, 1]
             delta[..., 2] = fold_cross_angle(delta[..., 2])  # an angle difference across the ±45° fold
             J = np.swapaxes(delta / (2.0 * PROBE), -1, -2)  # (2, P, 3, 6): d reading / d shake
-            Jl = J[:, np.searchsorted(probed, la)]  # (2, L, 3, 6)
+            row = np.searchsorted(probed, la)  # each linear frame's arm among the probed
+            Jl = J[:, row]  # (2, L, 3, 6)
             one = None if shakes.single is None else shakes.single[la, lf]
             mean_tw = np.zeros((len(la), 6))
             spread = np.zeros((2, len(la)))  # Σ over instants and x, z of the linear deviations²
@@ -292,9 +293,11 @@ def expose(
                 v = shakes.vector[la[one]]  # (k, 6)
                 w_mean = np.add.reduce(w, axis=1) / EXPOSURE_SAMPLES
                 mean_tw[one] = w_mean[:, None] * v
-                Jv = (Jl[:, one, :2] @ v[None, :, :, None])[..., 0]  # (2, k, 2)
+                # |J v|² of x, z depends on the arm alone: once per arm, the same product per slice.
+                arms_one, of_arm = np.unique(row[one], return_inverse=True)
+                Jv = (J[:, arms_one, :2] @ shakes.vector[probed[arms_one]][None, :, :, None])[..., 0]  # (2, A, 2)
                 w_dev = w - w_mean[:, None]
-                spread[:, one] = np.add.reduce(w_dev * w_dev, axis=1) * np.add.reduce(Jv * Jv, axis=-1)
+                spread[:, one] = np.add.reduce(w_dev * w_dev, axis=1) * np.add.reduce(Jv * Jv, axis=-1)[:, of_arm]
             other: slice | np.ndarray = slice(None) if one is None else ~one  # frames with a twist of their own
             if one is None or not one.all():
                 tw = shakes.of(la[other], lf[other])  # (k, 16, 6)
