@@ -62,6 +62,17 @@ class FusionConfig:
             raise ValueError("repeatability sigmas must be positive")
 
     @property
+    def start_widening(self) -> float:
+        """Factor on R when the first frames are gated against their median, whose own
+        variance is about π/2 · σ²/n."""
+        return 1.0 + 0.5 * np.pi / self.min_frames
+
+    @property
+    def min_used(self) -> int:
+        """Fewest frames that must pass the gate: more than half the first frames."""
+        return max(1, self.min_frames // 2 + 1)
+
+    @property
     def gate(self) -> float:
         """Chi-square threshold on the squared Mahalanobis innovation (3 dof)."""
         return float(chi2.ppf(self.gate_probability, DIM))
@@ -242,7 +253,7 @@ class ReadingFuser:
         r = self._r
         x = list(start)
         P = [1e6 * v for v in r]
-        widen = 1.0 + 0.5 * np.pi / len(first)
+        widen = cfg.start_widening
         used = rejected = 0
         innovations: list[float] = []
         frames_seen = len(first)
@@ -275,7 +286,7 @@ class ReadingFuser:
             else:
                 self._update(x, P, zs)
                 used += 1
-        if used < max(1, cfg.min_frames // 2 + 1) or rejected > cfg.max_rejection * (used + rejected):
+        if used < cfg.min_used or rejected > cfg.max_rejection * (used + rejected):
             raise FusionError(
                 f"only {used} of {used + rejected} frames passed the vibration gate",
                 Failure.VIBRATION,
@@ -334,7 +345,7 @@ class ReadingFuser:
         x[going], P[going] = start, 1e6 * r
         used = np.zeros(count, dtype=int)
         rejected = np.zeros(count, dtype=int)
-        widen = 1.0 + 0.5 * np.pi / cfg.min_frames
+        widen = cfg.start_widening
         for j in range(cfg.min_frames):
             z = first[going, j]
             passes = np.sum((z - start) ** 2 / (r * widen), axis=1) <= self._gate
@@ -360,8 +371,7 @@ class ReadingFuser:
             self._update_batch(x, P, arms[passes], z[passes])
             used[arms[passes]] += 1
             active = active[failed[active] <= cfg.max_failed_reads]
-        shaken = (failure == None) & ((used < max(1, cfg.min_frames // 2 + 1))  # noqa: E711
-                                      | (rejected > cfg.max_rejection * (used + rejected)))
+        shaken = (failure == None) & ((used < cfg.min_used) | (rejected > cfg.max_rejection * (used + rejected)))  # noqa: E711
         failure[shaken] = Failure.VIBRATION
         bad = failure != None  # noqa: E711
         x[bad] = np.nan
@@ -383,8 +393,8 @@ class ReadingFuser:
             return self._fuse_rows_numpy(frames, count)
         cfg = self.config
         x, P, used, rejected, failed, taken, outcome = kernels.fuse_rows(
-            frames, count, self._r_array, self._target_array, self._gate, 1.0 + 0.5 * np.pi / cfg.min_frames,
-            cfg.min_frames, cfg.max_frames, cfg.max_failed_reads, cfg.max_rejection, max(1, cfg.min_frames // 2 + 1))
+            frames, count, self._r_array, self._target_array, self._gate, cfg.start_widening, cfg.min_frames,
+            cfg.max_frames, cfg.max_failed_reads, cfg.max_rejection, cfg.min_used)
         failure = np.full(len(frames), None, dtype=object)
         failure[outcome == kernels.NO_CROSS] = Failure.NO_CROSS
         failure[outcome == kernels.VIBRATION] = Failure.VIBRATION
