@@ -33,6 +33,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from linecal_env import kinematics_jit
 from linecal_env.env import OBS_LIMIT_DEG, OBS_LIMIT_MM, EnvSettings
 from linecal_env.failures import Failure
 from linecal_env.fusion import BatchFusion, ReadingFuser
@@ -117,7 +118,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         # it has one: both change in resets only.
         self._nominal = np.full((n, 6), np.nan)
         self._has_nominal = np.zeros(n, dtype=bool)
-        self._planned_solutions: dict[bytes, tuple[np.ndarray, bool]] = {}  # see _planned_ik
+        self._planned_solutions: dict[bool, dict[bytes, tuple[np.ndarray, bool]]] = {}  # see _planned_ik
         self._closed = False
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -274,7 +275,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         episode, and all arms of a roll share them; a planned pose's own joints make its
         wrist-flipped solution a tie, which the kinematics solve on the numpy code (~1 ms per
         call). Each distinct pair is solved once (IK is a function of the pair alone)."""
-        memo = self._planned_solutions
+        memo = self._planned_solutions.setdefault(kinematics_jit.available(), {})  # per kinematics path (last bits)
         keys = [t.tobytes() + r.tobytes() for t, r in zip(T, reference)]
         new = list(dict.fromkeys(k for k in keys if k not in memo))
         if new:

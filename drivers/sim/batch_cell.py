@@ -309,7 +309,8 @@ class BatchedCell:
     # -- cameras ------------------------------------------------------------------------------
     def capture(self, arms: np.ndarray, camera: int, count: int) -> np.ndarray:
         """``count`` frames of ``camera`` per arm, back to back: readings (k, count, 3) (mm, mm,
-        rad), NaN where the cross is not readable (:meth:`PyBulletCell.capture`, analytic)."""
+        rad), NaN where the cross is not readable (:meth:`PyBulletCell.capture`, analytic). The
+        reference of :meth:`read`, which takes the same frames fused, in one call."""
         arms = np.asarray(arms, dtype=int)
         c = camera - 1
         stream = f"camera{camera}"
