@@ -114,10 +114,9 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         self._success = np.zeros(n, dtype=bool)
         self._autoreset = np.zeros(n, dtype=bool)
         self._offset = np.zeros((n, 6))  # start offset jog of each sub-env's episode (mm, rad)
-        # Each arm's nominal reading at its roll (mm, rad; the session's, as an array) and whether
-        # it has one: both change in resets only.
+        # Each arm's nominal reading at its roll (mm, rad; the session's, as an array; NaN: none
+        # taken): it changes in resets only.
         self._nominal = np.full((n, 6), np.nan)
-        self._has_nominal = np.zeros(n, dtype=bool)
         self._planned_solutions: dict[bool, dict[bytes, tuple[np.ndarray, bool]]] = {}  # see _planned_ik
         self._closed = False
 
@@ -161,7 +160,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         truncated = np.zeros(self.num_envs, dtype=bool)
         resetting = np.flatnonzero(self._autoreset)
         stepping = np.flatnonzero(~self._autoreset)
-        no_nominal = ~self._has_nominal[stepping]
+        no_nominal = np.isnan(self._nominal[stepping, 0])
         for a in stepping[no_nominal]:
             # The reset could not take this roll's nominal reading: the episode is over.
             if self._failure[a] is None:
@@ -259,11 +258,11 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                        f"point {self._point[a]} at roll {self._roll[a]:g}° is not reachable inside the joint limits")
         back = float(np.radians(self.settings.backlash_approach_deg))
         going = np.flatnonzero(ok)
-        errors = self.backend.approach(arms[going], q[going], back)
-        for i, e in [(i, e) for i, e in enumerate(errors) if e is not None]:  # the few that stopped
-            j = going[i]
-            ok[j] = False
-            self._fail(arms[j], Failure.UNREACHABLE, e)
+        for i, e in enumerate(self.backend.approach(arms[going], q[going], back)):
+            if e is not None:  # the few that stopped
+                j = going[i]
+                ok[j] = False
+                self._fail(arms[j], Failure.UNREACHABLE, e)
         self._moves[arms[ok]] += 2 if back > 0 else 1
         return ok
 
@@ -277,14 +276,16 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         call). Each distinct pair is solved once (IK is a function of the pair alone)."""
         memo = self._planned_solutions.setdefault(kinematics_jit.available(), {})  # per kinematics path (last bits)
         keys = [t.tobytes() + r.tobytes() for t, r in zip(T, reference)]
-        new = list(dict.fromkeys(k for k in keys if k not in memo))
-        if new:
-            if len(memo) + len(new) > PLANNED_IK_MEMO:
+        missing: dict[bytes, int] = {}  # each pair not solved yet, at its first row
+        for j, key in enumerate(keys):
+            if key not in memo:
+                missing.setdefault(key, j)
+        if missing:
+            if len(memo) + len(missing) > PLANNED_IK_MEMO:
                 memo.clear()  # unbounded start offsets would never repeat: forget, keep it small
-            first = {k: j for j, k in reversed(list(enumerate(keys)))}
-            rows = np.array([first[k] for k in new], dtype=np.intp)
+            rows = np.fromiter(missing.values(), dtype=np.intp, count=len(missing))
             q, ok = self.backend.nearest_ik(T[rows], reference[rows])[:2]
-            memo.update(zip(new, zip(q, ok.tolist())))
+            memo.update(zip(missing, zip(q, ok.tolist())))
         solutions = [memo[k] for k in keys]
         return (np.array([q for q, _ in solutions]).reshape(len(keys), 6),
                 np.array([ok for _, ok in solutions], dtype=bool))
@@ -401,11 +402,10 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         return success
 
     def _sync_nominals(self, arms: np.ndarray) -> None:
-        """Copy the sessions' nominal readings of the arms' rolls into ``_nominal`` and
-        ``_has_nominal`` (after a reset has taken, kept or forgotten them)."""
+        """Copy the sessions' nominal readings of the arms' rolls into ``_nominal`` (after a
+        reset has taken, kept or forgotten them)."""
         for a in arms.tolist():
             nominal = self.sessions[a].nominal(float(self._roll[a]))
-            self._has_nominal[a] = nominal is not None
             self._nominal[a] = np.nan if nominal is None else nominal.as_array()
 
     def _rewards(self, obs: np.ndarray, success: np.ndarray) -> np.ndarray:
@@ -440,7 +440,7 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
             "frames_failed": self._quality[:, :, 2].copy(),
             "fused_std": self._fused_std.copy(),
         }
-        masks = {f"_{key}": row for key, row in zip(info, np.ones((len(info), n), dtype=bool))}  # (one allocation)
+        masks = {f"_{key}": np.ones(n, dtype=bool) for key in info}
         for key in ("reading", "frames_used", "frames_rejected", "frames_failed", "fused_std"):
             masks[f"_{key}"] = ~failed
         return {**info, **masks}

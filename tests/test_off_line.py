@@ -84,7 +84,6 @@ def test_line_plan_numbers_and_places_the_off_line_poses():
             assert np.max(np.abs(q - base)) < np.radians(5)  # the branch of its point on the line
 
 
-
 def test_a_remembered_target_pose_is_a_copy_and_kept_per_kinematics_path():
     """LinePlan.target_pose is memoised (resets ask for it per episode): each call hands out
     its own copy, and the numpy kinematics (on_reference_kinematics) get the numpy FK's pose,
@@ -93,15 +92,19 @@ def test_a_remembered_target_pose_is_a_copy_and_kept_per_kinematics_path():
 
     robot = load_robot(MH180_LASER)
     q0 = np.radians([float(v) for v in PLACEMENT.split(",")])
-    plan, fresh = (LinePlan(q0, 5, -100.0, (0.0, 90.0), off_line=OffLinePoses.parse("cross:20", "0,4")) for _ in range(2))
+
+    def new_plan() -> LinePlan:
+        return LinePlan(q0, 5, -100.0, (0.0, 90.0), off_line=OffLinePoses.parse("cross:20", "0,4"))
+
+    plan, fresh = new_plan(), new_plan()
     for point in (3, 6):
         first = plan.target_pose(robot, point, 90.0)
         first[:] = 0.0  # the caller's copy
         assert plan.target_pose(robot, point, 90.0).tobytes() == fresh.target_pose(robot, point, 90.0).tobytes()
         on_numpy = kinematics_jit.on_reference_kinematics(plan.target_pose)(robot, point, 90.0)
-        fresh_numpy = kinematics_jit.on_reference_kinematics(LinePlan.target_pose)(
-            LinePlan(q0, 5, -100.0, (0.0, 90.0), off_line=OffLinePoses.parse("cross:20", "0,4")), robot, point, 90.0)
+        fresh_numpy = kinematics_jit.on_reference_kinematics(LinePlan.target_pose)(new_plan(), robot, point, 90.0)
         assert on_numpy.tobytes() == fresh_numpy.tobytes()
+
 
 def test_plan_cli_predicts_off_line_beside_on_line(tmp_path, capsys):
     out = tmp_path / "plan.json"

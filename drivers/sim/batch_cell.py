@@ -16,6 +16,7 @@ Arms are addressed by index arrays ``arms`` into 0..n-1; units mm, rad, s.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -318,9 +319,8 @@ class BatchedCell:
         noise *= self._sigma[c]
         out = np.full((len(arms), count, 3), np.nan)
         cam = self.config.cameras
-        settle = self.config.motion.settle_time_s
         for j in range(count):
-            t0 = np.maximum(self.now[arms], self.last_stop[arms] + settle)
+            t0 = self._next_frame_start(arms)
             k = self._frames_at(arms, t0)
             rows = np.arange(len(arms))
             readable = self._batch_readable[arms, k, c]
@@ -340,8 +340,7 @@ class BatchedCell:
         would expose it: the fusion took the frame that starts it) and is fused again."""
         arms = np.asarray(arms, dtype=int)
         c, cam = camera - 1, self.config.cameras
-        t0 = np.maximum(self.now[arms], self.last_stop[arms] + self.config.motion.settle_time_s)
-        first = self._frames_at(arms, t0)
+        first = self._frames_at(arms, self._next_frame_start(arms))
         # Each arm's frames from t0: (k, W) start times, (k, W, 3) readings, NaN past the batch.
         a, k = arms[:, None], np.minimum(first[:, None] + np.arange(FRAME_BATCH), FRAME_BATCH - 1)
         starts, mean, readable = self._batch_starts[a, k], self._batch_mean[a, k, c], self._batch_readable[a, k, c]
@@ -358,8 +357,8 @@ class BatchedCell:
             if len(rows) == len(arms):
                 fused, took = result, taken
             else:  # the arms fused again replace their rows
-                for name in ("mean", "var", "frames_used", "frames_rejected", "frames_failed", "failure"):
-                    getattr(fused, name)[rows] = getattr(result, name)
+                for f in dataclasses.fields(BatchFusion):
+                    getattr(fused, f.name)[rows] = getattr(result, f.name)
                 took[rows] = taken
             rows = rows[~ended]
             if not len(rows):
@@ -367,9 +366,9 @@ class BatchedCell:
             # The arms needing frames past their batch: the next batch, from the start after its last frame.
             last = starts[rows, count[rows] - 1]
             self._expose(arms[rows], (last + cam.exposure_s) + cam.transfer_s)
-            grow = np.full((len(arms), FRAME_BATCH), np.nan)
-            starts, mean = np.concatenate([starts, grow], axis=1), np.concatenate([mean, grow[..., None].repeat(3, -1)], axis=1)
-            readable = np.concatenate([readable, np.zeros((len(arms), FRAME_BATCH), dtype=bool)], axis=1)
+            grow = ((0, 0), (0, FRAME_BATCH))  # a batch's room more per arm
+            starts, readable = np.pad(starts, grow, constant_values=np.nan), np.pad(readable, grow)
+            mean = np.pad(mean, (*grow, (0, 0)), constant_values=np.nan)
             at = count[rows][:, None] + np.arange(FRAME_BATCH)
             starts[rows[:, None], at] = self._batch_starts[arms[rows]]
             mean[rows[:, None], at] = self._batch_mean[arms[rows], :, c]
@@ -381,6 +380,10 @@ class BatchedCell:
         self._normals[stream].skip(arms, 3 * took)
         self.frames[arms] += took
         return fused, took
+
+    def _next_frame_start(self, arms: np.ndarray) -> np.ndarray:
+        """When each arm's next frame starts (s): now, or once the last stop has settled."""
+        return np.maximum(self.now[arms], self.last_stop[arms] + self.config.motion.settle_time_s)
 
     def _frames_at(self, arms: np.ndarray, t0: np.ndarray) -> np.ndarray:
         """Index of the frame starting at ``t0`` in each arm's exposure batch, after exposing a
@@ -457,4 +460,3 @@ class BatchedCell:
 
     def close(self) -> None:
         self.cell.close()
-
