@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import signal
 import sqlite3
 import sys
@@ -76,6 +77,25 @@ def _forget_unhandled_interrupt() -> None:
         pass
 
 
+def _redeliver_swallowed_interrupt(previous_hook):
+    """A ``sys.unraisablehook`` that delivers again a Ctrl-C (or SIGTERM, raised as
+    KeyboardInterrupt) which Python swallowed in a callback: a weakref callback such as
+    importlib's module locks prints "Exception ignored in" and runs on, so the interrupt would
+    be lost (the night goes on) and the user sees a traceback. SIGINT sent again a moment later
+    from another thread (handled here, it would be swallowed as well) lands in ordinary code,
+    where :func:`main` (or a campaign's own handler) takes it."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            resend = threading.Timer(0.001, os.kill, args=(os.getpid(), signal.SIGINT))
+            resend.daemon = True
+            resend.start()
+            return
+        previous_hook(unraisable)
+
+    return hook
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one ``linecal`` command; returns its exit code (see :mod:`scheduler.exit_codes`).
 
@@ -86,10 +106,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)  # until the parser has said
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous_hook = sys.unraisablehook
     in_main_thread = threading.current_thread() is threading.main_thread()
     try:
         if in_main_thread:
             signal.signal(signal.SIGTERM, _terminate)
+            sys.unraisablehook = _redeliver_swallowed_interrupt(previous_hook)
         parser = build_parser()
         args = parser.parse_args(argv)
         command = args.command
@@ -122,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         return exit_codes.INTERRUPTED
     finally:
         if in_main_thread:
+            sys.unraisablehook = previous_hook
             for sig, handler in previous.items():
                 if handler is not None:
                     signal.signal(sig, handler)

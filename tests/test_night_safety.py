@@ -315,6 +315,35 @@ def catches(pid: int, sig: int) -> bool:
     return False
 
 
+def test_a_ctrl_c_python_swallows_in_a_callback_still_interrupts(monkeypatch, capsys):
+    """A Ctrl-C that lands in a weakref callback (importlib's module locks, while the command
+    modules are imported) is printed by Python as "Exception ignored" and lost; main delivers
+    it again, so it still ends in one line and exit 3 instead of the command running on."""
+    import weakref
+
+    from scheduler import cli
+
+    build_parser = cli.build_parser
+
+    def parser_after_a_swallowed_interrupt():
+        class Referent:
+            pass
+
+        def callback(_ref):
+            raise KeyboardInterrupt
+
+        referent = Referent()
+        ref = weakref.ref(referent, callback)
+        del referent  # the callback runs here, and its KeyboardInterrupt is "ignored"
+        assert ref() is None
+        time.sleep(1.0)  # the rest of the imports; the Ctrl-C delivered again ends it
+        return build_parser()
+
+    monkeypatch.setattr(cli, "build_parser", parser_after_a_swallowed_interrupt)
+    assert main(["robots"]) == exit_codes.INTERRUPTED
+    assert capsys.readouterr().err.strip() == "linecal robots: interrupted"
+
+
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
 @pytest.mark.parametrize("sig,delay_s", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.1), (signal.SIGINT, 0.3),
                                          (signal.SIGINT, 0.5), (signal.SIGINT, 0.8), (signal.SIGTERM, 1.0),
