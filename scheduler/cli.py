@@ -42,8 +42,11 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``linecal`` parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    """The ``linecal`` parser with every subcommand registered (of
+    :class:`scheduler.commands.options.ArgumentParser`: a value may start with a negative number)."""
+    from scheduler.commands.options import ArgumentParser  # imported with the commands, inside main's try
+
+    parser = ArgumentParser(
         prog="linecal",
         description="Robot calibration with a virtual linear constraint (laser cross + two-camera box).",
         epilog=exit_codes.EPILOG,

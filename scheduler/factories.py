@@ -11,7 +11,7 @@ import numpy as np
 
 from linecal_env.backend import Backend, JointResolution, capability
 from linecal_env.collection import box_spec
-from linecal_env.identification import BoxSpec, DataSet, IdentificationResult, NoiseModel, estimate
+from linecal_env.identification import BoxSpec, DataSet, FitOptions, IdentificationResult, NoiseModel, estimate
 from linecal_env.identification.constraint_method import require_enough_data
 from linecal_env.identification.fitter import ConstraintFitter, box_from_json, fit_inputs_json
 from linecal_env.identification.multi_set import SetEstimate, combine_sets, identify_sets
@@ -105,7 +105,7 @@ def fit(config: RunConfig, robot: RobotModel, data: DataSet, noise: NoiseModel) 
     names = fit_parameters(config)
     if config.identification.method == "constraint":
         require_enough_data(data, len(names))
-    return estimate(config.identification.method, robot, data, names, noise)
+    return estimate(config.identification.method, robot, data, names, noise, config.identification.parameter_priors())
 
 
 def identify_set(config: RunConfig, base: Path) -> Callable[[CampaignStore, int, Backend], dict]:
@@ -118,7 +118,7 @@ def identify_set(config: RunConfig, base: Path) -> Callable[[CampaignStore, int,
         out = fit(config, backend.robot, data, noise).to_json()
         out["set"] = set_id
         if config.identification.method == "constraint":
-            fitter = ConstraintFitter(backend.robot, names, noise)
+            fitter = ConstraintFitter(backend.robot, names, noise, FitOptions(priors=config.identification.parameter_priors()))
             out["fit_inputs"] = fit_inputs_json(fitter, data.box)  # for the joint fit of the night (across_sets)
         return out
 

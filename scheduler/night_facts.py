@@ -1,7 +1,8 @@
 """The facts of a night that someone acts on: what to enter, how good it is, can it be trusted.
 
-One source for every place that states the night's outcome (the report's headline, its JSON,
-an end-of-run terminal summary): :func:`night_facts` reads the campaign store and the night's
+The report's headline and its JSON (the terminal summary, :mod:`scheduler.night_summary`,
+prints result.json, whose predicted accuracy is the same function of the same fit):
+:func:`night_facts` reads the campaign store and the night's
 across-set result (:func:`scheduler.factories.across_sets`, i.e.
 :meth:`~linecal_env.identification.multi_set.MultiSetResult.to_json`) and returns a JSON-ready
 dict:
@@ -11,9 +12,9 @@ dict:
 - ``joint_zero`` — the joint-zero corrections per controller axis (degrees, and encoder pulses
   when the robot config has ``pulses_per_degree``) with their std
   (:mod:`linecal_env.calibration.joint_zero`);
-- ``accuracy`` — the predicted tool error after correction: the fit's covariance propagated to
-  the tool position (and orientation) over random poses inside the joint limits
-  (:func:`predicted_accuracy`);
+- ``accuracy`` — the predicted errors after correction, relative (between pose pairs: what
+  `linecal validate` measures) and absolute, with what the parameters the night could not see
+  cost (:mod:`linecal_env.calibration.predicted_accuracy`: the figures result.json holds);
 - ``sets`` / ``rejections`` — each set's consistency test (χ², dof, p) and every rejected point
   and set in one list (:func:`rejections`, :func:`describe_rejection`);
 - ``trust`` — a verdict (``trust``, ``caution``, ``do not use``) with the reasons behind it.
@@ -27,26 +28,17 @@ import json
 import math
 from typing import Any
 
-import numpy as np
-
 from linecal_env.calibration.corrected_model import correct_robot
 from linecal_env.calibration.joint_zero import JointZeroCorrections, joint_zero_corrections
-from linecal_env.calibration.predicted_accuracy import tool_sensitivity
+from linecal_env.calibration.predicted_accuracy import predicted_accuracy as core_predicted_accuracy
+from linecal_env.calibration.predicted_accuracy import worth_applying
 from linecal_env.calibration.result_file import IdentifiedParameters, load_result_json_text
-from linecal_env.calibration.validation import WorkspaceSampling, sample_workspace
 from linecal_env.identification.fitter import robot_from_json
 from linecal_env.identification.result import STATUS_OK, STATUS_WEAK, WEAK_STD
-from linecal_env.kinematic_errors import LASER_NAMES, parameter_unit
+from linecal_env.kinematic_errors import parameter_unit
 from linecal_env.robot_config import load_robot
 from linecal_env.robot_model import RobotModel
 from scheduler.store import CampaignStore
-
-#: Random poses over which the fit's covariance is propagated to the tool (fixed seed: the
-#: same store gives the same figures), and parameter draws per pose for the percentiles.
-ACCURACY_POSES = 500
-ACCURACY_DRAWS = 200
-ACCURACY_SEED = 20161
-ACCURACY_QUANTILE = 0.95
 
 TRUST, CAUTION, DO_NOT_USE = "trust", "caution", "do not use"
 OK, WARN, BAD, INFO = "ok", "warn", "bad", "info"
@@ -149,90 +141,10 @@ def joint_zero_json(corrections: JointZeroCorrections) -> dict[str, Any]:
     }
 
 
-def predicted_accuracy(
-    start: RobotModel,
-    identified: IdentifiedParameters,
-    n_poses: int = ACCURACY_POSES,
-    draws: int = ACCURACY_DRAWS,
-    seed: int = ACCURACY_SEED,
-) -> dict[str, Any]:
-    """Tool error left after correcting ``start`` with ``identified``, from the fit's own covariance.
-
-    ``n_poses`` controller configurations are drawn inside the joint limits (away from
-    singularities, :func:`~linecal_env.calibration.validation.sample_workspace`); on each, the
-    estimates' covariance Σ is propagated through the tool Jacobian J with respect to the
-    parameters: the position error has covariance J Σ Jᵀ. ``rms_mm`` is the RMS of the position
-    error over poses (√ mean trace), ``p95_mm`` the 95th percentile of its length over poses and
-    ``draws`` Monte-Carlo draws of the parameter errors, ``worst_pose_rms_mm`` the largest
-    per-pose RMS. ``correction_rms_mm``: how far the correction itself moves the tool (RMS), for
-    scale. The laser's mounting does not move the tool and held parameters have no covariance:
-    neither is in these figures (see ``excluded``).
-    """
-    model = correct_robot(start, identified).model
-    names = [n for n in identified.names if n not in LASER_NAMES]
-    held = list(identified.held)
-    rng = np.random.default_rng(seed)
-    q = sample_workspace(model, n_poses, rng, WorkspaceSampling())
-    out: dict[str, Any] = {
-        "poses": int(len(q)),
-        "draws": draws,
-        "seed": seed,
-        "parameters": names,
-        "excluded": {
-            "held": held,
-            "laser_mounting": [n for n in identified.names if n in LASER_NAMES],
-        },
-        "meaning": (
-            "tool error after correction that the calibration's own uncertainty leaves (its covariance "
-            "propagated to the tool over random poses inside the joint limits); errors of held parameters "
-            "and non-kinematic effects (backlash, repeatability, deflection) come on top"
-        ),
-    }
-    if not names:
-        return {**out, "rms_mm": None, "p95_mm": None, "worst_pose_rms_mm": None,
-                "orientation_rms_deg": None, "orientation_p95_deg": None, "correction_rms_mm": None,
-                "contributions_rms_mm": {}, "joint_zero_only": None}
-    cov = identified.covariance(names)
-    cov = np.where(np.isfinite(cov), cov, 0.0)
-    dp, dr = tool_sensitivity(model, q, names)
-    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
-    root = V * np.sqrt(np.clip(w, 0.0, None))  # Σ = root rootᵀ
-    dx = rng.standard_normal((draws, len(names))) @ root.T  # (D, P)
-    pos = np.linalg.norm(np.einsum("nip,dp->ndi", dp, dx), axis=-1)  # (N, D) mm
-    rot = np.degrees(np.linalg.norm(np.einsum("nip,dp->ndi", dr, dx), axis=-1))
-    per_pose = np.sqrt(np.einsum("nip,pq,niq->n", dp, cov, dp))
-    per_pose_rot = np.degrees(np.sqrt(np.einsum("nip,pq,niq->n", dr, cov, dr)))
-    nominal_tool = start.fk(q)[:, :3, 3]
-    moved = np.linalg.norm(model.fk(q)[:, :3, 3] - nominal_tool, axis=1)
-    # Each estimate's share of the RMS (its std alone, correlations ignored): what dominates.
-    share = np.sqrt(np.mean(np.sum(dp**2, axis=1) * np.diag(cov)[None, :], axis=0))
-    contributions = {n: float(v) for n, v in sorted(zip(names, share), key=lambda kv: -kv[1])}
-    # Only the joint zeros entered into the controller: the other estimates stay uncorrected,
-    # so their estimated effect remains as a bias, on top of the same uncertainty (the true
-    # values scatter about the estimates by Σ whether or not they are corrected).
-    rest = [k for k, n in enumerate(names) if not n.startswith("dtheta")]
-    x_rest = np.array([identified.value(names[k]) for k in rest])
-    bias = dp[:, :, rest] @ x_rest if rest else np.zeros((len(q), 3))  # (N, 3) mm
-    noise = np.einsum("nip,dp->ndi", dp, dx)
-    zeros_only = np.linalg.norm(bias[:, None, :] + noise, axis=-1)
-    return {
-        **out,
-        "contributions_rms_mm": contributions,
-        "joint_zero_only": {
-            "rms_mm": float(np.sqrt(np.mean(np.sum(bias**2, axis=1) + per_pose**2))),
-            "p95_mm": float(np.quantile(zeros_only, ACCURACY_QUANTILE)),
-            "uncorrected": [names[k] for k in rest],
-            "meaning": "only the joint-zero corrections entered into the controller: the other estimates "
-                       "(twists, lengths) stay uncorrected and their estimated effect remains, on top of "
-                       "the same uncertainty",
-        },
-        "rms_mm": float(np.sqrt(np.mean(per_pose**2))),
-        "p95_mm": float(np.quantile(pos, ACCURACY_QUANTILE)),
-        "worst_pose_rms_mm": float(per_pose.max()),
-        "orientation_rms_deg": float(np.sqrt(np.mean(per_pose_rot**2))),
-        "orientation_p95_deg": float(np.quantile(rot, ACCURACY_QUANTILE)),
-        "correction_rms_mm": float(np.sqrt(np.mean(moved**2))),
-    }
+def predicted_accuracy(start: RobotModel, identified: IdentifiedParameters) -> dict[str, Any]:
+    """The night's predicted accuracy after correction: the very figures result.json holds
+    (:func:`linecal_env.calibration.predicted_accuracy.predicted_accuracy`, same poses and seed)."""
+    return core_predicted_accuracy(start, identified).to_json()
 
 
 # -- rejections, one list -------------------------------------------------------------------
@@ -408,6 +320,7 @@ def trust_verdict(store: CampaignStore, across: dict | None, result: dict | None
     held = facts.get("held") or {}
     if held:
         reasons.append((INFO, f"held (the data cannot see them; unchanged): {', '.join(held)}"))
+    reasons.extend(accuracy_reasons(facts.get("accuracy")))
     for note in facts.get("notes", []):
         reasons.append((WARN, note))
     levels = {lvl for lvl, _ in reasons}
@@ -418,6 +331,30 @@ def trust_verdict(store: CampaignStore, across: dict | None, result: dict | None
         DO_NOT_USE: "do not enter these corrections",
     }[verdict]
     return {"verdict": verdict, "summary": summary, "reasons": [{"level": lvl, "text": t} for lvl, t in reasons]}
+
+
+def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
+    """What the predicted accuracy rests on: a warning when the correction is not worth applying,
+    and whether most of it is measured or the assumed priors of what the night could not see."""
+    if not acc or acc.get("relative_distance_mm_rms") is None:
+        return []
+    total, noise = acc["relative_distance_mm_rms"], acc.get("relative_distance_mm_rms_noise_only")
+    out: list[tuple[str, str]] = []
+    moved = acc.get("correction_distance_mm_rms")
+    if isinstance(moved, (int, float)) and not worth_applying(moved, total):
+        out.append((WARN, f"not worth applying: the correction changes pair distances by {moved:.3f} mm RMS, no more "
+                          f"than its own uncertainty ({total:.3f} mm) would"))
+    if isinstance(noise, (int, float)) and noise**2 < 0.5 * total**2:
+        costs = acc.get("held_cost_mm_rms") or {}
+        top = ", ".join(f"{n} {v:.2f} mm" for n, v in list(costs.items())[:4] if v is not None)
+        out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly what the night could not see "
+                          f"({top}; assumed priors, not measured; the data alone would give {noise:.3f} mm): estimate "
+                          "them (poses off the line, identification.params) or state their priors "
+                          "(identification.priors) from a measurement"))
+    else:
+        out.append((OK, f"predicted relative distance error {total:.3f} mm RMS after correction, most of it measured "
+                        "(the estimates' noise), the rest the priors of what the night could not see"))
+    return out
 
 
 def _fmt_p(p: float | None) -> str:

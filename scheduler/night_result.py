@@ -17,8 +17,9 @@ write_files_atomically`: a reader sees the old three or the new three, never a p
   `linecal identify --json` form (:meth:`IdentificationResult.to_json`), plus
   ``campaign`` (which sets went in, :class:`~linecal_env.calibration.result_file.CampaignInfo`),
   ``identify`` (the command line that reproduces the fit from the two other files),
-  ``across_sets`` (the across-set analysis of the per-set fits, :func:`scheduler.factories.across_sets`)
-  and ``predicted_accuracy`` (:mod:`linecal_env.calibration.predicted_accuracy`).
+  ``across_sets`` (the across-set analysis of the per-set fits, :func:`scheduler.factories.across_sets`),
+  ``predicted_accuracy`` (:mod:`linecal_env.calibration.predicted_accuracy`) and ``lost`` (the
+  points of those sets the night rejected, with their reasons).
 
 The fit is run on the data, robot and noise *as read back from the written text*, the very
 inputs `linecal identify poses.csv --robot robot.yaml --noise ... --params ...` parses, so the
@@ -126,6 +127,7 @@ def write_night_result(
             "note": f"run in {folder}: reproduces the estimates from {POSES_FILE} and {ROBOT_FILE}",
         }
         payload["across_sets"] = across
+        payload["lost"] = lost_points(store, used)
         payload = json.loads(json.dumps(payload, allow_nan=False, default=_json_default))
         files[result_path] = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     write_files_atomically(files)
@@ -142,6 +144,16 @@ def night_calibration(config: RunConfig, csv_text: str, robot_text: str, noise_a
     identified = IdentifiedParameters.from_result(result, source)  # raises on what export would refuse
     payload["predicted_accuracy"] = predicted_accuracy(robot, identified).to_json()
     return payload
+
+
+def lost_points(store: CampaignStore, sets: tuple[int, ...]) -> dict[str, Any]:
+    """The points of ``sets`` the night rejected: each with its reason, and the count per reason."""
+    points = [{"set": int(p["set_id"]), "line": int(p["line"]), "roll": float(p["roll"]), "point": int(p["point"]),
+               "reason": str(p["reason"])} for p in store.rejected_points() if int(p["set_id"]) in sets]
+    reasons: dict[str, int] = {}
+    for p in points:
+        reasons[str(p["reason"])] = reasons.get(str(p["reason"]), 0) + 1
+    return {"points": points, "by_reason": dict(sorted(reasons.items(), key=lambda kv: -kv[1]))}
 
 
 def poses_csv_text(data: DataSet, info: CampaignInfo) -> str:
@@ -223,7 +235,10 @@ def identify_command(config: RunConfig, noise_arg: str) -> str:
     if config.identification.method == "thesis":
         return f"linecal identify {POSES_FILE} --robot {ROBOT_FILE} --method thesis --json check.json"
     params = ",".join(factories.fit_parameters(config))
-    return f"linecal identify {POSES_FILE} --robot {ROBOT_FILE} --noise {noise_arg} --params {params} --json check.json"
+    priors = config.identification.priors
+    prior_arg = "" if priors is None else f" --priors {config.identification.parameter_priors().to_text()}"
+    return (f"linecal identify {POSES_FILE} --robot {ROBOT_FILE} --noise {noise_arg} --params {params}{prior_arg} "
+            "--json check.json")
 
 
 def _across(across_sets: Callable[[dict[int, dict]], dict], results: dict[int, dict], done: tuple[int, ...]) -> dict:

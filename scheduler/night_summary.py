@@ -40,6 +40,7 @@ from linecal_env.kinematic_errors import DH_GROUPS, LASER_NAMES, parameter_unit
 from linecal_env.robot_config import ConfigError, load_robot
 
 LENGTH_PREFIXES = ("da", "dd")
+MAX_LOST_LINES = 10  # rejected points listed one by one; the report has them all
 
 
 def night_summary(folder: Path) -> str | None:
@@ -81,8 +82,9 @@ def summary_text(identified: IdentifiedParameters, doc: dict[str, Any], folder: 
             lines.append(f"  {name:<{width}}  {identified.held_reasons.get(name) or 'the data cannot see it'}")
     unfitted = not_identified(identified)
     if unfitted:
-        lines.append(f"not in this run's parameters (their errors stay in the robot, and in no figure below): "
-                     f"{', '.join(unfitted)}")
+        lines.append(f"not in this run's parameters (their errors stay in the robot; the figures below include them "
+                     f"with their prior std): {', '.join(unfitted)}")
+    lines.extend(_lost_lines(doc.get("lost")))
     lines.append(_accuracy_line(doc.get("predicted_accuracy")))
     lines.append("quality:")
     lines.extend(f"  {flag}" for flag in quality_flags(identified, doc))
@@ -129,6 +131,20 @@ def _joint_zero_lines(identified: IdentifiedParameters, folder: Path) -> list[st
     return lines
 
 
+def _lost_lines(block: Any) -> list[str]:
+    """The rejected points of the sets in the result, counted by reason, then one line each."""
+    if not isinstance(block, dict) or not block.get("points"):
+        return ["lost: no point rejected"] if isinstance(block, dict) else []
+    points = block["points"]
+    counts = ", ".join(f"{reason} {n}" for reason, n in (block.get("by_reason") or {}).items())
+    lines = [f"lost: {len(points)} point(s) rejected ({counts}); the sets' other poses are in the fit:"]
+    for p in points[:MAX_LOST_LINES]:
+        lines.append(f"  set {p['set']}, line {p['line']}, roll {p['roll']:g} deg, point {p['point']}: {p['reason']}")
+    if len(points) > MAX_LOST_LINES:
+        lines.append(f"  ... and {len(points) - MAX_LOST_LINES} more (linecal report lists them all)")
+    return lines
+
+
 def _accuracy_line(block: Any) -> str:
     if not isinstance(block, dict) or block.get("relative_distance_mm_rms") is None:
         return "predicted relative accuracy after correction: not available (no covariance in the result)"
@@ -136,13 +152,41 @@ def _accuracy_line(block: Any) -> str:
     rot_text = "" if rot is None else f", rotation {rot:.4f} deg"
     text = (
         f"predicted relative accuracy after correction: distance {block['relative_distance_mm_rms']:.3f} mm RMS"
-        f"{rot_text} (1 sigma from the estimates' covariance, {block.get('pairs', '?')} pairs of "
-        f"{block.get('poses', '?')} random poses inside the joint limits; held parameters not included)"
+        f"{rot_text} (1 sigma, {block.get('pairs', '?')} pairs of {block.get('poses', '?')} random poses inside the "
+        "joint limits: the estimates' noise and what every parameter not estimated can do, with its prior std"
     )
+    noise = block.get("relative_distance_mm_rms_noise_only")
+    if noise is not None:
+        text += f"; the noise alone {noise:.3f} mm"
+    costs = [(n, v) for n, v in (block.get("held_cost_mm_rms") or {}).items() if v is not None][:3]
+    if costs:
+        text += "; largest unseen: " + ", ".join(f"{n} {v:.3f} mm" for n, v in costs)
+    text += ")"
+    if costs:
+        text += "\n  what the largest unseen need: " + "; ".join(f"{n}: {unseen_advice(n)}" for n, _ in costs)
+    zeros = block.get("joint_zero_only_distance_mm_rms")
+    if zeros is not None:
+        text += f"; only the joint zeros entered: {zeros:.3f} mm"
     moved = block.get("correction_distance_mm_rms")
     if moved is not None:
         text += f"; the correction itself changes those distances by {moved:.3f} mm RMS"
     return text
+
+
+def unseen_advice(name: str) -> str:
+    """What a person does about a parameter the night could not see (one clause)."""
+    if name == "dd6":
+        return ("the tool's length along the J6 axis, along which the beam runs (no pose of a line sees it): measure "
+                "the TCP length and state it as identification.priors dd6 (its std)")
+    if name in ("dtheta6", "laser_ry"):
+        return "a roll about the beam: J6's zero needs a mechanical reference (mastering fixture)"
+    if name.startswith(("dtheta1", "dd1", "dalpha0", "da0")):
+        return "the base frame: no relative figure sees it"
+    if name.startswith(LENGTH_PREFIXES):
+        return "a length: add poses off the line (run config lines.off_line) and lengths to identification.params"
+    if name.startswith("dalpha"):
+        return "a twist: add it to identification.params"
+    return "state its prior from a measurement (identification.priors)"
 
 
 def quality_flags(identified: IdentifiedParameters, doc: dict[str, Any]) -> list[str]:

@@ -440,18 +440,18 @@ def _headline(summary: dict) -> str:
         kpis.append(f'<div class="card"><div>sets consistent with each other</div>'
                     f'<div class="big">{good} of {len(facts["sets"])}</div>'
                     f'<div class="info">{len(facts["sets"]) - good} set(s) left out; {points} point(s) rejected</div></div>')
-    if acc and acc.get("rms_mm") is not None:
+    if acc and acc.get("relative_distance_mm_rms") is not None:
         kpis.append(
-            f'<div class="card"><div>predicted tool error, corrected model applied (linecal export)</div>'
-            f'<div class="big">{_n(acc["rms_mm"], 2)} mm RMS</div><div class="info">95 % within '
-            f'{_n(acc["p95_mm"], 2)} mm; orientation {_n(acc["orientation_rms_deg"], 3)}° RMS</div></div>'
+            f'<div class="card"><div>predicted relative distance error, corrected model applied (linecal export)</div>'
+            f'<div class="big">{_n(acc["relative_distance_mm_rms"], 3)} mm RMS</div><div class="info">between pose pairs, '
+            f'what linecal validate measures; rotation {_n(acc["relative_rotation_deg_rms"], 3)}° RMS; absolute '
+            f'{_n(acc["absolute_position_mm_rms"], 2)} mm RMS</div></div>'
         )
-        zo = acc.get("joint_zero_only")
-        if zo:
+        if acc.get("joint_zero_only_distance_mm_rms") is not None:
             kpis.append(
-                f'<div class="card"><div>predicted tool error, only the joint zeros entered</div>'
-                f'<div class="big">{_n(zo["rms_mm"], 2)} mm RMS</div><div class="info">95 % within {_n(zo["p95_mm"], 2)} mm; '
-                f'uncorrected: {_e(", ".join(zo["uncorrected"]) or "nothing")}</div></div>'
+                f'<div class="card"><div>predicted relative distance error, only the joint zeros entered</div>'
+                f'<div class="big">{_n(acc["joint_zero_only_distance_mm_rms"], 3)} mm RMS</div><div class="info">'
+                f'the other estimates stay uncorrected</div></div>'
             )
     parts.append(f'<div class="kpis">{"".join(kpis)}</div>')
     if jz:
@@ -474,13 +474,14 @@ def _headline(summary: dict) -> str:
             more = f"<details><summary>how to get pulses</summary>{_e(rest)}</details>" if rest else ""
             parts.append(f'<div class="info">{_e(first)}.{more}</div>')
     parts.append(f"<h3>Can the night be trusted?</h3><ul class=\"reasons\">{reasons}</ul>")
-    if acc and acc.get("rms_mm") is not None:
-        top = list(acc.get("contributions_rms_mm", {}).items())[:3]
+    if acc and acc.get("relative_distance_mm_rms") is not None:
+        top = [(n, v) for n, v in (acc.get("held_cost_mm_rms") or {}).items() if v is not None][:4]
         parts.append(
-            f'<p class="info">Predicted accuracy: {_e(acc["meaning"])}. {acc["poses"]} random poses inside the joint '
-            f'limits, {acc["draws"]} draws of the parameter errors (seed {acc["seed"]}). Largest contributors: '
-            f'{_e(", ".join(f"{n} {v:.2f} mm" for n, v in top))}. The correction itself moves the tool by '
-            f'{_n(acc["correction_rms_mm"], 2)} mm RMS.</p>'
+            f'<p class="info">Predicted accuracy: {_e(acc["meaning"])}. {acc["pairs"]} pairs of {acc["poses"]} random '
+            f'poses inside the joint limits (seed {acc["seed"]}). The estimates\' noise alone: '
+            f'{_n(acc["relative_distance_mm_rms_noise_only"], 3)} mm; what the parameters not estimated cost '
+            f'(their priors): {_e(", ".join(f"{n} {v:.3f} mm" for n, v in top) or "nothing")}. The correction itself '
+            f'changes pair distances by {_n(acc["correction_distance_mm_rms"], 2)} mm RMS.</p>'
         )
     parts.append(f'<p class="info">Result: {_e(facts["result"]["source"])}; robot model: {_e(facts["robot"]["source"])}.</p>')
     return "".join(parts)

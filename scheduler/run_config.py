@@ -42,7 +42,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from linecal_env.auto_exposure import AutoExposureSettings
 from linecal_env.config_base import StrictModel
-from linecal_env.identification import EstimatorName
+from linecal_env.identification import EstimatorName, ParameterPriors
 from linecal_env.off_line import MAX_POSES_PER_ROLL, OffLineError, OffLinePoses
 from linecal_env.policies import PolicySpecError, check_policy_spec
 from linecal_env.robot_config import ConfigError, format_validation_error, read_yaml
@@ -229,6 +229,20 @@ class IdentificationSpec(StrictModel):
     # and each camera's own (reading_scale_camera_ppm). See NoiseModel.
     reading_scale_ppm: float | None = Field(None, ge=0, le=1e5)
     reading_scale_camera_ppm: float | None = Field(None, ge=0, le=1e5)
+    # Prior std (1 sigma, degrees / mm) of what the fit does not estimate, per class
+    # (joint_zero_deg, twist_deg, length_mm, laser_offset_mm, laser_angle_deg) or per parameter
+    # (dd6: 0.05); None: the defaults of linecal_env.identification.priors.
+    priors: dict[str, float] | None = None
+
+    @field_validator("priors")
+    @classmethod
+    def _priors(cls, v: dict[str, float] | None) -> dict[str, float] | None:
+        if v is not None:
+            ParameterPriors.from_config(v)  # the message names the key
+        return v
+
+    def parameter_priors(self) -> ParameterPriors:
+        return ParameterPriors.from_config(self.priors)
 
 
 class RunConfig(StrictModel):
@@ -330,7 +344,7 @@ class RunConfig(StrictModel):
 #: Keys added after the first run configs, left out of the digest while unset, so a config
 #: that does not use them keeps the digest its campaigns were bound to.
 _LATER_LINE_KEYS = ("off_line",)
-_LATER_IDENTIFICATION_KEYS = ("reading_scale_ppm", "reading_scale_camera_ppm")
+_LATER_IDENTIFICATION_KEYS = ("reading_scale_ppm", "reading_scale_camera_ppm", "priors")
 
 
 def _hash(payload: dict) -> str:

@@ -239,12 +239,18 @@ CASES: list[Case] = [
     Case("robot-yaml-a-list", (*ID, GOOD, "--robot", "{ws}/bad.yaml"), ("bad.yaml", "mapping"),
          {"bad.yaml": "- 1\n- 2\n"}),
     # plan
-    Case("plan-roll-1e300", ("plan", *ROBOT, "--scenario", "thesis", "--rolls", "0,1e300"), ("--rolls", "1e+300")),
-    Case("plan-roll-nan", ("plan", *ROBOT, "--scenario", "thesis", "--rolls", "nan"), ("--rolls", "nan")),
-    Case("plan-rolls-empty", ("plan", *ROBOT, "--scenario", "thesis", "--rolls", ","), ("--rolls",)),
-    Case("plan-points-200000", ("plan", *ROBOT, "--scenario", "thesis", "--points", "200000"), ("--points", "500")),
-    Case("plan-box-inf", ("plan", *ROBOT, "--scenario", "thesis", "--box-distance", "inf"), ("--box-distance",)),
-    Case("plan-line-nan", ("plan", *ROBOT, "--line", "1849,1354,-187,112,-49,15,nan"), ("--line",)),
+    Case("plan-roll-1e300", ("plan", *ROBOT, "--scenario", "thesis", "--rolls", "0,1e300"), ("--rolls", "1e+300"),
+         exit_code=2),
+    Case("plan-roll-nan", ("plan", *ROBOT, "--scenario", "thesis", "--rolls", "nan"), ("--rolls", "nan"), exit_code=2),
+    Case("plan-rolls-empty", ("plan", *ROBOT, "--scenario", "thesis", "--rolls", ","), ("--rolls",), exit_code=2),
+    Case("plan-points-200000", ("plan", *ROBOT, "--scenario", "thesis", "--points", "200000"), ("--points", "500"),
+         exit_code=2),
+    Case("plan-box-inf", ("plan", *ROBOT, "--scenario", "thesis", "--box-distance", "inf"), ("--box-distance",),
+         exit_code=2),
+    Case("plan-line-nan", ("plan", *ROBOT, "--line", "1849,1354,-187,112,-49,15,nan"), ("--line",), exit_code=2),
+    Case("plan-cell-unknown", ("plan", "--cell", "nope", "--points", "12"), ("--cell", "nope", "known cells"),
+         exit_code=2),
+    Case("plan-sets-0", ("plan", *ROBOT, "--scenario", "thesis", "--sets", "0"), ("--sets",), exit_code=2),
     # detect (exit 2: an image that can't be measured; its line on stderr)
     Case("detect-huge-png", ("detect", "{ws}/big.png"), ("big.png", "Mpx"),
          {"big.png": _png(100_000, 100_000)}, exit_code=2),
@@ -517,7 +523,7 @@ BAD_FLOATS = st.one_of(st.just(float("nan")), st.just(float("inf")), st.just(-fl
 @given(BAD_FLOATS)
 def test_bad_rolls_are_one_line_option_errors(capsys, roll):
     code, _, err = _run_in_process(["plan", *ROBOT, "--scenario", "thesis", "--rolls", f"0,{roll!r}"], capsys)
-    assert code == 1 and _error_line(err).startswith("linecal plan: error: --rolls:")
+    assert code == 2 and _error_line(err).startswith("linecal plan: error: --rolls:")  # bad input
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -43,7 +43,7 @@ def test_reported_std_and_crb_match_the_monte_carlo_spread(monte_carlo):
     assert all(r.names == NAMES and r.converged for r in results)
     est = np.array([r.values for r in results])
     empirical = est.std(axis=0, ddof=1)
-    reported = np.mean([r.std for r in results], axis=0)
+    reported = np.mean([r.noise_std for r in results], axis=0)  # the noise's part: what noise draws scatter
     crb = np.mean([r.crb_std for r in results], axis=0)
     # 30 runs: the sample std itself scatters by ~13 %; allow 3 sigma of that.
     np.testing.assert_allclose(empirical / reported, 1.0, atol=0.4)
@@ -59,7 +59,8 @@ def test_mahalanobis_distance_of_the_errors_follows_chi_square(monte_carlo):
     d2 = []
     for r in results:
         e = r.values - truth
-        d2.append(e @ np.linalg.solve(r.crb_std[:, None] * r.correlation * r.crb_std[None, :], e))
+        # the noise's covariance: the truth has no error in a parameter the fit does not estimate
+        d2.append(e @ np.linalg.solve(r.crb_std[:, None] * r.noise_correlation * r.crb_std[None, :], e))
     # chi-square(11) mean 11, std of the mean of 30: sqrt(22/30) = 0.86.
     assert np.mean(d2) == pytest.approx(len(NAMES), abs=3.5)
 

@@ -22,6 +22,7 @@ import pytest
 import yaml
 
 from linecal_env import load_robot
+from linecal_env.calibration.accuracy import choose_pairs
 from linecal_env.calibration.result_file import IdentifiedParameters
 from linecal_env.calibration.validation import WorkspaceSampling, sample_workspace
 from linecal_env.kinematic_errors import KinematicErrors
@@ -29,9 +30,7 @@ from linecal_env.shipped import shipped_config
 from scheduler.cli import main
 from scheduler.factories import across_sets
 from scheduler.night_facts import (
-    ACCURACY_SEED,
     CAUTION,
-    TRUST,
     describe_rejection,
     night_facts,
     predicted_accuracy,
@@ -109,10 +108,15 @@ def _text(page: str) -> str:
     return " ".join(html.unescape(re.sub(r"<[^>]+>", " ", page)).split())
 
 
-def test_headline_joint_zeros_match_json_and_the_fit(good):
+def test_headline_joint_zeros_match_json_and_the_fit(good, night):
     page, doc, _ = good
     head = doc["headline"]
-    assert head["trust"]["verdict"] == TRUST
+    # Every length fitted from one line: loosely, and the honest prediction (priors of what the line
+    # cannot see included) says the correction is not worth applying, so the verdict is not "trust".
+    acc = head["accuracy"]
+    assert acc["correction_distance_mm_rms"] ** 2 < 2 * acc["relative_distance_mm_rms"] ** 2
+    assert head["trust"]["verdict"] == CAUTION
+    assert any(r["level"] == "warn" and r["text"].startswith("not worth applying") for r in head["trust"]["reasons"])
     axes = {a["axis"]: a for a in head["joint_zero"]["axes"]}
     assert set(axes) == {f"J{k}" for k in range(1, 7)}
     joint = doc["across_sets"]["joint"]["estimates"]
@@ -126,10 +130,14 @@ def test_headline_joint_zeros_match_json_and_the_fit(good):
         else:
             assert a["std_deg"] is None and f"dtheta{k}" in head["held"]
     assert "J1" in text and "held" in axes["J1"]["status"]  # a line constraint never sees dtheta1
-    acc = head["accuracy"]
-    assert 0 < acc["rms_mm"] < acc["p95_mm"] and acc["joint_zero_only"]["rms_mm"] >= acc["rms_mm"]
-    assert f"{acc['rms_mm']:.2f} mm RMS" in text
-    assert "TRUST" in text and "Sets: consistent or not" in text
+    assert 0 < acc["relative_distance_mm_rms_noise_only"] < acc["relative_distance_mm_rms"]
+    assert acc["joint_zero_only_distance_mm_rms"] >= acc["relative_distance_mm_rms"]
+    assert f"{acc['relative_distance_mm_rms']:.3f} mm RMS" in text
+    # one figure: the report's is result.json's (the same core function, poses and seed)
+    night_json = json.loads((night.parent / "result.json").read_text())["predicted_accuracy"]
+    for key in ("relative_distance_mm_rms", "relative_rotation_deg_rms", "absolute_position_mm_rms"):
+        assert acc[key] == pytest.approx(night_json[key], rel=1e-6)
+    assert "CAUTION" in text and "Sets: consistent or not" in text
 
 
 def test_angles_and_lengths_are_separate_plots_in_a_self_contained_page(good):
@@ -218,22 +226,36 @@ def test_pulses_where_the_robot_config_has_pulses_per_degree(night, tmp_path):
     assert "± std (pulses)" in page
 
 
-def test_predicted_accuracy_is_the_covariance_through_the_tool_jacobian():
+def test_predicted_accuracy_adds_what_the_night_could_not_see():
+    """An estimate's std and a considered parameter's prior, each checked with plain FK."""
     robot = load_robot("motoman_mh180")
-    std = math.radians(0.01)
+    std, prior = math.radians(0.01), 0.2  # dtheta2 estimated to 0.01 deg; dd6 unseen, 0.2 mm
 
-    def one(sigma: float) -> IdentifiedParameters:
+    def one(sigma: float, considered: bool) -> IdentifiedParameters:
+        extra = dict(considered=("dd6",), prior_std=np.array([prior]), sensitivity=np.zeros((1, 1))) if considered else {}
         return IdentifiedParameters("test", robot.name, "", "test", ("dtheta2",), np.zeros(1), np.array([sigma]),
-                                    np.eye(1))
+                                    np.eye(1), **extra)
 
-    acc = predicted_accuracy(robot, one(std))
-    assert predicted_accuracy(robot, one(2 * std))["rms_mm"] == pytest.approx(2 * acc["rms_mm"], rel=1e-6)
-    # independent: move dtheta2 by one std on the same poses and measure the tool with plain FK
-    q = sample_workspace(robot, acc["poses"], np.random.default_rng(ACCURACY_SEED), WorkspaceSampling())
-    moved = robot.with_errors(KinematicErrors.from_dict({"dtheta2": std})).fk(q)[:, :3, 3]
-    rms = float(np.sqrt(np.mean(np.sum((moved - robot.fk(q)[:, :3, 3]) ** 2, axis=1))))
-    assert acc["rms_mm"] == pytest.approx(rms, rel=1e-3)
-    assert acc["contributions_rms_mm"]["dtheta2"] == pytest.approx(rms, rel=1e-3)
+    acc = predicted_accuracy(robot, one(std, False))
+    assert predicted_accuracy(robot, one(2 * std, False))["relative_distance_mm_rms"] == pytest.approx(
+        2 * acc["relative_distance_mm_rms"], rel=1e-6)
+    # independent: move a parameter on the same poses and pairs and measure the pair distances with plain FK
+    rng = np.random.default_rng(acc["seed"])
+    q = sample_workspace(robot, acc["poses"], rng, WorkspaceSampling())
+    pairs = choose_pairs(len(q), rng)
+
+    def moved(name: str, value: float) -> float:
+        p0, p1 = robot.fk(q)[:, :3, 3], robot.with_errors(KinematicErrors.from_dict({name: value})).fk(q)[:, :3, 3]
+        d0 = np.linalg.norm(p0[pairs[:, 1]] - p0[pairs[:, 0]], axis=1)
+        d1 = np.linalg.norm(p1[pairs[:, 1]] - p1[pairs[:, 0]], axis=1)
+        return float(np.sqrt(np.mean((d1 - d0) ** 2)))
+
+    assert acc["relative_distance_mm_rms"] == pytest.approx(moved("dtheta2", std), rel=2e-3)
+    both = predicted_accuracy(robot, one(std, True))
+    assert both["held_cost_mm_rms"]["dd6"] == pytest.approx(moved("dd6", prior), rel=2e-3)
+    assert both["relative_distance_mm_rms"] == pytest.approx(math.hypot(moved("dtheta2", std), moved("dd6", prior)),
+                                                             rel=0.05)  # the cross term averages out over pairs
+    assert both["relative_distance_mm_rms_noise_only"] == pytest.approx(acc["relative_distance_mm_rms"], rel=1e-9)
 
 
 # -- in a real browser --------------------------------------------------------------------

@@ -26,7 +26,9 @@ from pydantic import Field, ValidationError, ValidationInfo, field_validator, mo
 
 from linecal_env.config_base import StrictModel, deep_merge
 from linecal_env.kinematic_errors import KinematicErrors
-from linecal_env.robot_config import ConfigError, format_validation_error, read_yaml
+from linecal_env.robot_config import ConfigError, format_validation_error, load_robot, read_yaml
+from linecal_env.robot_model import RobotModel
+from linecal_env.rotations import pose_to_matrix
 from linecal_env.shipped import shipped_configs
 from linecal_env.thesis_scenario import TABLE_4_2_ERRORS
 
@@ -328,6 +330,22 @@ def load_cell_config(name_or_path: str | Path = "default", overrides: dict[str, 
         raise ConfigError(format_validation_error(path, exc)) from None
     config.source_path = str(path)
     return config
+
+
+def controller_robot(config: CellConfig) -> RobotModel:
+    """The cell's controller (nominal) model: its robot config (a path relative to the cell's file),
+    the laser's tool and the joint limits as the cell says; ConfigError names the file and key."""
+    name: str | Path = config.robot.name
+    if Path(name).suffix and config.source_path and not Path(name).is_absolute():
+        name = Path(config.source_path).parent / name
+    try:
+        robot = load_robot(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{config.source_path or 'cell config'}: robot.name: {exc}") from None
+    if config.robot.tool is not None:
+        tool = config.robot.tool
+        robot = robot.with_tool(pose_to_matrix(np.concatenate([tool.xyz, np.radians(tool.wpr)])))
+    return robot.without_limits() if config.robot.ignore_joint_limits else robot
 
 
 _T = TypeVar("_T")

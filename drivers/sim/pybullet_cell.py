@@ -50,7 +50,7 @@ from drivers.sim.box_bodies import BoxBodies
 from drivers.sim.box_layout import BoxLayout
 from drivers.sim.camera_images import CrossImager, CrossView
 from drivers.sim.cameras import ScreenCamera
-from drivers.sim.cell_config import CellConfig, joints_rad, load_cell_config, placement_value
+from drivers.sim.cell_config import CellConfig, controller_robot, joints_rad, load_cell_config, placement_value
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
@@ -62,7 +62,7 @@ from drivers.sim.ray_caster import BoxRayCaster
 from drivers.sim.robot_body import RobotBody
 from linecal_env.backend import Backend, BackendError, CameraFrame, PointKey, check_exposure_s
 from linecal_env.optics.box_geometry import BoxGeometry
-from linecal_env.robot_config import ConfigError, load_robot
+from linecal_env.robot_config import ConfigError
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, pose_to_matrix
 from linecal_env.vision.camera_model import CameraCalibration
@@ -90,13 +90,6 @@ def _serialised(method):
     return locked
 
 
-def _resolve_robot(config: CellConfig) -> str | Path:
-    name = config.robot.name
-    if Path(name).suffix and config.source_path and not Path(name).is_absolute():
-        return Path(config.source_path).parent / name
-    return name
-
-
 class PyBulletCell(Backend):
     """The simulated cell of ``config`` (a :class:`CellConfig`, shipped name or YAML path).
 
@@ -112,14 +105,7 @@ class PyBulletCell(Backend):
         self._lock = threading.RLock()
         self._client: PhysicsClient | None = None
         where = config.source_path or "cell config"
-        try:
-            loaded = load_robot(_resolve_robot(config))
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: robot.name: {exc}") from None
-        if config.robot.tool is not None:
-            tool = config.robot.tool
-            loaded = loaded.with_tool(pose_to_matrix(np.concatenate([tool.xyz, np.radians(tool.wpr)])))
-        self.robot: RobotModel = loaded.without_limits() if config.robot.ignore_joint_limits else loaded
+        self.robot: RobotModel = controller_robot(config)
         self.errors = config.kinematic_errors()
         self.true_robot: RobotModel = self.robot.nominal().with_errors(self.errors)
         self._nominal_joints, self.home_joints = self._nominal_and_home(where)

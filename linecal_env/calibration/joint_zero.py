@@ -31,6 +31,9 @@ from linecal_env.calibration.corrected_model import HELD, IDENTIFIED, NOT_ESTIMA
 
 DTHETA = tuple(f"dtheta{i}" for i in range(1, 7))
 PARTLY = "partly held"
+COMBINATION = "combination"
+#: An estimate that absorbs this much (or more) of a held parameter measures a combination.
+ALIAS_MIN = 0.1
 PULSES_MISSING = (
     "degrees only: the robot config has no pulses_per_degree. For a controller that counts encoder pulses "
     "(Motoman) add 'pulses_per_degree: [S, L, U, R, B, T]' to the robot YAML - your controller's own values, from "
@@ -48,7 +51,7 @@ class AxisCorrection:
     std_deg: float  # NaN: not identified
     pulses: float | None
     std_pulses: float | None
-    status: str  # identified, held, not estimated, partly held
+    status: str  # identified, held, not estimated, partly held, combination (aliased with a held parameter)
     parameters: tuple[str, ...]  # the dtheta estimates this axis's correction combines
     note: str = ""
 
@@ -135,6 +138,13 @@ def joint_zero_corrections(corrected: CorrectedRobot) -> JointZeroCorrections:
             notes.append("uses " + ", ".join(n for n in involved if corrected.change(n).status != IDENTIFIED) + " unchanged")
         if status in (HELD, NOT_ESTIMATED):
             notes.append("unchanged: " + ", ".join(involved) + f" {status}")
+        aliased = {h: c for n in involved if corrected.change(n).status == IDENTIFIED
+                   for h, c in ident.absorbs.get(n, {}).items() if abs(c) >= ALIAS_MIN}
+        if aliased and status in (IDENTIFIED, PARTLY):
+            status = COMBINATION
+            notes = [f"not J{k + 1}'s zero alone: the data see it only together with "
+                     + ", ".join(f"{c:+.3g}·{h}" for h, c in aliased.items())
+                     + f" (held); enter it only if {', '.join(aliased)} is known to be 0 (its std includes the prior)"]
         axes.append(
             AxisCorrection(
                 axis=k + 1,

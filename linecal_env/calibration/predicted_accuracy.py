@@ -1,30 +1,34 @@
-"""Relative accuracy a calibration predicts for itself: its covariance propagated to pose pairs.
+"""The accuracy a calibration predicts for itself: its errors' covariance propagated to the tool.
 
-After correction the model is wrong by the estimates' own error, whose covariance the
-identification reports. Over N random controller configurations inside the joint limits
-(:func:`~linecal_env.calibration.validation.sample_workspace`) and their pairs
-(:func:`~linecal_env.calibration.accuracy.choose_pairs`), the first-order change of
+After correction the model is wrong by the estimates' own error (noise, and the bias the
+parameters it did not estimate put into them) and by those parameters' true values, which stay
+in the arm: :meth:`~linecal_env.calibration.result_file.IdentifiedParameters.error_covariance`
+gives the joint covariance of both, with the considered parameters' prior std
+(:mod:`linecal_env.identification.priors`). Over N random controller configurations inside the
+joint limits (:func:`~linecal_env.calibration.validation.sample_workspace`) and their pairs
+(:func:`~linecal_env.calibration.accuracy.choose_pairs`) the first-order change of
 
-- the distance between the two tool positions, ``g = u·(dp_j − dp_i)`` per parameter (``u`` the
-  unit vector from i to j), and
-- the rotation between the two tool frames, ``ω_j − R_relᵀ ω_i`` (body-frame rotation vectors),
+- the distance between two tool positions, ``g = u·(dp_j − dp_i)`` per parameter (``u`` the unit
+  vector from i to j), and the rotation between the two tool frames, ``ω_j − R_relᵀ ω_i``
+  (body-frame rotation vectors): the **relative** figures `linecal validate` measures (ballbar,
+  tracker), free of the base frame;
+- the tool position and orientation themselves: the **absolute** figures, which include the base
+  frame's errors (dtheta1, dd1, dalpha0, da0) that no line constraint can see,
 
-gives each pair's variance ``gᵀ Σ g`` (summed over the three axes for the rotation). The RMS of
-the 1σ errors over the pairs is reported: what `linecal validate`'s relative figures should show
-after correction if the model were the whole story. Held parameters are not in Σ: a held
-parameter whose true value is not zero (a line has no scale: one length is always held) adds
-its own error on top, which no covariance can know. Units: mm and rad inside, mm and degrees out.
+gives each pair's (pose's) variance. The RMS over pairs (poses) of the 1σ errors is reported,
+beside the same with the noise alone (what the estimates' scatter costs) and with only the
+joint zeros entered (what a controller that takes nothing else reaches). Non-kinematic effects
+(backlash, repeatability, deflection) come on top. Units: mm and rad inside, mm and degrees out.
 
-Beside it, the size of the correction itself on the same pairs (how much applying the estimates
-changes the pairs' distances and rotations, RMS): a correction smaller than its own uncertainty
-is more likely to make the robot worse than better.
+Beside it, the size of the correction itself on the same pairs: a correction smaller than its own
+uncertainty is more likely to make the robot worse than better.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -41,18 +45,31 @@ STEP_RAD = 1e-7
 STEP_MM = 1e-5
 DEFAULT_POSES = 200
 DEFAULT_SEED = 0
+MEANING = (
+    "1-sigma errors after correction over random poses inside the joint limits: the estimates' "
+    "covariance (noise and the bias of every parameter not estimated, with its prior std) and the true "
+    "values of those parameters, which stay in the arm; relative_*: distance and rotation between pose "
+    "pairs (what linecal validate and a ballbar measure), absolute_*: tool pose in the base frame "
+    "(includes the base errors a line cannot see); *_noise_only: the noise's part alone; joint_zero_only_*: "
+    "only the joint zeros entered; held_cost_*: each parameter not estimated, its prior alone; "
+    "correction_*: how much the correction changes the same pairs (RMS); backlash, repeatability and "
+    "deflection come on top"
+)
 
 
 @dataclass(frozen=True)
 class PredictedAccuracy:
-    """RMS over pose pairs of the predicted 1σ relative errors after correction.
+    """RMS over pose pairs (poses) of the predicted 1σ errors after correction (mm, degrees).
 
-    ``distance_mm``: error of the distance between two tool positions (mm).
-    ``rotation_deg``: angle of the error of the rotation between two tool frames (deg).
-    ``poses``/``pairs``/``seed``: the random design it was computed on. ``parameters``: the
-    estimates whose covariance went in (the held ones did not). ``correction_distance_mm`` /
-    ``correction_rotation_deg``: RMS over the same pairs of what the correction changes (corrected
-    against uncorrected model), the figure the uncertainty is to be compared with.
+    ``distance_mm`` / ``rotation_deg``: relative figures (distance and rotation between two tool
+    poses); ``absolute_position_mm`` / ``absolute_orientation_deg``: the tool pose itself.
+    ``distance_noise_mm``: the relative distance with the estimates' noise alone.
+    ``joint_zero_only_distance_mm``: relative distance when only the joint zeros are entered
+    (the other estimates' effect stays as a bias). ``held_cost_mm``: per considered parameter,
+    its share of the relative distance figure (its prior alone, correlations ignored), largest
+    first. ``poses``/``pairs``/``seed``: the random design. ``parameters``: the estimates,
+    ``considered``: the parameters held or not estimated whose priors went in.
+    ``correction_distance_mm`` / ``correction_rotation_deg``: what the correction changes.
     """
 
     distance_mm: float
@@ -63,10 +80,16 @@ class PredictedAccuracy:
     parameters: tuple[str, ...]
     correction_distance_mm: float = math.nan
     correction_rotation_deg: float = math.nan
+    considered: tuple[str, ...] = ()
+    distance_noise_mm: float = math.nan
+    absolute_position_mm: float = math.nan
+    absolute_orientation_deg: float = math.nan
+    joint_zero_only_distance_mm: float = math.nan
+    held_cost_mm: dict[str, float] = field(default_factory=dict)
 
     @property
     def worth_applying(self) -> bool:
-        """The correction is clearly more than noise: its RMS exceeds √2 × its own 1σ uncertainty.
+        """The correction is clearly more than its uncertainty: its RMS exceeds √2 × its own 1σ.
 
         The correction's mean square is the true correction's plus the estimate's variance; the
         rule asks for the true part, ``sqrt(correction² − σ²)``, to exceed σ.
@@ -77,15 +100,19 @@ class PredictedAccuracy:
         return {
             "relative_distance_mm_rms": _finite(self.distance_mm),
             "relative_rotation_deg_rms": _finite(self.rotation_deg),
+            "relative_distance_mm_rms_noise_only": _finite(self.distance_noise_mm),
+            "absolute_position_mm_rms": _finite(self.absolute_position_mm),
+            "absolute_orientation_deg_rms": _finite(self.absolute_orientation_deg),
+            "joint_zero_only_distance_mm_rms": _finite(self.joint_zero_only_distance_mm),
+            "held_cost_mm_rms": {k: _finite(v) for k, v in self.held_cost_mm.items()},
             "poses": self.poses,
             "pairs": self.pairs,
             "seed": self.seed,
             "parameters": list(self.parameters),
+            "considered": list(self.considered),
             "correction_distance_mm_rms": _finite(self.correction_distance_mm),
             "correction_rotation_deg_rms": _finite(self.correction_rotation_deg),
-            "meaning": "1-sigma relative errors after correction, propagated from the covariance of the "
-            "estimates over random pose pairs inside the joint limits; held parameters not included. "
-            "correction_*: how much the correction changes the same pairs (RMS)",
+            "meaning": MEANING,
         }
 
 
@@ -113,7 +140,7 @@ def predicted_accuracy(
     seed: int = DEFAULT_SEED,
     sampling: WorkspaceSampling | None = None,
 ) -> PredictedAccuracy:
-    """Propagate ``identified``'s covariance to relative errors of the corrected ``robot``.
+    """Propagate ``identified``'s errors (estimates and considered parameters) to the corrected ``robot``.
 
     Estimates with an unknown (NaN) std are left out (they carry no covariance to propagate).
     """
@@ -127,32 +154,67 @@ def predicted_accuracy(
     turned_deg = float(np.sqrt(np.mean(change.relative_rotation_deg**2)))
     if not names:
         return PredictedAccuracy(math.nan, math.nan, len(q), len(pairs), seed, (), moved_mm, turned_deg)
-    cov = identified.covariance(names)
+    considered = identified.considered
+    cov = identified.error_covariance(names)
+    noise = np.zeros_like(cov)
+    noise[: len(names), : len(names)] = identified.noise_covariance(names)
     base = corrected.fk(q)
-    dp_n, dw_n = tool_sensitivity(corrected, q, names)
-    dp = np.moveaxis(dp_n, -1, 0)  # (P, N, 3) mm per unit parameter
-    dw = np.moveaxis(dw_n, -1, 0)  # (P, N, 3) body-frame rad per unit parameter
-    R = base[:, :3, :3]
-    i, j = pairs[:, 0], pairs[:, 1]
-    p = base[:, :3, 3]
-    u = p[j] - p[i]
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-    g = np.einsum("mc,kmc->mk", u, dp[:, j] - dp[:, i])  # (M, P) mm per unit parameter
-    distance_var = np.einsum("mk,kl,ml->m", g, cov, g)
-    rel = np.swapaxes(R[i], -1, -2) @ R[j]  # (M, 3, 3)
-    # rotation error of the pair, per parameter: w_j - rel^T w_i  -> (P, M, 3)
-    G = dw[:, j] - np.einsum("mba,kmb->kma", rel, dw[:, i])
-    rotation_var = np.einsum("kmc,kl,lmc->m", G, cov, G)
+    dp, dw = tool_sensitivity(corrected, q, names + considered)
+    pair = _PairSensitivity.of(base, pairs, dp, dw)
+    # Only the joint zeros entered: the other estimates stay uncorrected, -x̂ as a bias.
+    rest = np.array([0.0 if n.startswith("dtheta") else identified.value(n) for n in names] + [0.0] * len(considered))
+    zeros_only = pair.distance_var(cov) + (pair.g @ rest) ** 2
+    held = pair.g[:, len(names):] ** 2 * np.diag(cov)[len(names):]
+    cost = {n: float(np.sqrt(np.mean(held[:, k]))) for k, n in enumerate(considered)}
     return PredictedAccuracy(
-        distance_mm=float(np.sqrt(np.mean(np.maximum(distance_var, 0.0)))),
-        rotation_deg=float(np.degrees(np.sqrt(np.mean(np.maximum(rotation_var, 0.0))))),
+        distance_mm=_rms(pair.distance_var(cov)),
+        rotation_deg=math.degrees(_rms(pair.rotation_var(cov))),
         poses=len(q),
         pairs=len(pairs),
         seed=seed,
         parameters=names,
         correction_distance_mm=moved_mm,
         correction_rotation_deg=turned_deg,
+        considered=considered,
+        distance_noise_mm=_rms(pair.distance_var(noise)),
+        absolute_position_mm=_rms(np.einsum("nik,kl,nil->n", dp, cov, dp)),
+        absolute_orientation_deg=math.degrees(_rms(np.einsum("nik,kl,nil->n", dw, cov, dw))),
+        joint_zero_only_distance_mm=_rms(zeros_only),
+        held_cost_mm=dict(sorted(cost.items(), key=lambda kv: -kv[1])),
     )
+
+
+@dataclass(frozen=True)
+class _PairSensitivity:
+    """Per pose pair, the first-order change of its distance (``g``, (M, K) mm per unit parameter)
+    and of its relative rotation (``G``, (K, M, 3) rad per unit) for each parameter."""
+
+    g: np.ndarray
+    G: np.ndarray
+
+    @classmethod
+    def of(cls, base: np.ndarray, pairs: np.ndarray, dp_n: np.ndarray, dw_n: np.ndarray) -> _PairSensitivity:
+        """From the poses' FK (N, 4, 4), the pairs (M, 2) and :func:`tool_sensitivity`'s (N, 3, K) pair."""
+        dp = np.moveaxis(dp_n, -1, 0)  # (K, N, 3) mm per unit parameter
+        dw = np.moveaxis(dw_n, -1, 0)  # (K, N, 3) body-frame rad per unit parameter
+        R = base[:, :3, :3]
+        i, j = pairs[:, 0], pairs[:, 1]
+        p = base[:, :3, 3]
+        u = p[j] - p[i]
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        rel = np.swapaxes(R[i], -1, -2) @ R[j]  # (M, 3, 3)
+        # rotation error of the pair, per parameter: w_j - rel^T w_i
+        return cls(np.einsum("mc,kmc->mk", u, dp[:, j] - dp[:, i]), dw[:, j] - np.einsum("mba,kmb->kma", rel, dw[:, i]))
+
+    def distance_var(self, cov: np.ndarray) -> np.ndarray:
+        return np.einsum("mk,kl,ml->m", self.g, cov, self.g)
+
+    def rotation_var(self, cov: np.ndarray) -> np.ndarray:
+        return np.einsum("kmc,kl,lmc->m", self.G, cov, self.G)
+
+
+def _rms(variances: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.maximum(variances, 0.0))))
 
 
 def worth_applying(correction_mm: float, sigma_mm: float) -> bool:

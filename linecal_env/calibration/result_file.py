@@ -162,6 +162,10 @@ class IdentifiedParameters:
     ``held`` were requested but held at their starting value because the data cannot see them.
     ``absorbs[name]`` lists held parameters whose true value the estimate of ``name`` contains.
     ``status[name]`` is the estimator's verdict (``ok``, or ``weak``: std coarser than 0.1° / 0.1 mm).
+    ``considered``/``prior_std``/``sensitivity`` (P, C): the parameters the fit did not estimate,
+    their prior std and the estimates' change per unit true value of each (rad, mm; see
+    :class:`~linecal_env.identification.result.ConsideredParameters`); ``std`` and ``correlation``
+    already include them.
     """
 
     method: str
@@ -178,6 +182,11 @@ class IdentifiedParameters:
     notes: dict[str, str] = field(default_factory=dict)
     status: dict[str, str] = field(default_factory=dict)
     campaign: CampaignInfo | None = None  # which sets of a campaign went in (result.json of linecal run)
+    considered: tuple[str, ...] = ()
+    prior_std: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    noise_std: np.ndarray | None = None  # the noise's part of std (None: not recorded)
+    noise_correlation: np.ndarray | None = None
 
     @property
     def weak(self) -> tuple[str, ...]:
@@ -206,6 +215,31 @@ class IdentifiedParameters:
         np.fill_diagonal(corr, 1.0)
         s = np.where(np.isfinite(self.std[idx]), self.std[idx], np.nan)
         return corr * np.outer(s, s)
+
+    def noise_covariance(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
+        """The noise's part of :meth:`covariance` (without the considered parameters)."""
+        if self.noise_std is None or self.noise_correlation is None:
+            return self.covariance(names)
+        idx = [self.names.index(n) for n in names]
+        corr = np.nan_to_num(self.noise_correlation[np.ix_(idx, idx)])
+        np.fill_diagonal(corr, 1.0)
+        return corr * np.outer(self.noise_std[idx], self.noise_std[idx])
+
+    def error_covariance(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
+        """Covariance of the corrected model's parameter errors, over ``names`` then :attr:`considered`.
+
+        After correction the model is wrong by ``x̂ − x = n + S x_c`` on the estimates and by
+        ``−x_c`` on the considered parameters (held at nominal), so the joint covariance is
+        ``[[C, −S P], [−P Sᵀ, P]]`` with C = :meth:`covariance` (which includes ``S P Sᵀ``) and P the
+        considered parameters' prior covariance. ``names`` must be estimated.
+        """
+        C = self.covariance(names)
+        if not self.considered:
+            return C
+        idx = [self.names.index(n) for n in names]
+        SP = self.sensitivity[idx] * self.prior_std**2  # (P, C)
+        P = np.diag(self.prior_std**2)
+        return np.block([[C, -SP], [-SP.T, P]])
 
     @classmethod
     def from_result(cls, result: IdentificationResult, source: str = "in memory") -> IdentifiedParameters:
@@ -253,7 +287,7 @@ def load_result_json_text(text: str, source: str) -> IdentifiedParameters:
             f"{source}: estimates: empty, so there is nothing to apply; re-run linecal identify with data that "
             "identify at least one parameter"
         )
-    names, values, std, notes, absorbs, status = [], [], [], {}, {}, {}
+    names, values, std, noise_std, notes, absorbs, status = [], [], [], [], {}, {}, {}
     for name, entry in estimates.items():
         where = f"{source}: estimates.{name if name.isidentifier() else repr(name)}"
         if name not in PARAMETER_NAMES:
@@ -276,6 +310,8 @@ def load_result_json_text(text: str, source: str) -> IdentifiedParameters:
         names.append(name)
         values.append(_to_api(name, value))
         std.append(_to_api(name, sigma))
+        if "noise_std" in entry:
+            noise_std.append(_to_api(name, _number(entry.get("noise_std"), f"{where}.noise_std", allow_null=True)))
         if isinstance(entry.get("status"), str):
             status[name] = entry["status"]
         if isinstance(entry.get("note"), str):
@@ -313,7 +349,41 @@ def load_result_json_text(text: str, source: str) -> IdentifiedParameters:
         notes=notes,
         status=status,
         campaign=None if doc.get("campaign") is None else CampaignInfo.from_json(doc["campaign"], source),
+        **_considered(doc.get("considered"), tuple(names), source),
+        **_noise_part(doc, tuple(names), noise_std, source),
     )
+
+
+def _noise_part(doc: dict, names: tuple[str, ...], noise_std: list[float], source: str) -> dict[str, Any]:
+    """``noise_std`` and ``noise_correlation`` when the result has both for every estimate."""
+    if len(noise_std) != len(names) or doc.get("noise_correlation") is None:
+        return {}
+    return {"noise_std": np.array(noise_std, dtype=float),
+            "noise_correlation": _correlation(doc["noise_correlation"], names, source)}
+
+
+def _considered(block: Any, names: tuple[str, ...], source: str) -> dict[str, Any]:
+    """``considered``, ``prior_std`` and ``sensitivity`` (API units) from a result's block (see
+    :meth:`~linecal_env.identification.result.ConsideredParameters.to_json`); empty when absent."""
+    if block is None:
+        return {}
+    where = f"{source}: considered"
+    try:
+        columns = [str(n) for n in block["names"]]
+        sens = block["sensitivity"]
+        rows = [str(n) for n in sens["rows"]]
+        matrix = np.array([[np.nan if v is None else float(v) for v in row] for row in sens["matrix"]], dtype=float)
+        prior = np.array([_to_api(n, float(block["prior_std"][n])) for n in columns])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ResultFileError(f"{where}: expected names, prior_std and sensitivity {{rows, columns, matrix}} ({exc})") from None
+    unknown = [n for n in columns if n not in PARAMETER_NAMES]
+    if unknown or sorted(rows) != sorted(names) or matrix.shape != (len(rows), len(columns)):
+        raise ResultFileError(f"{where}: its names and sensitivity rows must match the estimates ({len(names)}) "
+                              f"and its columns the considered parameters; got {matrix.shape}")
+    factor = np.array([[_to_api(r, 1.0) / _to_api(c, 1.0) for c in columns] for r in rows])
+    order = [rows.index(n) for n in names]
+    return {"considered": tuple(columns), "prior_std": prior,
+            "sensitivity": np.nan_to_num(matrix * factor)[order]}
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from linecal_env.identification.multi_set import MultiSetResult, SetEstimate, co
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, THESIS_PARAMETERS, parse_parameter_list
 from linecal_env.identification.plan import PlanResult, plan, predict
+from linecal_env.identification.priors import ParameterPriors
 from linecal_env.identification.result import IdentificationResult
 from linecal_env.identification.thesis_method import identify_thesis
 from linecal_env.robot_model import RobotModel
@@ -49,11 +50,14 @@ ESTIMATOR_NAMES: tuple[str, ...] = get_args(EstimatorName)  # tests check ESTIMA
 
 
 def estimate(method: str, robot: RobotModel, data: DataSet, names: Sequence[str] = DEFAULT_PARAMETERS,
-             noise: NoiseModel | None = None) -> IdentificationResult:
-    """Identify with the estimator ``method`` of :data:`ESTIMATORS`."""
+             noise: NoiseModel | None = None, priors: ParameterPriors | None = None) -> IdentificationResult:
+    """Identify with the estimator ``method`` of :data:`ESTIMATORS`; ``priors``: the constraint
+    method's prior std of the parameters it does not estimate (default :class:`ParameterPriors`)."""
     estimator = ESTIMATORS.get(method)
     if estimator is None:
         raise ValueError(f"unknown identification method {method!r}; choose from {', '.join(ESTIMATOR_NAMES)}")
+    if method == "constraint" and priors is not None:
+        return identify(robot, data, names, noise or NoiseModel(), FitOptions(priors=priors))
     return estimator(robot, data, names, noise or NoiseModel())
 
 __all__ = [
@@ -72,6 +76,7 @@ __all__ = [
     "LaserLine",
     "MultiSetResult",
     "NoiseModel",
+    "ParameterPriors",
     "PlanResult",
     "Scatter",
     "SetEstimate",

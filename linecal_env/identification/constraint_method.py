@@ -5,8 +5,11 @@ Per pose, relative to its group's line (a nuisance frame per group, see
 distance from the line — or, where the pose has camera readings, the readings themselves —
 weighted by their noise. Any subset of the error parameters; several lines, rolls and sets in
 one fit. Parameters the data cannot see are found by
-:func:`~linecal_env.identification.identifiability.analyse` (at the start and again at the
-solution) and held at nominal. Solved with ``scipy.optimize.least_squares`` (Levenberg–
+:func:`~linecal_env.identification.identifiability.analyse` (at the nominal geometry, so that
+what is held does not depend on the model the fit starts from, and again at the solution) and
+held at nominal. Every parameter not estimated is *considered* with its prior std
+(:mod:`~linecal_env.identification.priors`): the reported std include what it does to the
+estimates. Solved with ``scipy.optimize.least_squares`` (Levenberg–
 Marquardt) on the analytic Jacobian.
 """
 
@@ -14,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -24,9 +27,16 @@ from linecal_env.identification.dataset import DataSet, DataSetError
 from linecal_env.identification.identifiability import DEFAULT_RTOL, Identifiability, analyse, default_max_std
 from linecal_env.identification.noise_model import PPM, NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
-from linecal_env.identification.result import IdentificationResult, SetSummary
-from linecal_env.identification.uncertainty import estimate_uncertainty, measurement_weights, unscaled_covariance
-from linecal_env.kinematic_errors import check_parameter_names
+from linecal_env.identification.priors import ParameterPriors
+from linecal_env.identification.result import ConsideredParameters, IdentificationResult, SetSummary
+from linecal_env.identification.uncertainty import (
+    consider_sensitivity,
+    correlation_matrix,
+    estimate_uncertainty,
+    measurement_weights,
+    unscaled_covariance,
+)
+from linecal_env.kinematic_errors import PARAMETER_NAMES, check_parameter_names
 from linecal_env.robot_model import RobotModel
 
 METHOD_NAME = "constraint"
@@ -34,12 +44,14 @@ METHOD_NAME = "constraint"
 
 @dataclass(frozen=True)
 class FitOptions:
-    """Solver settings. ``rtol``, ``max_std``: identifiability tolerances (see :func:`analyse`)."""
+    """Solver settings. ``rtol``, ``max_std``: identifiability tolerances (see :func:`analyse`);
+    ``priors``: the prior std of the parameters the fit does not estimate (considered)."""
 
     rtol: float = DEFAULT_RTOL
     max_std: Sequence[float] | None = None  # per parameter, rad/mm; None: 10 deg / 10 mm
     tolerance: float = 1e-12  # xtol = ftol = gtol of least_squares
     max_evaluations: int = 400
+    priors: ParameterPriors = field(default_factory=ParameterPriors)
 
 
 def require_enough_data(data: DataSet, n_params: int) -> None:
@@ -78,8 +90,12 @@ def identify(
     full = ConstraintModel(robot, data, names, noise)
     limit = default_max_std(names) if options.max_std is None else np.asarray(options.max_std, dtype=float)
     x_full = full.initial_vector()
-    start = analyse(*full.jacobian_blocks(x_full, design=True), names, options.rtol, limit,
-                    full.scale_direction(x_full))
+    # At the nominal geometry: errors already in the model (an earlier export's laser tilt) make
+    # directions visible to second order only (J6 through a tilted beam), and what the user is
+    # told to enter must not depend on where the fit started.
+    nominal = ConstraintModel(robot.nominal(), data, names, noise)
+    start = analyse(*nominal.jacobian_blocks(x_full, design=True), names, options.rtol, limit,
+                    nominal.scale_direction(x_full))
     active, reasons, aliases = start.identifiable, dict(start.reasons), dict(start.aliases)
     # Re-check at each solution; parameters only ever leave, so this ends within len(names) fits.
     for _ in range(len(names) + 1):
@@ -103,7 +119,7 @@ def identify(
         reasons={n: reasons[n] for n in held},
         aliases={n: aliases[n] for n in held if n in aliases},
     )
-    return _result(problem, solution, ident, data)
+    return _result(problem, solution, ident, data, options.priors)
 
 
 def _solve(problem: ConstraintModel, x0: np.ndarray, options: FitOptions):
@@ -121,20 +137,27 @@ def _solve(problem: ConstraintModel, x0: np.ndarray, options: FitOptions):
     )
 
 
-def _result(problem: ConstraintModel, solution, ident: Identifiability, data: DataSet) -> IdentificationResult:
+def _result(problem: ConstraintModel, solution, ident: Identifiability, data: DataSet,
+            priors: ParameterPriors) -> IdentificationResult:
     x = solution.x
     J_model, J_nuisance = problem.jacobian_blocks(x)
     D_model, D_nuisance = problem.jacobian_blocks(x, design=True)
     unc = estimate_uncertainty(J_model, J_nuisance, solution.fun, D_model, D_nuisance, n_prior=problem.n_scale)
+    considered = considered_parameters(problem, x, priors)
+    covariance = unc.covariance + considered.covariance()
+    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     whitened = solution.fun[: RESIDUALS_PER_POSE * data.n_poses].reshape(-1, RESIDUALS_PER_POSE)
     scale = reading_scale_summary(problem, x, J_model, J_nuisance, unc.variance_factor)
     return IdentificationResult(
         method=METHOD_NAME,
         names=tuple(problem.names),
         values=x[: problem.n_params].copy(),
-        std=unc.std,
+        std=std,
         crb_std=unc.crb_std,
-        correlation=unc.correlation,
+        correlation=correlation_matrix(covariance),
+        noise_std=unc.std,
+        noise_correlation=correlation_matrix(unc.covariance),
+        considered=considered,
         fixed=ident.held,
         fixed_reasons=ident.reasons,
         aliases=ident.aliases,
@@ -154,6 +177,21 @@ def _result(problem: ConstraintModel, solution, ident: Identifiability, data: Da
         source=data.source,
         reading_scale=scale,
     )
+
+
+def considered_parameters(problem: ConstraintModel, x: np.ndarray, priors: ParameterPriors) -> ConsideredParameters:
+    """Every parameter ``problem`` does not estimate, with its prior and the estimates' sensitivity.
+
+    Linearised at the solution ``x`` with the design Jacobian (the data as if they fitted
+    exactly: the sensitivity is the estimates' noise-free bias per unit true value).
+    """
+    names = tuple(n for n in PARAMETER_NAMES if n not in problem.names)
+    everything = ConstraintModel(problem.robot, problem.data, (*problem.names, *names), problem.noise)
+    x_all = np.concatenate([x[: problem.n_params], np.zeros(len(names)), x[problem.n_params:]])
+    J, J_nuisance = everything.jacobian_blocks(x_all, design=True)
+    k = problem.n_params
+    S = consider_sensitivity(J[:, :k], J_nuisance, J[:, k:])
+    return ConsideredParameters(names, priors.std(names), S)
 
 
 def reading_scale_summary(problem: ConstraintModel, x: np.ndarray, J_model: np.ndarray, J_nuisance: np.ndarray,

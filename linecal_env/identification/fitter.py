@@ -5,7 +5,8 @@ sets, leave-one-out fits for the consistency test, see :mod:`.multi_set`), so th
 a function ``fit(data, names=None)`` that anyone holding the data can call. A campaign records
 that function with every set's result (``fit_inputs``), so that ``linecal report`` can redo
 the joint fit from the store without the backend: the controller's robot model (MDH table,
-tool, laser mount, limits; rad, mm), the parameter list, the noise model and the box.
+tool, laser mount, limits; rad, mm), the parameter list, the noise model, the priors of the
+parameters not estimated and the box.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from linecal_env.identification.constraint_method import FitOptions, identify, r
 from linecal_env.identification.dataset import BoxSpec, DataSet
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
+from linecal_env.identification.priors import ParameterPriors
 from linecal_env.identification.result import IdentificationResult
 from linecal_env.kinematic_errors import KinematicErrors, check_parameter_names
 from linecal_env.robot_model import RobotModel
@@ -63,6 +65,7 @@ class ConstraintFitter:
                 "max_std": None if o.max_std is None else [float(v) for v in o.max_std],
                 "tolerance": o.tolerance,
                 "max_evaluations": o.max_evaluations,
+                "priors": o.priors.to_config(),
             },
         }
 
@@ -77,6 +80,7 @@ class ConstraintFitter:
             max_std=None if o.get("max_std") is None else tuple(float(v) for v in o["max_std"]),
             tolerance=float(o.get("tolerance", FitOptions.tolerance)),
             max_evaluations=int(o.get("max_evaluations", FitOptions.max_evaluations)),
+            priors=ParameterPriors.from_config(o.get("priors")),
         )
         return cls(
             robot_from_json(payload["robot"]),

@@ -14,7 +14,9 @@ covariance and the others' (independent data, so they add)::
 
     d = x_i − x_others,   χ² = dᵀ (Σ_i + Σ_others)⁻¹ d,   dof = rank,   p = P(χ²_dof ≥ χ²)
 
-Σ are the reported covariances (variance factor × (JᵀJ)⁻¹; rad, mm). A set is rejected when
+Σ are the noise's part of the reported covariances (variance factor × (JᵀJ)⁻¹; rad, mm): the
+parameters a fit does not estimate bias sets of one design alike, so only the difference of
+their sensitivities, ``(S_i − S_others) P (S_i − S_others)ᵀ``, is added. A set is rejected when
 ``p < false_rejection`` (default 0.001: a healthy set is rejected with that probability per
 round). Rounds: test every candidate, reject at most the worst one (smallest p), refit and
 test again; it stops when no set fails. With only two sets left a failing test cannot say
@@ -66,7 +68,9 @@ class SetEstimate:
     """One set's (or one fit's) estimates (rad, mm) and covariance; ``error`` when its fit failed.
 
     ``covariance`` (P, P) follows the order of ``values``; None: only the std are known
-    (diagonal covariance).
+    (diagonal covariance). ``considered``/``prior_std``/``sensitivity`` (P, C): the parameters the
+    fit did not estimate, whose share ``S P Sᵀ`` of the covariance is common to sets of one design
+    (:class:`~linecal_env.identification.result.ConsideredParameters`).
     """
 
     set_id: int
@@ -74,6 +78,10 @@ class SetEstimate:
     std: dict[str, float] = field(default_factory=dict)
     error: str = ""
     covariance: np.ndarray | None = None
+    considered: tuple[str, ...] = ()
+    prior_std: np.ndarray | None = None
+    sensitivity: np.ndarray | None = None
+    noise_covariance: np.ndarray | None = None  # the noise's part of covariance (None: all of it)
 
     @classmethod
     def from_result(cls, set_id: int, result: IdentificationResult) -> SetEstimate:
@@ -84,12 +92,15 @@ class SetEstimate:
             cov = corr * np.outer(std, std)
         else:
             cov = np.diag(std**2)
+        c = result.considered
         return cls(
             set_id,
             {n: float(v) for n, v in zip(result.names, result.values)},
             {n: float(s) for n, s in zip(result.names, std)},
             "" if result.converged else f"fit did not converge: {result.message}",
             cov,
+            *(() if c is None else (c.names, np.asarray(c.prior_std, dtype=float), np.asarray(c.sensitivity, dtype=float),
+                                    result.noise_covariance())),
         )
 
     @classmethod
@@ -114,7 +125,25 @@ class SetEstimate:
             s = np.array([std[n] for n in names])
             cov = R * np.outer(s, s)
         error = "" if result.get("converged", True) else f"fit did not converge: {result.get('message', '')}"
-        return cls(set_id, values, std, error, cov)
+        block = result.get("considered")
+        if not (isinstance(block, dict) and cov is not None):
+            return cls(set_id, values, std, error, cov)
+        columns = list(block["names"])
+        rows = list(block["sensitivity"]["rows"])
+        matrix = np.array(block["sensitivity"]["matrix"], dtype=float)
+        sens = np.array([[matrix[rows.index(n), j] * api(n, 1.0) / api(c, 1.0) for j, c in enumerate(columns)]
+                         for n in names]).reshape(len(names), len(columns))
+        prior = np.array([api(c, block["prior_std"][c]) for c in columns])
+        noise = None
+        ncorr = result.get("noise_correlation") or {}
+        if ncorr.get("names") and set(names) <= set(ncorr["names"]):
+            idx = [ncorr["names"].index(n) for n in names]
+            R = np.nan_to_num(np.array([[np.nan if v is None else v for v in row] for row in ncorr["matrix"]],
+                                       dtype=float)[np.ix_(idx, idx)])
+            np.fill_diagonal(R, 1.0)
+            s = np.array([api(n, est[n]["noise_std"]) for n in names])
+            noise = R * np.outer(s, s)
+        return cls(set_id, values, std, error, cov, tuple(columns), prior, np.nan_to_num(sens), noise)
 
     def covariance_of(self, names: Sequence[str]) -> np.ndarray:
         """Covariance (len(names),)² of the named estimates (rad, mm)."""
@@ -123,6 +152,27 @@ class SetEstimate:
         order = list(self.values)
         idx = [order.index(n) for n in names]
         return np.asarray(self.covariance)[np.ix_(idx, idx)]
+
+    def sensitivity_of(self, names: Sequence[str], columns: Sequence[str]) -> np.ndarray:
+        """The estimates' sensitivity (len(names), len(columns)) to considered parameters (0 where
+        a column is not among this fit's considered parameters)."""
+        out = np.zeros((len(names), len(columns)))
+        if self.sensitivity is None:
+            return out
+        order = list(self.values)
+        rows = [order.index(n) for n in names]
+        for j, c in enumerate(columns):
+            if c in self.considered:
+                out[:, j] = self.sensitivity[rows, self.considered.index(c)]
+        return out
+
+    def noise_covariance_of(self, names: Sequence[str]) -> np.ndarray:
+        """The noise's part of :meth:`covariance_of` (without the considered parameters)."""
+        if self.noise_covariance is None:
+            return self.covariance_of(names)
+        order = list(self.values)
+        idx = [order.index(n) for n in names]
+        return np.asarray(self.noise_covariance)[np.ix_(idx, idx)]
 
 
 @dataclass(frozen=True)
@@ -211,7 +261,12 @@ def consistency_test(
     if not names:
         return ConsistencyTest(own.set_id, tuple(others_ids), 0.0, 0, 1.0, 0.0, (), round_no, "no common parameters")
     d = np.array([own.values[n] - others.values[n] for n in names])
-    S = own.covariance_of(names) + others.covariance_of(names)
+    # The considered parameters bias both fits alike, up to the difference of their sensitivities.
+    columns = own.considered or others.considered
+    prior = own.prior_std if own.considered else others.prior_std
+    dS = own.sensitivity_of(names, columns) - others.sensitivity_of(names, columns)
+    own_cov, others_cov = own.noise_covariance_of(names), others.noise_covariance_of(names)
+    S = own_cov + others_cov + ((dS * prior**2) @ dS.T if prior is not None and columns else 0.0)
     scale = np.sqrt(np.clip(np.diag(S), 0.0, None))
     ok = scale > 0
     if not ok.all():  # a zero-variance parameter cannot be tested
@@ -224,8 +279,8 @@ def consistency_test(
     chi2 = float(np.sum(proj**2 / w[keep]))
     dof = int(keep.sum())
     gaps = [
-        ParameterGap(n, own.values[n], math.sqrt(own.covariance_of([n])[0, 0]), others.values[n],
-                     math.sqrt(others.covariance_of([n])[0, 0]))
+        ParameterGap(n, own.values[n], math.sqrt(max(own.noise_covariance_of([n])[0, 0], 0.0)), others.values[n],
+                     math.sqrt(max(others.noise_covariance_of([n])[0, 0], 0.0)))
         for n in names
     ]
     gaps.sort(key=lambda g: -abs(g.z))

@@ -9,7 +9,9 @@ Inside, values are rad and mm; the JSON file and the terminal table use degrees 
 
 ``fixed`` parameters were held at nominal because the data cannot see them; they never get a
 value. ``aliases[held][kept]`` says how much of a held parameter's true value a kept estimate
-absorbs. Non-finite numbers are written as ``null`` (JSON has no infinity).
+absorbs. ``std`` includes what every parameter not estimated (held, or not asked for) does to
+the estimate, with its prior std (``considered``, :mod:`.priors`); ``noise_std`` is the
+measurement noise's part alone. Non-finite numbers are written as ``null`` (JSON has no infinity).
 """
 
 from __future__ import annotations
@@ -54,6 +56,41 @@ class SetSummary:
 
 
 @dataclass(frozen=True)
+class ConsideredParameters:
+    """The parameters a fit did not estimate, as unknowns of known size (rad, mm).
+
+    ``names`` (C,), ``prior_std`` (C,) their prior std, ``sensitivity`` (P, C) the estimates'
+    change per unit true value of each (rows: the fit's estimated parameters).
+    """
+
+    names: tuple[str, ...]
+    prior_std: np.ndarray
+    sensitivity: np.ndarray
+
+    def covariance(self) -> np.ndarray:
+        """What the considered parameters add to the estimates' covariance, ``S P Sᵀ`` (P, P)."""
+        S = np.asarray(self.sensitivity, dtype=float)
+        return (S * np.asarray(self.prior_std, dtype=float) ** 2) @ S.T
+
+    def to_json(self, estimated: tuple[str, ...]) -> dict[str, Any]:
+        """Degrees and mm: ``prior_std`` per name, ``sensitivity`` rows = ``estimated``."""
+        S = np.asarray(self.sensitivity, dtype=float)
+        return {
+            "meaning": "parameters the fit did not estimate (held, or not asked for), with the prior std of their "
+                       "true values; sensitivity[i][j]: change of estimate i per unit true value of j (deg/deg, "
+                       "mm/deg, ...); every std above includes them",
+            "names": list(self.names),
+            "prior_std": {n: json_number(display_value(n, float(v))) for n, v in zip(self.names, self.prior_std)},
+            "sensitivity": {
+                "rows": list(estimated),
+                "columns": list(self.names),
+                "matrix": [[json_number(display_scale(r, c) * float(S[i, j])) for j, c in enumerate(self.names)]
+                           for i, r in enumerate(estimated)],
+            },
+        }
+
+
+@dataclass(frozen=True)
 class IdentificationResult:
     """Result of one estimator run (rad and mm).
 
@@ -93,6 +130,9 @@ class IdentificationResult:
     notes: dict[str, str] = field(default_factory=dict)  # per estimate, e.g. "from stage 1"
     # Data with poses off the line: the readings' estimated scale errors (ppm), their std and prior.
     reading_scale: dict[str, Any] = field(default_factory=dict)
+    noise_std: np.ndarray | None = None  # the measurement noise's part of std (None: std is all of it)
+    noise_correlation: np.ndarray | None = None  # correlation of the noise's part (P, P)
+    considered: ConsideredParameters | None = None
 
     # -- access ---------------------------------------------------------------------------
     def value(self, name: str) -> float:
@@ -107,6 +147,20 @@ class IdentificationResult:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"{name} was not estimated (fixed: {', '.join(self.fixed) or 'none'})") from None
+
+    def covariance(self) -> np.ndarray:
+        """The reported covariance (P, P) from ``std`` and ``correlation`` (rad², mm², ...)."""
+        corr = np.nan_to_num(np.asarray(self.correlation, dtype=float))
+        np.fill_diagonal(corr, 1.0)
+        return corr * np.outer(self.std, self.std)
+
+    def noise_covariance(self) -> np.ndarray:
+        """The measurement noise's part of :meth:`covariance` (without the considered parameters)."""
+        if self.noise_std is None or self.noise_correlation is None:
+            return self.covariance()
+        corr = np.nan_to_num(np.asarray(self.noise_correlation, dtype=float))
+        np.fill_diagonal(corr, 1.0)
+        return corr * np.outer(self.noise_std, self.noise_std)
 
     def errors(self) -> KinematicErrors:
         """The estimates as :class:`KinematicErrors` (held parameters at zero)."""
@@ -137,6 +191,8 @@ class IdentificationResult:
                 "crb_std": json_number(display_value(name, float(self.crb_std[k]))),
                 "status": self.status(name),
             }
+            if self.noise_std is not None:
+                entry["noise_std"] = json_number(display_value(name, float(self.noise_std[k])))
             if self.absorbed(name):
                 entry["absorbs"] = {h: json_number(c) for h, c in self.absorbed(name).items()}
             if name in self.notes:
@@ -169,6 +225,13 @@ class IdentificationResult:
             out["stages"] = [{"label": s.label, **s.to_json()} for s in self.stages]
         if self.reading_scale:
             out["reading_scale"] = self.reading_scale
+        if self.noise_correlation is not None:
+            out["noise_correlation"] = {
+                "names": list(self.names),
+                "matrix": [[json_number(float(v)) for v in row] for row in np.asarray(self.noise_correlation)],
+            }
+        if self.considered is not None:
+            out["considered"] = self.considered.to_json(self.names)
         return out
 
     def write_json(self, path: str | Path) -> None:
@@ -177,8 +240,9 @@ class IdentificationResult:
         write_text_atomically(Path(path), text)
 
     def table(self) -> str:
-        """Terminal table: name, value, std, unit, status (degrees and mm)."""
-        lines = [f"{'name':<10} {'value':>11} {'std':>10} {'unit':<4}  status"]
+        """Terminal table: name, value, std, noise std, unit, status (degrees and mm)."""
+        noise = self.noise_std is not None
+        lines = [f"{'name':<10} {'value':>11} {'std':>10}" + (f" {'noise std':>10}" if noise else "") + "  unit  status"]
         for k, name in enumerate(self.names):
             status = self.status(name)
             absorbed = self.absorbed(name)
@@ -186,18 +250,26 @@ class IdentificationResult:
                 status += "  (absorbs " + ", ".join(f"{c:+.3g}·{h}" for h, c in absorbed.items()) + ")"
             if name in self.notes:
                 status += f"  ({self.notes[name]})"
+            noise_text = f" {display_value(name, float(self.noise_std[k])):>10.5f}" if self.noise_std is not None else ""
             lines.append(
                 f"{name:<10} {display_value(name, float(self.values[k])):>11.5f} "
-                f"{display_value(name, float(self.std[k])):>10.5f} {parameter_unit(name):<4}  {status}"
+                f"{display_value(name, float(self.std[k])):>10.5f}{noise_text}  {parameter_unit(name):<4}  {status}"
             )
         for name in self.fixed:
-            lines.append(f"{name:<10} {'-':>11} {'-':>10} {parameter_unit(name):<4}  held: {self.fixed_reasons.get(name, '')}")
+            dash = f" {'-':>10}" if noise else ""
+            lines.append(f"{name:<10} {'-':>11} {'-':>10}{dash}  {parameter_unit(name):<4}  held: "
+                         f"{self.fixed_reasons.get(name, '')}")
         if self.reading_scale:
             rs = self.reading_scale
             values = ", ".join(f"{v:+.3g} ± {e:.3g}" for v, e in zip(rs["estimate_ppm"], rs["std_ppm"]))
             lines.append(f"readings' scale error (ppm, {rs['scales']}): {values}; prior {rs['prior_ppm']['target']:g} ppm "
                          f"(target) + {rs['prior_ppm']['camera']:g} ppm (each camera); {rs['off_line_poses']} poses "
                          "off the line")
+        if self.considered is not None and self.considered.names:
+            priors = ", ".join(f"{n} {display_value(n, float(v)):.3g}" for n, v in
+                               zip(self.considered.names, self.considered.prior_std))
+            lines.append("std: the noise's part (noise std) and what the parameters not estimated can do to the "
+                         f"estimates, with their prior std (deg, mm): {priors}")
         kind = "psi, unweighted" if self.method.startswith("thesis") else "in noise sigmas"
         lines.append(
             f"condition number {self.condition_number:.4g}, rms residual {self.rms_residual:.4g} "
@@ -209,6 +281,11 @@ class IdentificationResult:
 def display_value(name: str, value: float) -> float:
     """API units → display units: degrees for angles, mm for lengths."""
     return math.degrees(value) if name in ANGULAR_PARAMETERS else value
+
+
+def display_scale(row: str, column: str) -> float:
+    """Factor from API to display units of a derivative d(row)/d(column) (deg/deg, mm/deg, ...)."""
+    return display_value(row, 1.0) / display_value(column, 1.0)
 
 
 def json_number(value: float) -> float | None:

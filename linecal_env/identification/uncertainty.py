@@ -15,6 +15,11 @@ Prior residuals (the last ``n_prior`` rows: a calibration input stated with its 
 uncertainty, such as the readings' scale) are not measurements: the variance factor rescales
 the measurement rows only, ``C = (J_mᵀJ_m / σ̂² + J_pᵀJ_p)⁻¹``, so a stated prior keeps its
 size however well the measurements fit.
+
+Parameters the fit holds but a real arm has (see :mod:`.priors`) are *considered*: their
+true values x_c bias the estimates by ``S x_c``, ``S = (J_eᵀJ_e)⁻¹ J_eᵀ J_c`` (nuisance projected
+out, :func:`consider_sensitivity`), so the estimates' covariance is ``C + S P_c Sᵀ`` with P_c
+the considered parameters' prior covariance.
 """
 
 from __future__ import annotations
@@ -110,3 +115,18 @@ def correlation_matrix(covariance: np.ndarray) -> np.ndarray:
     d = np.sqrt(np.diag(covariance))
     with np.errstate(invalid="ignore", divide="ignore"):
         return covariance / np.outer(d, d)
+
+
+def consider_sensitivity(J_model: np.ndarray, J_nuisance: np.ndarray, J_considered: np.ndarray) -> np.ndarray:
+    """``S`` (P, C): how much each estimate moves per unit true value of each considered parameter.
+
+    The least-squares estimate of the ``J_model`` columns, with the nuisance marginalised, of
+    residuals ``J_considered x_c`` (rad per rad, mm per mm, ...). Noise-free, a fit that holds
+    x_c at zero returns ``x + S x_c``.
+    """
+    if J_model.shape[1] == 0 or J_considered.shape[1] == 0:
+        return np.zeros((J_model.shape[1], J_considered.shape[1]))
+    A = project_out(J_model, J_nuisance)
+    B = project_out(J_considered, J_nuisance)
+    S, *_ = np.linalg.lstsq(A, B, rcond=None)
+    return S

@@ -27,6 +27,7 @@ from linecal_env.identification.constraint_method import require_enough_data
 from linecal_env.identification.dataset import check_joint_limits
 from linecal_env.identification.multi_set import DEFAULT_FALSE_REJECTION
 from linecal_env.identification.parameter_sets import KEYWORDS
+from linecal_env.identification.priors import DEFAULT_CLASS_STD, ParameterPriors
 from linecal_env.robot_model import RobotModel
 from scheduler.commands.options import (
     add_noise_argument,
@@ -59,6 +60,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--method", choices=ESTIMATOR_NAMES, default="constraint",
                         help="constraint (default), the thesis's psi method, or its 9-parameter laser variant")
     add_noise_argument(parser)
+    parser.add_argument("--priors", default="", metavar="K=V,...",
+                        help="prior std (1 sigma, deg / mm) of the parameters the fit does not estimate, per class "
+                        f"({', '.join(DEFAULT_CLASS_STD)}; defaults "
+                        f"{', '.join(f'{k}={v:g}' for k, v in DEFAULT_CLASS_STD.items())}) or per parameter "
+                        "(dd6=0.05): every std includes what they can do to the estimates")
     parser.add_argument("--per-set", action="store_true",
                         help="also fit each set on its own, reject the inconsistent ones (chi-squared test against "
                              "the joint fit of the others) and fit the consistent sets jointly")
@@ -71,6 +77,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     robot = robot_from_argument(args.robot)
     noise = parse_noise(args.noise)
+    try:
+        priors = ParameterPriors.from_text(args.priors)
+    except ValueError as exc:
+        raise CliError(f"--priors: {exc}") from None
     if args.params is not None and args.method != "constraint":
         raise CliError(f"--params applies to --method constraint only; {args.method} estimates the thesis's parameters")
     names = parse_params(args.params or "all")
@@ -84,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     for warning in warnings:
         print(f"warning: {warning}")
-    fit = _fitter(robot, names, noise, args.method)
+    fit = _fitter(robot, names, noise, args.method, priors)
     try:
         multi = identify_sets(data, fit, args.false_rejection) if args.per_set else None
         result = multi[0].joint if multi is not None else fit(data)  # --per-set: the consistent sets
@@ -132,12 +142,12 @@ def _explain(message: str, data: DataSet, robot: RobotModel) -> str:
     return message
 
 
-def _fitter(robot: RobotModel, names: tuple[str, ...], noise: NoiseModel, method: str):
+def _fitter(robot: RobotModel, names: tuple[str, ...], noise: NoiseModel, method: str, priors: ParameterPriors):
     """A function DataSet -> IdentificationResult for the chosen method."""
 
     def fit(data: DataSet, only: tuple[str, ...] | None = None) -> IdentificationResult:
         if method == "constraint":
             require_enough_data(data, len(only or names))
-        return estimate(method, robot, data, only or names, noise)
+        return estimate(method, robot, data, only or names, noise, priors)
 
     return fit

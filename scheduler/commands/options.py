@@ -1,15 +1,24 @@
-"""The command-line helpers the commands share: the ``--robot`` / ``--noise`` arguments, parsers
-of robots, parameter lists, rolls and number lists, and checks of numeric options; every error
-is one line naming the option.
+"""The command-line helpers the commands share: the parser class, the ``--robot`` / ``--noise``
+arguments, parsers of robots, parameter lists, rolls and number lists, and checks of numeric
+options; every error is one line naming the option.
 
 argparse turns ``"nan"``, ``"inf"`` and ``"1e300"`` into floats without complaint; these
 helpers refuse them (and values outside a plausible range) before any work starts.
+
+Negative numbers as values: the argparse of the Pythons LineCal supports (3.10 on) takes only a
+lone ``-20`` or ``-2.5`` for a negative number, and ``-20,30,...`` (or ``-1e-3``) for an option,
+so ``--nominal-joints -20,30,-5,20,-35,0`` failed with "expected one argument" and only
+``--nominal-joints=-20,...`` worked. :class:`ArgumentParser` (the parser of ``linecal`` and,
+through ``add_subparsers``, of every command) recognises a negative number as recent CPython
+argparse does: any argument that starts with ``-`` and a digit (or ``-.`` and a digit) is a
+value, never an option — no option of ``linecal`` looks like that.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 
 import numpy as np
 
@@ -24,6 +33,22 @@ MAX_ROLL_DEG = 360.0
 MAX_ROLLS = 36
 #: Largest seed numpy's generators take.
 MAX_SEED = 2**32 - 1
+
+#: What is a negative number (a value), not an option: ``-20``, ``-20,30,-5``, ``-1e-3``,
+#: ``-.5``, ``-5,0;5,0`` (recent CPython argparse's own pattern).
+NEGATIVE_NUMBER = re.compile(r"-\.?\d")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` that reads a value starting with a negative number as a
+    value (module docstring): ``--line 1849.5,-1354.3,...`` and ``--nominal-joints -20,30,...``
+    as well as ``--opt=-20,...``. Sub-parsers made by ``add_subparsers`` are of the same class."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse asks this pattern (from the start of an argument) whether an argument that
+        # begins with "-" is a negative number, while the parser has no option that looks like one.
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
 
 def parse_rolls(text: str, option: str = "--rolls") -> tuple[float, ...]:

@@ -1,26 +1,49 @@
 """``linecal plan``: predicted std of every parameter for a planned run, before any data.
 
+    linecal plan --cell default --points 12 --spacing -100 --rolls 0,90,180,270 --sets 3
+    linecal plan --hardware configs/hardware/emulated_motoman.yaml --points 12 --rolls 0,90,180,270
     linecal plan --robot fanuc_s420if --line 1849.5,1354.3,-187.5,112.2,-49.9,15.4,300 \\
                  --points 20 --rolls 0,90,180,270 --noise screen_mm=0.01,cross_angle_deg=0.01
     linecal plan --robot fanuc_s420if --scenario thesis
 
-    linecal plan --robot configs/hardware/robot_motoman_mh180_laser.yaml \
-                 --nominal-joints -131.6,-25.6,-31.1,-62.7,-44.3,0 --points 12 --spacing -100 \
-                 --rolls 0,90,180,270 --offsets ring:22x16:16 --offset-points all \
+    linecal plan --robot configs/hardware/robot_motoman_mh180_laser.yaml \\
+                 --nominal-joints -131.6,-25.6,-31.1,-62.7,-44.3,0 --points 12 --spacing -100 \\
+                 --rolls 0,90,180,270 --offsets ring:22x16:16 --offset-points all \\
                  --noise screen_mm=0.002,cross_angle_deg=0.003,joint_deg=0.0005,reading_scale_ppm=10
 
-``--line X,Y,Z,W,P,R,LENGTH``: the nominal laser frame (mm, deg, FANUC WPR; the beam is its
-+Y) and how far the robot travels along it (mm). ``--nominal-joints J1..J6``: the line as a
-run config walks it — from the pose the box was placed at (deg), ``--points`` points
-``--spacing`` mm apart along the beam (negative: away from the box), each roll's IK branch
-chosen for identifiability as the campaign chooses it. ``--scenario thesis`` is the thesis's
-Table 4.1 line (70 points), reachable only without joint limits, which it switches off.
+``--nominal-joints J1..J6``: the line as a run config walks it — from the pose the box was
+placed at (deg: a run config line's ``nominal_joints_deg``, else the cell's or the hardware's
+``box.nominal_joints_deg``), ``--points`` points ``--spacing`` mm apart along the beam
+(negative: away from the box), each roll's IK branch chosen for identifiability as the campaign
+chooses it. ``--line X,Y,Z,W,P,R,LENGTH``: the nominal laser frame (mm, deg, FANUC WPR; the
+beam is its +Y) and how far the robot travels along it (mm). ``--scenario thesis`` is the
+thesis's Table 4.1 line (70 points), reachable only without joint limits, which it switches off.
+
+``--cell CELL`` (a shipped name or a ``configs/cells/*.yaml`` file) or ``--hardware HW.yaml``
+(``configs/hardware/*.yaml``, or a shipped name) takes from that config what ``linecal run``
+plans a line with (:meth:`scheduler.campaign.Campaign._line_plan`): the robot with its tool
+(the cell's ``robot.name`` and ``robot.tool``, the hardware's ``robot.model``), the box's
+nominal pose (``box.nominal_joints_deg``, or what its ``box.placement`` says) and distances,
+and the repeatabilities — the branches are then chosen with the backend's per-frame figures as
+the campaign chooses them, and the prediction is weighted like the night's fit (fused readings,
+the joints' repeatability and, for a controller, its quantization) unless ``--noise`` says
+otherwise (key by key). ``--robot``, ``--tool``, ``--nominal-joints``, ``--box-distance`` and
+``--screen-separation`` override the config's values. Without either, ``--robot`` is planned
+with its own tool (``--tool`` sets another): a bare robot's tool is its flange.
+
+``--sets N``: the prediction for N independent sets of the design fitted jointly (the night's
+joint fit: the kinematic parameters shared, every set's rolls their own lines), beside one
+set's. N sets weigh every measurement N times (σ/√N) and the calibration priors (the cameras'
+scale, ``reading_scale_ppm``) once: exactly the joint fit's Cramér–Rao bound, at the cost of
+one set's.
 
 ``--offsets PATTERN`` adds poses off the line (:mod:`linecal_env.off_line`: ``cross:R``,
 ``square:XxZ``, ``ring:XxZ:N`` or ``x,z;x,z;...``, mm on both screens) at ``--offset-points``
 (``all``, a count, or indices); the prediction is printed beside the same design without them.
-The offsets must fit on the screens (``--screen-half-size``, default the EO-5012's 25 x 18.75 mm
-field) with :data:`SCREEN_MARGIN_MM` to spare for the cross's arms.
+The offsets must fit on the screens (``--screen-half-size``, default the cell's cameras' field
+or the EO-5012's 25 x 18.75 mm) with :data:`SCREEN_MARGIN_MM` to spare for the cross's arms.
+
+Every refusal is bad input: one line naming the option or the config's file and key, exit 2.
 """
 
 from __future__ import annotations
@@ -28,20 +51,24 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from linecal_env.atomic_files import write_text_atomically
-from linecal_env.identification import BoxSpec, LaserLine, UnreachableLineError, plan
+from linecal_env.identification import BoxSpec, LaserLine, NoiseModel, UnreachableLineError, plan
 from linecal_env.identification.parameter_sets import KEYWORDS
-from linecal_env.identification.plan import PlanResult, predict_line_plan, side_by_side
+from linecal_env.identification.plan import PlanResult, predict, predict_line_plan, side_by_side
 from linecal_env.line_plan import LinePlan, UnplannableLineError
 from linecal_env.off_line import OffLineError, OffLinePoses
+from linecal_env.robot_model import RobotModel
+from linecal_env.rotations import matrix_to_pose, pose_to_matrix
 from linecal_env.thesis_scenario import TABLE_4_1_LINE
+from scheduler import exit_codes
 from scheduler.commands.options import (
     add_noise_argument,
-    add_robot_arguments,
     check_count,
     check_number,
     parse_noise,
@@ -55,75 +82,339 @@ from scheduler.errors import CliError
 SCENARIOS = ("thesis",)
 BOX_MARGIN_MM = 300.0  # default box: this far beyond the end of the line
 MAX_POINTS = 500  # poses per roll (a run config's line has at most as many)
+MAX_SETS = 10_000  # as many as a run config may ask for (scheduler.run_config.MAX_SETS)
 MAX_LINE_LENGTH_MM = 10_000.0
 MAX_BOX_DISTANCE_MM = 20_000.0
 DEFAULT_SCREEN_HALF_MM = (25.0, 18.75)  # the EO-5012's field on the shipped cells' screens: 50 mm x 37.5 mm
+DEFAULT_SCREEN_SEPARATION_MM = 150.0
 # An offset leaves this much of the field: the cross's arms need some of it, and the nominal
 # reading itself sits up to ~1 mm off the screen's centre on the shipped cells.
 SCREEN_MARGIN_MM = 3.0
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
+#: The campaign's fusion stops at this fraction of one frame's std (scheduler.run_config.FusionSpec).
+FUSED_STD_RATIO = 0.5
+#: NoiseModel fields that are priors of calibration inputs, not measurement noise: N sets
+#: repeat the measurements, never the target the cameras were calibrated with.
+SET_INDEPENDENT_NOISE = ("reading_scale_rel", "reading_scale_camera_rel")
+_TOOL_EXAMPLE = "0,0,100,90,0,0"
+_JOINTS_EXAMPLE = "10,25,-5,20,-35,0"
+
+EPILOG = """where the line comes from:
+  --cell CELL | --hardware HW.yaml
+      the robot with its tool (a cell's robot.name + robot.tool; the hardware's robot.model), the
+      box's nominal pose (box.nominal_joints_deg, or what box.placement says) and distances, and the
+      repeatabilities: the line `linecal run` walks on that backend, with the campaign's IK branches
+      and (without --noise) the noise its fit is weighted with
+  --nominal-joints J1,...,J6
+      a run config line's nominal_joints_deg (which overrides the backend's box.nominal_joints_deg
+      for that line); with --cell/--hardware it overrides their nominal pose, without them give
+      --robot (and --tool: a bare robot's tool is its flange)
+  --line X,Y,Z,W,P,R,LENGTH | --scenario thesis
+      a laser frame and a travel along it (--robot only, no config)
+
+a run config's line and its plan (backend cell C, or hardware HW.yaml):
+  lines: [{points: 12, spacing_mm: -100, rolls: [0, 90, 180, 270], nominal_joints_deg: [...]}]
+  sets: 3
+  identification: {params: [joints, twists, laser]}
+is planned by
+  linecal plan --cell C --points 12 --spacing -100 --rolls 0,90,180,270 \\
+               [--nominal-joints ...] --params joints,twists,laser --sets 3
+(off_line: {offsets: P, at_points: A} adds --offsets P --offset-points A; the planned joints of
+point 0 per roll are printed as `linecal run` logs them). A value may start with a minus sign:
+--nominal-joints -131.6,-25.6,-31.1,-62.7,-44.3,0 works as --nominal-joints=-131.6,...
+
+bad input (options, configs, an unreachable line) is one line naming it, exit 2."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "plan",
         help="predict the std of each parameter for a planned line, rolls and noise",
-        description="Cramér-Rao prediction from the same Jacobian the identification uses: choose rolls, "
-        "points and line length before a night of robot motion.",
+        description="Cramér-Rao prediction from the same Jacobian the identification uses: choose rolls,\n"
+        "points, line length and sets before a night of robot motion.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    add_robot_arguments(parser)
-    where = parser.add_mutually_exclusive_group(required=True)
+    parser.add_argument("--robot", metavar="NAME|PATH",
+                        help="shipped robot name (linecal robots) or a robot YAML file; with --cell/--hardware it "
+                        "replaces their robot.name / robot.model")
+    cell = parser.add_mutually_exclusive_group()
+    cell.add_argument("--cell", metavar="CELL",
+                      help="simulated cell (shipped name or configs/cells/*.yaml): robot, tool, box and nominal pose")
+    cell.add_argument("--hardware", metavar="HW.yaml",
+                      help="real cell (configs/hardware/*.yaml or a shipped name): robot model, box and nominal pose")
+    parser.add_argument("--tool", metavar="X,Y,Z,W,P,R",
+                        help=f"flange -> tool (laser) frame, mm and deg, beam = tool +Y (e.g. {_TOOL_EXAMPLE}); default: "
+                        "the cell's robot.tool, else the robot file's tool")
+    where = parser.add_mutually_exclusive_group()
     where.add_argument("--line", metavar="X,Y,Z,W,P,R,LENGTH",
                        help="nominal laser frame (mm, deg; beam = its +Y) and the travel along it (mm)")
     where.add_argument("--scenario", choices=SCENARIOS, help="thesis: the Table 4.1 line (joint limits off)")
     where.add_argument("--nominal-joints", metavar="J1,...,J6",
-                       help="the box's nominal pose (deg): plan the line a run config walks from it")
+                       help="the box's nominal pose (deg; a run config line's nominal_joints_deg): plan the line a "
+                       "run config walks from it (default with --cell/--hardware: their box.nominal_joints_deg)")
     parser.add_argument("--points", type=int, default=None, metavar="N",
-                        help="poses per roll (default 20; 70 for --scenario thesis)")
+                        help="poses per roll (default 20; 12 from a nominal pose; 70 for --scenario thesis)")
     parser.add_argument("--spacing", type=float, default=-100.0, metavar="MM",
-                        help="--nominal-joints: mm along the beam per point, negative away from the box (default -100)")
+                        help="nominal pose: mm along the beam per point, negative away from the box (default -100)")
     parser.add_argument("--offsets", metavar="PATTERN",
                         help="poses off the line: cross:R, square:XxZ, ring:XxZ:N or x,z;x,z;... (mm on both screens)")
     parser.add_argument("--offset-points", default="all", metavar="all|N|I,J,...",
                         help="which points of the line get the offsets: all (default), a count, or indices")
     parser.add_argument("--screen-half-size", default=None, metavar="X,Z",
-                        help="readable half field of the screens (mm; default 25,18.75, the EO-5012's 50 mm field)")
+                        help="readable half field of the screens (mm; default the cell's cameras' field, else "
+                        "25,18.75, the EO-5012's 50 mm field)")
     parser.add_argument("--rolls", default="0", metavar="DEG,...",
                         help="rolls of the tool about the line, e.g. 0,90,180,270 (default 0)")
     parser.add_argument("--params", default="all", metavar="LIST",
-                        help=f"parameters: names and/or keywords {', '.join(KEYWORDS)} (default all)")
+                        help=f"parameters: names and/or keywords {', '.join(KEYWORDS)} (default all; a run config's "
+                        "identification.params to plan its night)")
+    parser.add_argument("--sets", type=int, default=1, metavar="N",
+                        help="also predict N independent sets of the design fitted jointly, beside one set (default 1)")
     add_noise_argument(parser)
     parser.add_argument("--box-distance", type=float, metavar="MM",
-                        help=f"laser origin to screen 1 at the nominal pose (default: line length + {BOX_MARGIN_MM:g}; "
-                        f"with --nominal-joints {DEFAULT_NOMINAL_BOX_MM:g})")
-    parser.add_argument("--screen-separation", type=float, default=150.0, metavar="MM",
-                        help="screen 2 behind screen 1 (default 150)")
+                        help=f"laser origin to screen 1 at the nominal pose (default: the config's; else line length + "
+                        f"{BOX_MARGIN_MM:g}, or {DEFAULT_NOMINAL_BOX_MM:g} from a nominal pose)")
+    parser.add_argument("--screen-separation", type=float, default=None, metavar="MM",
+                        help=f"screen 2 behind screen 1 (default: the config's, else {DEFAULT_SCREEN_SEPARATION_MM:g})")
     parser.add_argument("--no-readings", action="store_true",
                         help="plan for poses accepted within a tolerance, without recorded readings (the thesis)")
     parser.add_argument("--ignore-limits", action="store_true", help="switch the joint limits off")
     parser.add_argument("--q-start", metavar="J1,...,J6",
-                        help="joint angles (deg) near which to start: picks the IK branch of the first pose")
+                        help="--line: joint angles (deg) near which to start: picks the IK branch of the first pose")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the prediction as JSON (degrees, mm)")
     parser.set_defaults(func=run)
 
 
+# -- what a cell or hardware config says --------------------------------------------------------
+@dataclass(frozen=True)
+class CellData:
+    """What ``linecal run`` plans a line with on one backend, read from its config (mm, rad).
+
+    ``robot``: the controller's model with the laser's tool (and the config's joint limits);
+    ``nominal_joints``: the pose the box was placed for (None: the config does not say);
+    ``box``: screen 1's distance and the screen separation (None: not given);
+    ``reading_repeatability``: one frame's sigma (x mm, z mm, gamma rad) of the worse camera;
+    ``joint_repeatability_rad``; ``joint_resolution_rad`` (6,): the controller's step (zeros: none);
+    ``screen_half_mm``: the cameras' readable half field (None: not known).
+    """
+
+    label: str
+    robot: RobotModel
+    nominal_joints: np.ndarray | None
+    box: BoxSpec | None
+    reading_repeatability: tuple[float, float, float]
+    joint_repeatability_rad: float
+    joint_resolution_rad: np.ndarray
+    screen_half_mm: tuple[float, float] | None = None
+    nominal_key: str = "box.nominal_joints_deg"
+
+    def branch_noise(self) -> NoiseModel:
+        """The noise the campaign chooses the rolls' IK branches with: the per-frame figures."""
+        sx, sz, sg = self.reading_repeatability
+        return NoiseModel(screen_mm=max(sx, sz), cross_angle_rad=sg, joint_rad=self.joint_repeatability_rad)
+
+    def fit_noise(self) -> NoiseModel:
+        """The noise the night's fit is weighted with (:func:`scheduler.factories.campaign_noise`):
+        readings fused to :data:`FUSED_STD_RATIO` of a frame's std, the joints' repeatability and
+        the controller's quantization."""
+        steps = np.asarray(self.joint_resolution_rad, dtype=float)
+        if not np.any(steps > 0):
+            return NoiseModel.for_fused_readings(self.reading_repeatability, FUSED_STD_RATIO,
+                                                 self.joint_repeatability_rad)
+        per_joint = tuple(np.full(6, self.joint_repeatability_rad))
+        noise = NoiseModel.for_fused_readings(self.reading_repeatability, FUSED_STD_RATIO, per_joint)
+        return noise.with_joint_quantization(steps)
+
+
+def _bad_config(option: str, exc: Exception) -> CliError:
+    return CliError(f"{option}: {exc}", exit_codes.BAD_INPUT)
+
+
+def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | None = None) -> CellData:
+    """A simulated cell's robot, tool, nominal pose, box and repeatabilities, as
+    :class:`drivers.sim.pybullet_cell.PyBulletCell` builds them (without PyBullet);
+    ``robot_text`` / ``tool`` replace its ``robot.name`` / ``robot.tool``."""
+    from drivers.sim.cell_config import ConfigError, controller_robot, joints_rad, load_cell_config
+
+    try:
+        config = load_cell_config(Path(name) if Path(name).suffix else name)
+    except (ConfigError, OSError) as exc:
+        raise _bad_config("--cell", exc) from None
+    where = config.source_path or name
+    if robot_text is None:
+        try:
+            robot = controller_robot(config)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+    else:
+        robot = robot_from_argument(robot_text)
+        if config.robot.tool is not None:
+            t = config.robot.tool
+            robot = robot.with_tool(pose_to_matrix(np.concatenate([t.xyz, np.radians(t.wpr)])))
+        if config.robot.ignore_joint_limits:
+            robot = robot.without_limits()
+    if tool is not None:
+        robot = robot.with_tool(tool)
+    box, home = config.box, joints_rad(config.robot.home_joints_deg)
+    key = f"box.nominal_joints_deg of {where}"
+    nominal: np.ndarray | None
+    if box.placement == "nominal_joints":
+        nominal = joints_rad(box.nominal_joints_deg)
+    elif box.placement == "nominal_tool" and box.nominal_tool is not None:
+        pose = box.nominal_tool
+        solutions = robot.ik(pose_to_matrix(np.concatenate([pose.xyz, np.radians(pose.wpr)])), q_ref=home)
+        nominal = solutions[0] if len(solutions) else None
+        key = f"box.nominal_tool of {where} (no IK solution inside the joint limits)"
+    else:
+        nominal = home
+        key = f"robot.home_joints_deg of {where} (box.placement explicit)"
+    cameras = config.cameras
+    scale = cameras.scale_mm_per_px
+    return CellData(
+        label=f"cell {config.name} ({where})",
+        robot=robot,
+        nominal_joints=nominal,
+        box=BoxSpec(float(box.distance_mm), float(box.screen_separation_mm)),
+        reading_repeatability=(max(config.readings.noise_mm), max(config.readings.noise_mm),
+                               float(np.radians(max(config.readings.noise_gamma_deg)))),
+        joint_repeatability_rad=float(np.sqrt(np.mean(np.square(np.radians(config.motion.repeatability_deg))))),
+        joint_resolution_rad=np.zeros(6),
+        screen_half_mm=(0.5 * cameras.width * scale, 0.5 * cameras.height * scale),
+        nominal_key=key,
+    )
+
+
+def load_hardware_data(name: str, robot_text: str | None = None, tool: np.ndarray | None = None) -> CellData:
+    """A real cell's robot model, box, nominal pose and repeatabilities from its hardware
+    config, as :func:`drivers.hardware_config.build_backend` wires them (nothing is opened);
+    ``robot_text`` / ``tool`` replace its ``robot.model`` / the model's tool."""
+    from drivers.hardware_config import (
+        ConfigError,
+        RepeatabilitySection,
+        build_robot_driver,
+        load_hardware_config,
+        load_robot_model,
+    )
+    from linecal_env.shipped import shipped_configs
+
+    path = Path(name)
+    if not path.suffix:
+        known = shipped_configs("hardware")
+        if name not in known:
+            raise CliError(f"--hardware: unknown hardware config {name!r}; shipped: {', '.join(known)} (or give the "
+                           "path of a YAML file)", exit_codes.BAD_INPUT)
+        path = known[name]
+    try:
+        hw = load_hardware_config(path)
+        robot = load_robot_model(hw) if robot_text is None else robot_from_argument(robot_text)
+        steps = np.asarray(build_robot_driver(hw).joint_resolution_rad(), dtype=float)  # not connected
+    except (ConfigError, OSError) as exc:
+        raise _bad_config("--hardware", exc) from None
+    if tool is not None:
+        robot = robot.with_tool(tool)
+    box, rep = hw.config.box, hw.config.repeatability or RepeatabilitySection()
+    return CellData(
+        label=f"hardware {path}",
+        robot=robot,
+        nominal_joints=None if box is None or box.nominal_joints_deg is None else np.radians(box.nominal_joints_deg),
+        box=None if box is None else BoxSpec(box.screen1_distance_mm, box.screen2_distance_mm - box.screen1_distance_mm),
+        reading_repeatability=(rep.reading_mm, rep.reading_mm, float(np.radians(rep.reading_gamma_deg))),
+        joint_repeatability_rad=float(np.radians(rep.joint_deg)),
+        joint_resolution_rad=steps,
+        nominal_key=f"box.nominal_joints_deg of {path}",
+    )
+
+
+# -- noise ---------------------------------------------------------------------------------------
+def noise_over(base: NoiseModel, text: str) -> NoiseModel:
+    """``base`` with the keys ``--noise`` gives (``K=V,...``) in place of its own."""
+    given = parse_noise(text)
+    keys = {item.partition("=")[0].strip() for item in text.split(",") if item.strip()}
+    names = {k.replace("_deg", "_rad").replace("_ppm", "_rel") for k in keys}  # NoiseModel.from_config's units
+    return replace(base, **{n: getattr(given, n) for n in names})
+
+
+def noise_for_sets(noise: NoiseModel, sets: int) -> NoiseModel:
+    """The noise under which one set's design has the information of ``sets`` independent sets
+    fitted jointly: every measurement's sigma / √sets, the calibration priors
+    (:data:`SET_INDEPENDENT_NOISE`) as they are. Exact for the joint fit's Cramér–Rao bound:
+    each set's lines are its own nuisances, so its information (lines marginalised) adds."""
+    scale = 1.0 / math.sqrt(sets)
+    changes: dict[str, Any] = {}
+    for f in fields(NoiseModel):
+        if f.name in SET_INDEPENDENT_NOISE:
+            continue
+        value = getattr(noise, f.name)
+        changes[f.name] = tuple(v * scale for v in value) if isinstance(value, tuple) else value * scale
+    return replace(noise, **changes)
+
+
+def describe_noise(noise: NoiseModel) -> str:
+    """``screen_mm=0.002, cross_angle_deg=0.00212, joint_deg=0.000524`` (the --noise keys)."""
+    joint = "/".join(f"{np.degrees(v):.3g}" for v in noise.joint_rad) if isinstance(noise.joint_rad, tuple) \
+        else f"{np.degrees(noise.joint_rad):.3g}"
+    return (f"screen_mm={noise.screen_mm:.3g}, cross_angle_deg={np.degrees(noise.cross_angle_rad):.3g}, "
+            f"joint_deg={joint}")
+
+
+# -- the command ------------------------------------------------------------------------------------
 def run(args: argparse.Namespace) -> int:
-    robot = robot_from_argument(args.robot)
-    noise = parse_noise(args.noise)
+    try:
+        return _plan(args)
+    except CliError as exc:  # every refusal of plan is about its input
+        raise CliError(str(exc), exit_codes.BAD_INPUT if exc.code == exit_codes.ERROR else exc.code) from None
+
+
+def _plan(args: argparse.Namespace) -> int:
+    tool = None if args.tool is None else _tool_matrix(args.tool)
+    cell: CellData | None = None
+    if args.cell is not None:
+        cell = load_cell_data(args.cell, args.robot, tool)
+    elif args.hardware is not None:
+        cell = load_hardware_data(args.hardware, args.robot, tool)
+    option = "--cell" if args.cell is not None else "--hardware"
+    if cell is not None and (args.line is not None or args.scenario is not None):
+        given = "--line" if args.line is not None else "--scenario"
+        raise CliError(f"{given}: {option} plans the line a run config walks from the cell's nominal pose; drop "
+                       f"{given} (and give --nominal-joints for another pose), or drop {option} and give --robot")
+    if cell is None:
+        if args.robot is None:
+            raise CliError("--robot: give the robot to plan for (a shipped name or a robot YAML), or --cell CELL / "
+                           "--hardware HW.yaml to take it, its tool and the box from a cell's config")
+        if args.line is None and args.scenario is None and args.nominal_joints is None:
+            raise CliError("give the line: --nominal-joints J1,...,J6 (the box's nominal pose), --line "
+                           "X,Y,Z,W,P,R,LENGTH or --scenario thesis; or --cell/--hardware for a cell's own")
+        robot = robot_from_argument(args.robot)
+        if tool is not None:
+            robot = robot.with_tool(tool)
+    else:
+        robot = cell.robot
+    notes = []  # printed once the plan is made, above it
+    if cell is None:
+        noise = parse_noise(args.noise)
+    else:
+        noise = noise_over(cell.fit_noise(), args.noise) if args.noise else cell.fit_noise()
+        source = "--noise over the night's fit" if args.noise else "the night's fit; --noise overrides"
+        notes += [_describe_cell(cell, args),
+                  f"noise: {describe_noise(noise)} ({source}); IK branches chosen as the campaign chooses them, "
+                  f"with one frame's: {describe_noise(cell.branch_noise())}"]
     names = parse_params(args.params)
     rolls = parse_rolls(args.rolls)
     check_count(args.points, "--points", 2, MAX_POINTS)
+    check_count(args.sets, "--sets", 1, MAX_SETS)
     check_number(args.box_distance, "--box-distance", 0, MAX_BOX_DISTANCE_MM, low_open=True, unit="mm")
     check_number(args.screen_separation, "--screen-separation", -1000, 1000, unit="mm")
-    if args.screen_separation == 0 or not math.isfinite(args.screen_separation):
-        raise CliError("--screen-separation must be a non-zero number of mm")
-    if args.nominal_joints is not None:
-        return _run_nominal_joints(args, robot, noise, names, rolls)
+    if args.screen_separation is not None and (args.screen_separation == 0 or not math.isfinite(args.screen_separation)):
+        raise CliError("--screen-separation must be a non-zero number of mm, e.g. 150")
+    if cell is not None or args.nominal_joints is not None:
+        return _run_nominal_joints(args, robot, cell, noise, names, rolls, notes)
+    separation = DEFAULT_SCREEN_SEPARATION_MM if args.screen_separation is None else args.screen_separation
     if args.scenario == "thesis":
         line = LaserLine.from_thesis(TABLE_4_1_LINE)
         points = args.points or TABLE_4_1_LINE.points
         robot = robot.without_limits()
-        print("scenario thesis: Table 4.1 line, joint limits switched off (the line leaves them)")
+        notes.append("scenario thesis: Table 4.1 line, joint limits switched off (the line leaves them)")
     else:
         values = parse_numbers(args.line, 7, "--line", "1849.5,1354.3,-187.5,112.2,-49.9,15.4,300")
         if not 0 < values[6] <= MAX_LINE_LENGTH_MM:
@@ -139,10 +430,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--box-distance {distance:g} mm must exceed the line length {line.length:g} mm")
     q_start = None if args.q_start is None else np.radians(
         parse_numbers(args.q_start, 6, "--q-start", "0,10,-10,0,-60,0"))
-    off_line = _off_line(args, points)
+    off_line = _off_line(args, points, None)
     if off_line is not None and args.no_readings:
         raise CliError("--offsets: poses off the line are measured by their readings; drop --no-readings")
-    box = BoxSpec(distance, args.screen_separation)
+    box = BoxSpec(distance, separation)
     results = []
     try:
         for design in (None, off_line) if off_line is not None else (None,):
@@ -150,34 +441,69 @@ def run(args: argparse.Namespace) -> int:
                                 q_start=q_start, off_line=design))
     except UnreachableLineError as exc:
         raise CliError(f"{exc}; try another --line, --q-start, --offsets or --ignore-limits") from None
-    return _report(results, args)
+    return _report(robot, results, args, names, noise, {}, notes)
 
 
-def _run_nominal_joints(args: argparse.Namespace, robot, noise, names, rolls) -> int:
-    """``--nominal-joints``: the run config's line from the box's nominal pose, planned branches."""
+def _tool_matrix(text: str) -> np.ndarray:
+    values = parse_numbers(text, 6, "--tool", _TOOL_EXAMPLE)
+    return pose_to_matrix(np.concatenate([values[:3], np.radians(values[3:])]))
+
+
+def _describe_cell(cell: CellData, args: argparse.Namespace) -> str:
+    """``cell default (PATH): motoman_mh180, tool 0,0,100,90,0,0, nominal joints ..., box 500 mm + 150 mm``."""
+    pose = matrix_to_pose(cell.robot.tool)
+    xyzwpr = ",".join(f"{v:g}" for v in np.round(np.concatenate([pose[:3], np.degrees(pose[3:])]), 4) + 0.0)
+    nominal = "" if cell.nominal_joints is None or args.nominal_joints is not None else \
+        "nominal joints " + ",".join(f"{v:g}" for v in np.round(np.degrees(cell.nominal_joints), 4) + 0.0) + " deg, "
+    box = "" if cell.box is None else f"box {cell.box.distance:g} mm + {cell.box.screen2_y:g} mm, "
+    return f"{cell.label}: {cell.robot.name}, tool {xyzwpr}, {nominal}{box}".rstrip(", ")
+
+
+def _run_nominal_joints(args: argparse.Namespace, robot: RobotModel, cell: CellData | None, noise: NoiseModel,
+                        names: tuple[str, ...], rolls: tuple[float, ...], notes: list[str]) -> int:
+    """A run config's line from the box's nominal pose, on the campaign's planned branches."""
     if args.no_readings:
-        raise CliError("--nominal-joints plans a run config's line, which has readings; drop --no-readings")
+        what = "--nominal-joints" if cell is None else ("--cell" if args.cell is not None else "--hardware")
+        raise CliError(f"--no-readings: {what} plans a run config's line, which has readings; drop --no-readings")
     if args.ignore_limits:
         robot = robot.without_limits()
-    q0 = np.radians(parse_numbers(args.nominal_joints, 6, "--nominal-joints", "-131.6,-25.6,-31.1,-62.7,-44.3,0"))
+    if args.nominal_joints is not None:
+        q0 = np.radians(parse_numbers(args.nominal_joints, 6, "--nominal-joints", _JOINTS_EXAMPLE))
+    elif cell is not None and cell.nominal_joints is not None:
+        q0 = cell.nominal_joints
+    else:
+        raise CliError(f"--nominal-joints: no nominal pose in {cell.nominal_key if cell else 'the config'}; give "
+                       f"--nominal-joints J1,...,J6 (deg, e.g. {_JOINTS_EXAMPLE}) or add it to the config")
     points = args.points or 12
     check_number(args.spacing, "--spacing", -1000, 1000, unit="mm")
     if args.spacing == 0:
         raise CliError("--spacing must be a non-zero number of mm along the beam per point, e.g. -100")
-    box = BoxSpec(args.box_distance or DEFAULT_NOMINAL_BOX_MM, args.screen_separation)
-    off_line = _off_line(args, points)
+    configured = None if cell is None else cell.box
+    if args.box_distance is None and configured is None and cell is not None:
+        raise CliError(f"--box-distance: {cell.label} has no box section; give --box-distance MM (laser origin to "
+                       "screen 1 at the nominal pose) or add box.screen1_distance_mm and screen2_distance_mm")
+    distance = args.box_distance if args.box_distance is not None else (
+        DEFAULT_NOMINAL_BOX_MM if configured is None else configured.distance)
+    separation = args.screen_separation if args.screen_separation is not None else (
+        DEFAULT_SCREEN_SEPARATION_MM if configured is None else configured.screen2_y)
+    box = BoxSpec(distance, separation)
+    off_line = _off_line(args, points, None if cell is None else cell.screen_half_mm)
+    branch_noise = noise if cell is None else cell.branch_noise()
     results = []
     try:
-        on_line = LinePlan(q0, points, args.spacing, rolls).with_planned_branches(robot, box, noise, names)
+        on_line = LinePlan(q0, points, args.spacing, rolls).with_planned_branches(robot, box, branch_noise, names)
+        planned = {f"{r:g}": np.degrees(on_line.planned_joints(robot, 0, r)) for r in rolls}
         for design in (None, off_line) if off_line is not None else (None,):
             line_plan = LinePlan(q0, points, args.spacing, rolls, on_line.roll_joints, design)
             results.append(predict_line_plan(robot, line_plan, box, noise, names))
     except UnplannableLineError as exc:
-        raise CliError(f"--nominal-joints: {exc}; try another --nominal-joints, --points, --spacing or --offsets") from None
-    return _report(results, args)
+        hint = "--cell/--hardware (the laser's tool) or --tool, " if cell is None and args.tool is None else ""
+        raise CliError(f"--nominal-joints: {exc}; try {hint}another --nominal-joints, --points, --spacing or "
+                       "--offsets") from None
+    return _report(robot, results, args, names, noise, planned, notes)
 
 
-def _off_line(args: argparse.Namespace, points: int) -> OffLinePoses | None:
+def _off_line(args: argparse.Namespace, points: int, cell_half: tuple[float, float] | None) -> OffLinePoses | None:
     """``--offsets`` / ``--offset-points`` as a design, checked against the screens' size."""
     if args.offsets is None:
         return None
@@ -186,8 +512,10 @@ def _off_line(args: argparse.Namespace, points: int) -> OffLinePoses | None:
         off_line.points_of(points)
     except OffLineError as exc:
         raise CliError(f"--offsets: {exc}") from None
-    half = DEFAULT_SCREEN_HALF_MM if args.screen_half_size is None else tuple(
-        parse_numbers(args.screen_half_size, 2, "--screen-half-size", "25,18.75"))
+    if args.screen_half_size is not None:
+        half = tuple(parse_numbers(args.screen_half_size, 2, "--screen-half-size", "25,18.75"))
+    else:
+        half = DEFAULT_SCREEN_HALF_MM if cell_half is None else cell_half
     if min(half) <= SCREEN_MARGIN_MM:
         raise CliError(f"--screen-half-size: {half[0]:g},{half[1]:g} mm leaves no room for a cross; give the readable "
                        "half field of the screens in mm, e.g. 25,18.75")
@@ -201,16 +529,48 @@ def _off_line(args: argparse.Namespace, points: int) -> OffLinePoses | None:
     return off_line
 
 
-def _report(results: list[PlanResult], args: argparse.Namespace) -> int:
-    """Print the design (beside the on-line one when it has off-line poses) and write the JSON."""
+def predict_sets(robot: RobotModel, one: PlanResult, names: tuple[str, ...], noise: NoiseModel, sets: int) -> PlanResult:
+    """The prediction for ``sets`` independent sets of ``one``'s design fitted jointly
+    (:func:`noise_for_sets`); its counts are of all the sets."""
+    if one.data is None:
+        raise ValueError("the design's data are needed to predict several sets")
+    joint = predict(robot, one.data, names, noise_for_sets(noise, sets), description=f"{one.description}; {sets} sets")
+    return replace(joint, n_poses=sets * one.n_poses, n_groups=sets * one.n_groups, n_off_line=sets * one.n_off_line,
+                   data=None)
+
+
+def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespace, names: tuple[str, ...],
+            noise: NoiseModel, planned: dict[str, np.ndarray], notes: list[str]) -> int:
+    """Print ``notes``, the design (beside the on-line one when it has off-line poses, and
+    beside N sets with --sets N), the planned joints of point 0 per roll; write the JSON."""
     final = results[-1]
+    sets = args.sets
+    joint = [predict_sets(robot, r, names, noise, sets) for r in results] if sets > 1 else []
+    for note in notes:
+        print(note)
     print(final.description)
-    if len(results) == 1:
+    if planned:
+        print("planned joints of point 0 per roll (deg): " + "; ".join(
+            f"{r}: {np.round(q, 3).tolist()}" for r, q in planned.items()))
+    if len(results) == 1 and not joint:
         print(final.table())
-        payload = final.to_json()
-    else:
+    elif not joint:
         print(side_by_side(results, ("on the line", "with the off-line poses")))
-        payload = {**final.to_json(), "on_line": results[0].to_json()}
+    elif len(results) == 1:
+        print(side_by_side([final, joint[0]], ("1 set", f"{sets} sets")))
+    else:
+        print(side_by_side([results[0], joint[0], final, joint[1]],
+                           ("on the line, 1 set", f"on the line, {sets} sets", "with off-line, 1 set",
+                            f"with off-line, {sets} sets")))
+    payload = final.to_json()
+    if joint:
+        payload["joint_fit"] = {"sets": sets, **joint[-1].to_json()}
+    if len(results) > 1:
+        payload["on_line"] = results[0].to_json()
+        if joint:
+            payload["on_line"]["joint_fit"] = {"sets": sets, **joint[0].to_json()}
+    if planned:
+        payload["planned_joints_deg"] = {r: q.tolist() for r, q in planned.items()}
     if args.json is not None:
         write_text_atomically(args.json, json.dumps(payload, indent=2, allow_nan=False) + "\n")
         print(f"wrote {args.json}")

@@ -1,0 +1,408 @@
+"""Random simulated cells: a shipped cell with every kinematic error drawn and the box placed at random.
+
+:func:`random_cell` starts from the shipped cell of a robot (:data:`BASE_CELLS`: its optics,
+cameras, motion, disturbances and laser tool stay as shipped) and replaces
+
+- ``errors``: EVERY parameter of :data:`~linecal_env.kinematic_errors.PARAMETER_NAMES` non-zero,
+  each ``sign · u · σ_class`` with a random sign, ``u ~ U(0.25, 1.6)`` and ``σ_class`` of its
+  class from :data:`ERROR_SIGMA` (config units: degrees, mm);
+- ``box.nominal_joints_deg``: random controller angles (deg) for which every line of the design
+  (default :data:`DEMO_LINE`, the demo night's line) plans as the campaign plans it
+  (``scheduler/campaign.py: Campaign._line_plan``): every roll has an IK branch reaching all its
+  points inside the joint limits (:meth:`LinePlan.branch_candidates`), and every branch the
+  campaign's identifiability choice (:meth:`LinePlan.with_planned_branches`) may pick keeps
+  every point a margin inside the limits, away from singularities, with the tool and the box
+  clear of the floor and the robot's base, and puts the true beam on both screens at the roll's
+  nominal pose (if no draw has that, the branch the choice does pick must: :class:`PlacementLimits`,
+  :func:`placement_problem`); drawn by rejection sampling;
+- ``name``, ``description`` and ``seed``.
+
+The box stays ``aligned_to: true_robot`` (set up where the real beam lands) as in the shipped
+cells. The result is a pure function of ``(robot, seed)`` (:func:`numpy.random.SeedSequence`
+streams, one for the errors and one for the placement): the same seed gives the same dict.
+:func:`write_random_cell` writes it as a cell YAML that :func:`~drivers.sim.cell_config.load_cell_config`,
+``PyBulletCell(path)``, a run config's ``backend.cell`` and ``linecal validate --cell`` take.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from drivers.sim.cell_config import CellConfig, controller_robot, known_cells
+from linecal_env.identification.priors import DEFAULT_CLASS_STD, parameter_class
+from linecal_env.kinematic_errors import PARAMETER_NAMES
+from linecal_env.line_plan import TURN_MARGIN_RAD, LinePlan, UnplannableLineError, follow_line
+from linecal_env.off_line import OffLinePoses
+from linecal_env.optics.box_geometry import BoxGeometry
+from linecal_env.robot_config import ConfigError, read_yaml
+from linecal_env.robot_model import RobotModel
+
+#: The shipped cell each robot's random cells start from: a rendered-camera cell with the laser
+#: on the J6 axis and joint limits on (``thesis_fanuc`` has neither the tool nor the limits).
+BASE_CELLS: dict[str, str] = {"motoman_mh180": "default", "fanuc_s420if": "emulated_fanuc"}
+#: Fixed order of the robots: the index keys each robot's random stream.
+ROBOTS: tuple[str, ...] = tuple(BASE_CELLS)
+
+ERROR_SIGMA: dict[str, float] = DEFAULT_CLASS_STD
+"""Size σ of each class of kinematic error (config units: degrees, mm): the identification's
+default priors (:mod:`linecal_env.identification.priors`), what a used arm shows.
+
+A random cell draws each parameter as ``sign · u · σ`` with ``u ~ U(0.25, 1.6)``, whose second
+moment is ``(1.6³ − 0.25³) / (3 · 1.35) = 1.0075``: the RMS of a drawn error is 1.004 σ, so the
+draws match a zero-mean Gaussian prior of std σ to second moment (while no error is ever
+smaller than σ/4 nor larger than 1.6 σ): a test of whether the stated uncertainty holds when
+the priors are right.
+"""
+
+#: Range of the magnitude factor ``u`` of a drawn error (see :data:`ERROR_SIGMA`).
+DRAW_RANGE: tuple[float, float] = (0.25, 1.6)
+#: Decimals the drawn values (deg, mm) are rounded to: the YAML holds exactly the dict's numbers.
+ERROR_DECIMALS = 6
+JOINT_DECIMALS = 3
+
+
+def error_sigma(name: str) -> float:
+    """σ of parameter ``name`` (deg or mm, :data:`ERROR_SIGMA`)."""
+    return ERROR_SIGMA[parameter_class(name)]
+
+
+@dataclass(frozen=True)
+class LineDesign:
+    """One line of a night, as a run config's ``lines`` entry gives it (mm, deg).
+
+    ``params``: the identification's parameter list (names or keywords, as in a run config's
+    ``identification.params``; None: every parameter), which the campaign's branch choice scores.
+    ``off_line``: poses off the line (run config ``lines.off_line``), None for none.
+    """
+
+    points: int = 12
+    spacing_mm: float = -100.0
+    rolls_deg: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
+    params: tuple[str, ...] | None = ("joints", "twists", "laser")
+    off_line: OffLinePoses | None = None
+
+
+#: The line of ``configs/runs/demo-sim.yaml``: 12 points 100 mm apart away from the box, four rolls.
+DEMO_LINE = LineDesign()
+
+
+@dataclass(frozen=True)
+class PlacementLimits:
+    """What a random box placement must satisfy (deg, mm; world frame: floor at z = 0).
+
+    Every planned pose of every line and roll (the nominal-model IK the campaign commands):
+    ``joint_margin_deg`` inside each joint limit (the backlash approach and the safety
+    envelope need room); the smallest singular value of the tool Jacobian (position rows in
+    metres) above ``min_singular_value`` (the criterion of ``linecal validate``'s poses) and
+    the wrist bent at least ``min_wrist_bend_deg`` (J5 away from 0: no wrist flip within a
+    jog); the laser origin at least ``tool_min_height_mm`` above the floor and
+    ``tool_min_radius_mm`` from the J1 axis. The box centre (the true arm's laser frame at the
+    nominal pose moved ``box.distance_mm`` along the beam) at least ``box_min_height_mm`` above
+    the floor and ``box_min_radius_mm`` from the J1 axis (on a stand, not inside the robot).
+    At the nominal pose of every roll, on the IK branch the campaign takes, the true arm's beam
+    lands on both screens within ``max_spot_fraction`` of the camera's half field (x and z)
+    from the centre: the nominal reading of each roll is taken there without any adjustment,
+    and a branch whose arm configuration turns errors of ~0.3° into a spot off the screen ends
+    the night (``no-cross`` at the nominal reading). Draws where every branch the campaign may
+    choose passes are taken first; only if none of the ``max_tries`` draws is such a placement
+    are up to ``max_branch_choices`` of those where some branch misses the screens judged by
+    the campaign's own (slow: up to ~20 s) identifiability choice of branches
+    (:func:`placement_problem`).
+    Nominal joints are drawn uniformly inside the limits less the margin, with J1 within
+    ±``j1_range_deg`` (the box in the front half) and J4, J6 within ±180°; at most
+    ``max_tries`` draws.
+    """
+
+    joint_margin_deg: float = 5.0
+    min_singular_value: float = 0.03
+    min_wrist_bend_deg: float = 10.0
+    tool_min_height_mm: float = 150.0
+    tool_min_radius_mm: float = 500.0
+    box_min_height_mm: float = 300.0
+    box_min_radius_mm: float = 700.0
+    max_spot_fraction: float = 0.75
+    max_branch_choices: int = 10
+    j1_range_deg: float = 90.0
+    max_tries: int = 2000
+
+
+class RandomCellError(RuntimeError):
+    """No box placement satisfying the design and the limits was found in the allowed draws."""
+
+
+def random_cell(
+    robot: str,
+    seed: int,
+    *,
+    lines: Sequence[LineDesign] = (DEMO_LINE,),
+    limits: PlacementLimits = PlacementLimits(),
+) -> dict[str, Any]:
+    """A complete cell config dict (the ``configs/cells/*.yaml`` schema, degrees and mm) for ``robot``.
+
+    See the module docstring. ``seed`` (≥ 0) seeds the draws and becomes the cell's ``seed``.
+    Raises ``ValueError`` for an unknown robot or a negative seed and :class:`RandomCellError`
+    if no placement plans within ``limits.max_tries`` draws.
+    """
+    if robot not in BASE_CELLS:
+        raise ValueError(f"unknown robot {robot!r} for random cells; use one of {', '.join(BASE_CELLS)}")
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    if not lines:
+        raise ValueError("give at least one line design")
+    seed = int(seed)
+    base = read_yaml(known_cells()[BASE_CELLS[robot]])
+    error_rng, placement_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed, spawn_key=(ROBOTS.index(robot),)).spawn(2)
+    )
+    errors = draw_errors(error_rng)
+    cell = copy.deepcopy(base)
+    cell["name"] = f"random_{robot}_{seed}"
+    cell["description"] = (
+        f"Random cell {seed} of {robot} (drivers/sim/random_cell.py), from the shipped cell "
+        f"{BASE_CELLS[robot]!r}: its optics, cameras and motion; every kinematic error drawn "
+        "(sign x U(0.25, 1.6) x the class sigma of ERROR_SIGMA); the box at random nominal joints "
+        f"where {_describe(lines)} plans."
+    )
+    cell["errors"] = errors
+    cell["seed"] = seed
+    box = dict(cell["box"])
+    box["placement"] = "nominal_joints"
+    box.pop("nominal_tool", None)
+    box.pop("pose", None)
+    box["aligned_to"] = "true_robot"
+    cell["box"] = box
+    config = CellConfig.model_validate({**cell, "box": {**box, "nominal_joints_deg": [0.0] * 6}})
+    nominal = controller_robot(config)
+    true_robot = nominal.nominal().with_errors(config.kinematic_errors())
+    lo, hi = _sampling_range(nominal, limits)
+    problems: dict[str, int] = {}
+    deferred: list[list[float]] = []  # draws that only the campaign's (slow) branch choice can judge
+    for _ in range(limits.max_tries):
+        q_deg = np.round(placement_rng.uniform(lo, hi), JOINT_DECIMALS)
+        box["nominal_joints_deg"] = [float(v) for v in q_deg]
+        problem = placement_problem(CellConfig.model_validate(cell), nominal, true_robot, lines, limits,
+                                    choose_branches=False)
+        if not problem:
+            return cell
+        if problem.startswith(NEEDS_CHOICE):
+            deferred.append(box["nominal_joints_deg"])
+        key = problem.split(":")[0]
+        problems[key] = problems.get(key, 0) + 1
+    for q in deferred[: limits.max_branch_choices]:  # none passed as it stands: try the campaign's choice
+        box["nominal_joints_deg"] = q
+        problem = placement_problem(CellConfig.model_validate(cell), nominal, true_robot, lines, limits)
+        if not problem:
+            return cell
+        key = problem.split(":")[0]
+        problems[key] = problems.get(key, 0) + 1
+    seen = ", ".join(f"{k} ({n})" for k, n in sorted(problems.items(), key=lambda kv: -kv[1]))
+    raise RandomCellError(
+        f"random cell {robot} seed {seed}: no box placement where {_describe(lines)} plans in "
+        f"{limits.max_tries} draws; rejected for: {seen}"
+    )
+
+
+def write_random_cell(robot: str, seed: int, path: str | Path, **kwargs: Any) -> Path:
+    """Write :func:`random_cell` (``kwargs`` passed on) as a cell YAML at ``path``; returns the path."""
+    path = Path(path)
+    cell = random_cell(robot, seed, **kwargs)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = (
+        f"# {cell['name']}: written by drivers/sim/random_cell.py (write_random_cell({robot!r}, {seed})).\n"
+        "# Units: degrees and mm (seconds for times). Every key is documented in drivers/sim/cell_config.py.\n"
+    )
+    path.write_text(header + yaml.safe_dump(cell, sort_keys=False, width=120, default_flow_style=None))
+    return path
+
+
+def draw_errors(rng: np.random.Generator) -> dict[str, float]:
+    """Every error parameter (config units: deg, mm), non-zero: ``sign · U(0.25, 1.6) · σ_class``."""
+    n = len(PARAMETER_NAMES)
+    signs = rng.integers(0, 2, n) * 2 - 1
+    sizes = rng.uniform(*DRAW_RANGE, n)
+    return {
+        name: round(float(s * u * error_sigma(name)), ERROR_DECIMALS)
+        for name, s, u in zip(PARAMETER_NAMES, signs, sizes)
+    }
+
+
+def plan_lines(config: CellConfig, robot: RobotModel, lines: Sequence[LineDesign] = (DEMO_LINE,)) -> list[LinePlan]:
+    """Each line's plan as the campaign makes it: branches chosen for identifiability of the
+    line's ``params``, weighted by the cell's reading and joint repeatability, with the box's distances.
+
+    Raises :class:`~linecal_env.line_plan.UnplannableLineError` where a roll's nominal pose or
+    any later pose is out of reach on its planned branch.
+    """
+    # Imported here: the identification is a heavier layer, needed only to choose branches.
+    from linecal_env.identification.dataset import BoxSpec
+    from linecal_env.identification.noise_model import NoiseModel
+    from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
+
+    q0 = np.radians(_nominal_joints_deg(config))
+    r = config.readings
+    noise = NoiseModel(
+        screen_mm=max(r.noise_mm), cross_angle_rad=math.radians(max(r.noise_gamma_deg)),
+        joint_rad=float(np.sqrt(np.mean(np.square(np.radians(config.motion.repeatability_deg))))),
+    )
+    box = BoxSpec(distance=config.box.distance_mm, screen2_y=config.box.screen_separation_mm)
+    plans = []
+    for line in lines:
+        names = DEFAULT_PARAMETERS if line.params is None else parse_parameter_list(line.params)
+        plan = LinePlan(q0, points=line.points, spacing=line.spacing_mm, rolls_deg=line.rolls_deg, off_line=line.off_line)
+        plan = plan.with_planned_branches(robot, box, noise, names)
+        for roll in plan.rolls_deg:
+            for point in range(plan.n_poses):
+                plan.planned_joints(robot, point, roll)
+        plans.append(plan)
+    return plans
+
+
+#: The reason :func:`placement_problem` gives (with ``choose_branches`` False) for a placement
+#: that only the campaign's branch choice can judge.
+NEEDS_CHOICE = "needs the branch choice"
+
+
+def placement_problem(
+    config: CellConfig,
+    robot: RobotModel,
+    true_robot: RobotModel,
+    lines: Sequence[LineDesign] = (DEMO_LINE,),
+    limits: PlacementLimits = PlacementLimits(),
+    choose_branches: bool = True,
+) -> str:
+    """Why the box placement of ``config`` is unusable (``"reason: details"``), or "" if every line plans.
+
+    ``robot``: the cell's controller model (:func:`~drivers.sim.cell_config.controller_robot`); ``true_robot``: its true arm,
+    which the box is aligned to. Checked: the nominal pose and the box (:class:`PlacementLimits`),
+    then every roll of every line: it must have an IK branch that reaches all its points
+    (:meth:`LinePlan.branch_candidates`, the branches the campaign chooses among); EVERY such
+    branch, with every J4/J6 turn the campaign may give it (``line_plan._nearest_turns``), must
+    keep every point inside ``limits``, and at least one must put the true beam on the screens
+    at the roll's nominal pose. If every branch does, whichever branches
+    :meth:`LinePlan.with_planned_branches` picks for identifiability, the campaign's plan passes,
+    and that choice (seconds to tens of seconds with four branches a roll) is not run. If only
+    some do (an arm configuration that turns errors of ~0.3° into a spot far off centre, e.g.
+    the flipped wrist with a large dtheta5), or the lines have poses off the line (whose poses
+    depend on the choice), the campaign's own plan (:func:`plan_lines`) is made and checked
+    pose by pose and spot by spot; with ``choose_branches`` False such a placement is refused
+    with :data:`NEEDS_CHOICE` instead.
+    """
+    q0 = np.radians(_nominal_joints_deg(config))
+    height = config.base_height_mm
+    problem = _pose_problem(robot, q0[None], height, limits)
+    if problem:
+        return f"nominal pose: {problem}"
+    model = true_robot if config.box.aligned_to == "true_robot" else robot
+    centre = BoxGeometry.from_nominal_pose(model.laser_pose(q0), config.box.distance_mm).pose[:3, 3]
+    if centre[2] + height < limits.box_min_height_mm:
+        return f"box low: centre {centre[2] + height:.0f} mm above the floor"
+    if math.hypot(centre[0], centre[1]) < limits.box_min_radius_mm:
+        return f"box near the base: centre {math.hypot(centre[0], centre[1]):.0f} mm from the J1 axis"
+    half_x, half_z = (0.5 * n * config.cameras.scale_mm_per_px for n in (config.cameras.width, config.cameras.height))
+    spots = BoxGeometry.from_nominal_pose(
+        model.laser_pose(q0), config.box.distance_mm, config.box.screen_separation_mm,
+        half_width=limits.max_spot_fraction * half_x, half_height=limits.max_spot_fraction * half_z,
+    )
+    every_spot_seen = True
+    for line in lines:
+        plan = LinePlan(q0, points=line.points, spacing=line.spacing_mm, rolls_deg=line.rolls_deg)
+        for roll in plan.rolls_deg:
+            candidates = plan.branch_candidates(robot, roll)
+            if not candidates:
+                return f"unplannable: no IK branch reaches every point of roll {roll:g} deg"
+            seen = [bool(spots.readings(true_robot.laser_pose(q))[1]) for q in candidates]
+            if not any(seen):
+                return (f"spot: roll {roll:g} deg: on no IK branch does the true beam land within "
+                        f"{limits.max_spot_fraction:g} of the screens' field at the nominal pose")
+            every_spot_seen &= all(seen)
+            for q_start in candidates:
+                for path in _turned(np.asarray(follow_line(robot, plan, roll, q_start)), robot.joint_limits):
+                    problem = _pose_problem(robot, path, height, limits)
+                    if problem:
+                        return f"line: roll {roll:g} deg: {problem}"
+    if every_spot_seen and not any(line.off_line is not None for line in lines):
+        return ""
+    if not choose_branches:
+        return f"{NEEDS_CHOICE}: the true beam misses the screens on some IK branches (or poses off the line)"
+    try:
+        plans = plan_lines(config, robot, lines)
+    except UnplannableLineError as exc:
+        return f"unplannable (planned): {exc}"
+    for plan in plans:  # the branches the campaign will take, off-line poses included
+        for roll in plan.rolls_deg:
+            q = np.array([plan.planned_joints(robot, k, roll) for k in range(plan.n_poses)])
+            problem = _pose_problem(robot, q, height, limits)
+            if problem:
+                return f"planned line: roll {roll:g} deg: {problem}"
+            if not spots.readings(true_robot.laser_pose(q[0]))[1]:
+                return (f"spot (planned): roll {roll:g} deg: on the campaign's branch the true beam misses "
+                        f"{limits.max_spot_fraction:g} of the screens' field at the nominal pose")
+    return ""
+
+
+def _turned(path: np.ndarray, joint_limits: np.ndarray) -> list[np.ndarray]:
+    """``path`` (points, 6) rad and its copies with J4 or J6 turned by whole turns whose point 0
+    lies where the campaign's turn choice may put it (inside the limits less ``TURN_MARGIN_RAD``)."""
+    out = [path]
+    for j in (3, 5):
+        lo, hi = joint_limits[j, 0] + TURN_MARGIN_RAD, joint_limits[j, 1] - TURN_MARGIN_RAD
+        for k in (-2, -1, 1, 2):
+            turned = path.copy()
+            turned[:, j] += 2 * np.pi * k
+            if lo <= turned[0, j] <= hi:
+                out.append(turned)
+    return out
+
+
+def _pose_problem(robot: RobotModel, q: np.ndarray, base_height: float, limits: PlacementLimits) -> str:
+    """Why some of the controller angles ``q`` (N, 6) rad break ``limits`` ("" if none does)."""
+    margin = math.radians(limits.joint_margin_deg)
+    lo, hi = robot.joint_limits[:, 0] + margin, robot.joint_limits[:, 1] - margin
+    outside = (q < lo) | (q > hi)
+    if outside.any():
+        k, j = np.argwhere(outside)[0]
+        return f"joint limits: J{j + 1} {math.degrees(q[k, j]):.1f} deg within {limits.joint_margin_deg:g} deg of a limit"
+    if np.any(np.abs(np.sin(q[:, 4])) < math.sin(math.radians(limits.min_wrist_bend_deg))):
+        return f"wrist: J5 within {limits.min_wrist_bend_deg:g} deg of straight"
+    J = robot.jacobian(q)
+    J[:, :3, :] *= 1e-3  # mm -> m, as linecal validate's workspace sampling
+    sv = np.linalg.svd(J, compute_uv=False)[:, -1]
+    if np.any(sv <= limits.min_singular_value):
+        return f"singularity: smallest singular value {sv.min():.3g} <= {limits.min_singular_value:g}"
+    laser = robot.laser_pose(q)[:, :3, 3]
+    if np.any(laser[:, 2] + base_height < limits.tool_min_height_mm):
+        return f"tool low: {np.min(laser[:, 2]) + base_height:.0f} mm above the floor"
+    if np.any(np.hypot(laser[:, 0], laser[:, 1]) < limits.tool_min_radius_mm):
+        return f"tool near the base: {np.min(np.hypot(laser[:, 0], laser[:, 1])):.0f} mm from the J1 axis"
+    return ""
+
+
+def _sampling_range(robot: RobotModel, limits: PlacementLimits) -> tuple[np.ndarray, np.ndarray]:
+    """Ranges (6,) deg the nominal joints are drawn from (see :class:`PlacementLimits`)."""
+    lo = np.degrees(robot.joint_limits[:, 0]) + limits.joint_margin_deg
+    hi = np.degrees(robot.joint_limits[:, 1]) - limits.joint_margin_deg
+    cap = np.array([limits.j1_range_deg, np.inf, np.inf, 180.0, np.inf, 180.0])
+    lo, hi = np.maximum(lo, -cap), np.minimum(hi, cap)
+    if np.any(lo >= hi):
+        raise ConfigError(f"{robot.name}: joint ranges too small for a {limits.joint_margin_deg:g} deg margin")
+    return lo, hi
+
+
+def _nominal_joints_deg(config: CellConfig) -> list[float]:
+    if config.box.placement != "nominal_joints" or config.box.nominal_joints_deg is None:
+        raise ValueError("a random cell places its box by nominal_joints")
+    return config.box.nominal_joints_deg
+
+
+def _describe(lines: Sequence[LineDesign]) -> str:
+    parts = [f"{ln.points} points x {ln.spacing_mm:g} mm, rolls {'/'.join(f'{r:g}' for r in ln.rolls_deg)}"
+             + (" with off-line poses" if ln.off_line is not None else "") for ln in lines]
+    return "the line " + parts[0] if len(parts) == 1 else "the lines " + "; ".join(parts)
