@@ -162,14 +162,17 @@ def _accuracy_line(block: Any) -> str:
     if costs:
         text += "; largest unseen: " + ", ".join(f"{n} {v:.3f} mm" for n, v in costs)
     text += ")"
-    if costs:
-        text += "\n  what the largest unseen need: " + "; ".join(f"{n}: {unseen_advice(n)}" for n, _ in costs)
     zeros = block.get("joint_zero_only_distance_mm_rms")
     if zeros is not None:
         text += f"; only the joint zeros entered: {zeros:.3f} mm"
     moved = block.get("correction_distance_mm_rms")
     if moved is not None:
         text += f"; the correction itself changes those distances by {moved:.3f} mm RMS"
+    advice: dict[str, list[str]] = {}
+    for name, _ in costs:
+        advice.setdefault(unseen_advice(name), []).append(name)
+    for what, names in advice.items():
+        text += f"\n  {', '.join(names)}: {what}"
     return text
 
 

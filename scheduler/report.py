@@ -475,13 +475,13 @@ def _headline(summary: dict) -> str:
             parts.append(f'<div class="info">{_e(first)}.{more}</div>')
     parts.append(f"<h3>Can the night be trusted?</h3><ul class=\"reasons\">{reasons}</ul>")
     if acc and acc.get("relative_distance_mm_rms") is not None:
-        top = [(n, v) for n, v in (acc.get("held_cost_mm_rms") or {}).items() if v is not None][:4]
         parts.append(
-            f'<p class="info">Predicted accuracy: {_e(acc["meaning"])}. {acc["pairs"]} pairs of {acc["poses"]} random '
-            f'poses inside the joint limits (seed {acc["seed"]}). The estimates\' noise alone: '
-            f'{_n(acc["relative_distance_mm_rms_noise_only"], 3)} mm; what the parameters not estimated cost '
-            f'(their priors): {_e(", ".join(f"{n} {v:.3f} mm" for n, v in top) or "nothing")}. The correction itself '
-            f'changes pair distances by {_n(acc["correction_distance_mm_rms"], 2)} mm RMS.</p>'
+            f'<p class="info">Predicted accuracy: 1σ after correction over {acc["pairs"]} pairs of {acc["poses"]} random '
+            f'poses inside the joint limits (seed {acc["seed"]}): the estimates\' noise '
+            f'({_n(acc["relative_distance_mm_rms_noise_only"], 3)} mm alone) and what every parameter not estimated can '
+            f'do, with its prior std; absolute: the tool in the base frame, whose errors no line sees. Backlash, '
+            f'repeatability and deflection come on top. The correction itself changes pair distances by '
+            f'{_n(acc["correction_distance_mm_rms"], 2)} mm RMS.</p>'
         )
     parts.append(f'<p class="info">Result: {_e(facts["result"]["source"])}; robot model: {_e(facts["robot"]["source"])}.</p>')
     return "".join(parts)

@@ -191,7 +191,7 @@ def considered_parameters(problem: ConstraintModel, x: np.ndarray, priors: Param
     J, J_nuisance = everything.jacobian_blocks(x_all, design=True)
     k = problem.n_params
     S = consider_sensitivity(J[:, :k], J_nuisance, J[:, k:])
-    return ConsideredParameters(names, priors.std(names), S)
+    return ConsideredParameters(names, priors.std(names), S, priors.backlash(problem.names))
 
 
 def reading_scale_summary(problem: ConstraintModel, x: np.ndarray, J_model: np.ndarray, J_nuisance: np.ndarray,

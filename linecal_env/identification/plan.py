@@ -15,13 +15,22 @@ from typing import Any
 
 import numpy as np
 
+from linecal_env.identification.constraint_method import considered_parameters
 from linecal_env.identification.constraint_model import ConstraintModel
 from linecal_env.identification.dataset import BoxSpec, DataSet
 from linecal_env.identification.ideal_data import IdealDataSpec, LaserLine, generate
 from linecal_env.identification.identifiability import DEFAULT_RTOL, analyse
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
-from linecal_env.identification.result import STATUS_OK, STATUS_WEAK, WEAK_STD, display_value, json_number
+from linecal_env.identification.priors import ParameterPriors
+from linecal_env.identification.result import (
+    STATUS_OK,
+    STATUS_WEAK,
+    WEAK_STD,
+    ConsideredParameters,
+    display_value,
+    json_number,
+)
 from linecal_env.identification.uncertainty import unscaled_covariance
 from linecal_env.kinematic_errors import PARAMETER_NAMES, check_parameter_names, parameter_unit
 from linecal_env.line_plan import LinePlan
@@ -46,6 +55,11 @@ class PlanResult:
     data: DataSet | None = field(default=None, repr=False, compare=False)
     scale_seen: bool | None = None  # does the design see the overall length scale (poses off the line)?
     n_off_line: int = 0
+    # With the priors of what the design does not estimate (considered parameters, .priors): the
+    # std (P,) and covariance (P, P) a night of this design would report, and those parameters.
+    total_std: np.ndarray | None = None
+    total_covariance: np.ndarray | None = field(default=None, repr=False, compare=False)
+    considered: ConsideredParameters | None = field(default=None, repr=False, compare=False)
 
     def requested_order(self) -> tuple[str, ...]:
         """The identifiable and the held parameters, in the order of the parameter list."""
@@ -61,11 +75,18 @@ class PlanResult:
         return STATUS_WEAK if display_value(name, self.std_of(name)) > WEAK_STD[parameter_unit(name)] else STATUS_OK
 
     def table(self) -> str:
-        lines = [f"{'name':<10} {'predicted std':>14} {'unit':<4}  status"]
+        total = self.total_std is not None
+        lines = [f"{'name':<10} {'predicted std':>14}" + (f" {'with priors':>12}" if total else "") + "  unit  status"]
         for k, n in enumerate(self.names):
-            lines.append(f"{n:<10} {display_value(n, float(self.predicted_std[k])):>14.5f} {parameter_unit(n):<4}  {self.status(n)}")
+            extra = f" {display_value(n, float(self.total_std[k])):>12.5f}" if self.total_std is not None else ""
+            lines.append(f"{n:<10} {display_value(n, float(self.predicted_std[k])):>14.5f}{extra}  "
+                         f"{parameter_unit(n):<4}  {self.status(n)}")
+        dash = f" {'-':>12}" if total else ""
         for n in self.held:
-            lines.append(f"{n:<10} {'-':>14} {parameter_unit(n):<4}  held: {self.reasons.get(n, '')}")
+            lines.append(f"{n:<10} {'-':>14}{dash}  {parameter_unit(n):<4}  held: {self.reasons.get(n, '')}")
+        if total:
+            lines.append("with priors: what the night would report, the noise's std and what the parameters it does "
+                         "not estimate can do to the estimates (their prior std, linecal_env/identification/priors.py)")
         lines.append(self.summary_line())
         return "\n".join(lines)
 
@@ -87,6 +108,8 @@ class PlanResult:
             "predicted": {
                 n: {
                     "std": json_number(display_value(n, float(self.predicted_std[k]))),
+                    **({} if self.total_std is None else
+                       {"std_with_priors": json_number(display_value(n, float(self.total_std[k])))}),
                     "unit": parameter_unit(n),
                     "status": self.status(n),
                 }
@@ -110,8 +133,10 @@ def predict(
     noise: NoiseModel | None = None,
     rtol: float = DEFAULT_RTOL,
     description: str = "",
+    priors: ParameterPriors | None = None,
 ) -> PlanResult:
-    """Predicted std for the poses of ``data`` (their readings are not used, only whether present)."""
+    """Predicted std for the poses of ``data`` (their readings are not used, only whether present),
+    alone and with the ``priors`` of what the design does not estimate (default priors)."""
     names = tuple(check_parameter_names(names))
     noise = noise or NoiseModel()
     full = ConstraintModel(robot, data, names, noise)
@@ -119,6 +144,8 @@ def predict(
     ident = analyse(*full.jacobian_blocks(x0, design=True), names, rtol, scale_direction=full.scale_direction(x0))
     reduced = ConstraintModel(robot, data, ident.identifiable, noise)
     cov = unscaled_covariance(*reduced.jacobian_blocks(reduced.initial_vector(), design=True))
+    considered = considered_parameters(reduced, reduced.initial_vector(), priors or ParameterPriors())
+    total = cov + considered.covariance()
     return PlanResult(
         names=ident.identifiable,
         predicted_std=np.sqrt(np.clip(np.diag(cov), 0.0, None)),
@@ -133,6 +160,9 @@ def predict(
         data=data,
         scale_seen=ident.scale_seen,
         n_off_line=int(data.off_line.sum()),
+        total_std=np.sqrt(np.clip(np.diag(total), 0.0, None)),
+        total_covariance=total,
+        considered=considered,
     )
 
 

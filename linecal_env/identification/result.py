@@ -66,11 +66,16 @@ class ConsideredParameters:
     names: tuple[str, ...]
     prior_std: np.ndarray
     sensitivity: np.ndarray
+    backlash_std: np.ndarray | None = None  # (P,) the joints' backlash on each estimate (rad; 0 elsewhere)
 
     def covariance(self) -> np.ndarray:
-        """What the considered parameters add to the estimates' covariance, ``S P Sᵀ`` (P, P)."""
+        """What the considered parameters (and the backlash) add to the estimates' covariance,
+        ``S P Sᵀ + diag(b²)`` (P, P)."""
         S = np.asarray(self.sensitivity, dtype=float)
-        return (S * np.asarray(self.prior_std, dtype=float) ** 2) @ S.T
+        out = (S * np.asarray(self.prior_std, dtype=float) ** 2) @ S.T
+        if self.backlash_std is not None:
+            out = out + np.diag(np.asarray(self.backlash_std, dtype=float) ** 2)
+        return out
 
     def to_json(self, estimated: tuple[str, ...]) -> dict[str, Any]:
         """Degrees and mm: ``prior_std`` per name, ``sensitivity`` rows = ``estimated``."""
@@ -78,9 +83,12 @@ class ConsideredParameters:
         return {
             "meaning": "parameters the fit did not estimate (held, or not asked for), with the prior std of their "
                        "true values; sensitivity[i][j]: change of estimate i per unit true value of j (deg/deg, "
-                       "mm/deg, ...); every std above includes them",
+                       "mm/deg, ...); backlash_std: the joints' backlash on the joint zeros (the night's are the "
+                       "effective zeros of its approach side); every std above includes them",
             "names": list(self.names),
             "prior_std": {n: json_number(display_value(n, float(v))) for n, v in zip(self.names, self.prior_std)},
+            "backlash_std": {} if self.backlash_std is None else
+                            {n: json_number(display_value(n, float(v))) for n, v in zip(estimated, self.backlash_std) if v},
             "sensitivity": {
                 "rows": list(estimated),
                 "columns": list(self.names),

@@ -21,6 +21,9 @@ from pathlib import Path
 from linecal_env.atomic_files import write_files_atomically
 from linecal_env.calibration import WorkspaceSampling, correct_robot, validate_accuracy
 from linecal_env.calibration.accuracy_plot import accuracy_histograms_png
+from linecal_env.calibration.result_file import IdentifiedParameters
+from linecal_env.calibration.validation import AFTER, PERFECT, ValidationReport
+from linecal_env.kinematic_errors import PARAMETER_NAMES
 from scheduler.commands.options import MAX_SEED, check_count
 from scheduler.errors import CliError
 
@@ -85,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         cell.close()
     print(report.table())
+    for line in prediction_lines(loaded.path, report, identified):
+        print(line)
     files: dict[Path, str | bytes] = {}
     if args.json is not None:
         files[args.json] = json.dumps(report.to_json(), indent=2, allow_nan=False) + "\n"
@@ -95,3 +100,24 @@ def run(args: argparse.Namespace) -> int:
         for path in files:
             print(f"wrote {path}")
     return 0
+
+
+def prediction_lines(result_path: Path, report: ValidationReport, identified: IdentifiedParameters) -> list[str]:
+    """What the result predicted for itself beside what was measured, and what it left uncorrected."""
+    lines = []
+    left = [n for n in PARAMETER_NAMES if n not in identified.names]
+    if left:
+        lines.append(f"not corrected by this result (held or not estimated; in the figures above as the arm has them): "
+                     f"{', '.join(left)}")
+    try:
+        block = json.loads(result_path.read_text()).get("predicted_accuracy") or {}
+    except (OSError, ValueError):
+        block = {}
+    predicted = block.get("relative_distance_mm_rms")
+    if isinstance(predicted, (int, float)) and predicted > 0:
+        after = report.stats(AFTER)["relative_distance_mm"].rms
+        perfect = report.stats(PERFECT)["relative_distance_mm"].rms if PERFECT in report.figures else float("nan")
+        lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS (1 sigma, kinematics only); measured "
+                     f"after: {after:.3f} mm ({after / predicted:.2f}x), of which the perfect model's floor (backlash, "
+                     f"repeatability) {perfect:.3f} mm")
+    return lines
