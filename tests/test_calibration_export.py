@@ -177,6 +177,11 @@ def test_a_real_identification_result_exports(tmp_path):
     assert "includes" in record.parameters["dtheta6"].note  # dtheta6 absorbs laser_rz on this design
     doc = json.loads((tmp_path / "r.json").read_text())
     assert record.data == doc["data"]
+    # ... so J6's correction is the combination, never J6's zero alone, and its std holds laser_rz's prior
+    j6 = joint_zero_corrections(correct_robot(robot, loaded)).axes[5]
+    assert j6.status == "combination" and "laser_rz" in j6.note and "not J6's zero alone" in j6.note
+    assert j6.std_deg > 0.29  # the 0.3 deg prior of the laser's angle about J6
+    assert result.noise_std[result.names.index("dtheta6")] < 1e-3 * result.std_of("dtheta6")  # noise-free data
 
 
 def test_output_files_are_all_or_nothing(tmp_path):
