@@ -12,8 +12,9 @@ What only some backends can do is a small runtime-checkable protocol, tested wit
 :class:`Renderable` (an RGB picture of the cell), :class:`SpeedOverride` (the controller's
 speed override), :class:`JogLimited` (a jog-size limit the env must clip to),
 :class:`ExposureControl` (cameras whose exposure time can be set), :class:`JointResolution` (the
-step of the joint angles the controller reports) and :class:`SimulatorTruth` (the true robot, for
-tests and benchmarks).
+step of the joint angles the controller reports), :class:`ReadableField` (where on the screens
+the cameras read, which poses off the line are fitted into) and :class:`SimulatorTruth` (the
+true robot, for tests and benchmarks).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import ClassVar, Protocol, TypeVar, cast, runtime_checkable
 import numpy as np
 
 from linecal_env.failures import Failure
+from linecal_env.off_line import ScreenField
 from linecal_env.robot_model import RobotModel
 from linecal_env.vision.camera_model import CameraCalibration
 
@@ -294,6 +296,17 @@ class JointResolution(Protocol):
 
     def joint_resolution_rad(self) -> np.ndarray:
         """(6,) rad: the quantization step of each reported joint angle (0 where unknown)."""
+        ...
+
+
+@runtime_checkable
+class ReadableField(Protocol):
+    """Cameras that know what part of their screens they read (box frame, screen 2 unfolded):
+    the env fits each off-line target into it around the roll's nominal reading. Without it the
+    env takes :data:`~linecal_env.off_line.DEFAULT_FIELD` (the EO-5012's 50 x 37.5 mm)."""
+
+    def screen_field(self) -> ScreenField:
+        """Both screens' readable area, mm (:class:`~linecal_env.off_line.ScreenField`)."""
         ...
 
 

@@ -16,7 +16,10 @@ Observation: ``Box((6,))`` float32 — camera 1 (x, z, gamma) and camera 2 (x, z
 relative to the episode's *target*, screen mm and degrees: the nominal reading, or for a pose
 deliberately off the line (:mod:`linecal_env.off_line`) the nominal reading plus the stated
 ``(x1, z1, x2, z2)`` it is adjusted to (``info["target"]``; the plan's, or
-``reset(options={"target": ...})``), accepted within the threshold like any other point; from the detection pipeline on the
+``reset(options={"target": ...})``; the plan's offset is fitted into the screens' readable field
+around the roll's nominal reading, :meth:`~linecal_env.session.LineSession.offset_fit`, and a pose
+whose offset would shrink below a quarter of its size fails at once with ``outside-field``,
+nothing moved), accepted within the threshold like any other point; from the detection pipeline on the
 backend's images (``readings="rendered"``) or from the backend's analytic readings
 (``readings="analytic"``); never from ground truth. Each camera's reading is several frames
 fused by the Kalman filter of :mod:`linecal_env.fusion`.
@@ -60,6 +63,7 @@ from linecal_env.backend import (
     BackendError,
     CameraTimeoutError,
     JogLimited,
+    ReadableField,
     Renderable,
     Resettable,
     UnreachableError,
@@ -68,6 +72,7 @@ from linecal_env.backend import (
 from linecal_env.failures import Failure
 from linecal_env.fusion import FusedReading, FusionConfig, FusionError, ReadingFuser
 from linecal_env.line_plan import LinePlan
+from linecal_env.off_line import DEFAULT_FIELD
 from linecal_env.readings import OBS_LABELS, Acceptance, BoxReading
 from linecal_env.rotations import jog_transform
 from linecal_env.session import JogScale, LineSession, Reward
@@ -162,8 +167,10 @@ class LineCalEnv(gym.Env):
         self._exposure_log: list[ExposureAdjustment] = []
         self._fuser = ReadingFuser(self.settings.fusion)
         self._nominal_fuser = ReadingFuser(self.settings.nominal_fusion or self.settings.fusion)
+        knows_field = capability(backend, ReadableField)
         self.session = LineSession(line, backend.robot, self._acceptance(), self.settings.reward,
-                                   self.settings.predict_from_accepted)
+                                   self.settings.predict_from_accepted,
+                                   field=DEFAULT_FIELD if knows_field is None else knows_field.screen_field())
         self._closed = False
         self._reset_counters()
         self._roll = 0.0
@@ -186,7 +193,8 @@ class LineCalEnv(gym.Env):
         self._roll = float(options.get("roll", self._roll))
         if options.get("retake_nominal"):
             self.session.forget_nominal(self._roll)
-        self._target = self._episode_target(options.get("target"))
+        stated = self._stated_target(options.get("target"))
+        self._target = stated if stated is not None else self.session.target(self._point, self._roll)
         self._reset_counters()
         self._last_obs = np.zeros(6, dtype=np.float32)
         self._joints_asked = False
@@ -194,6 +202,12 @@ class LineCalEnv(gym.Env):
         try:
             if self.session.nominal(self._roll) is None:
                 self._take_nominal(self._roll)
+            if stated is None:  # the plan's target, fitted around the nominal reading now known
+                fit = self.session.offset_fit(self._point, self._roll)
+                if fit is not None and fit.dropped:
+                    self._fail(Failure.OUTSIDE_FIELD, f"point {self._point} at roll {self._roll:g}°: {fit.describe()}")
+                    return self._last_obs, self._info(None, success=False)
+                self._target = self.session.target(self._point, self._roll)
             self._approach(self.session.predicted_pose(self._point, self._roll),
                            planned=self.session.planned_joints(self._point, self._roll))
         except BackendError as exc:
@@ -287,7 +301,7 @@ class LineCalEnv(gym.Env):
         :class:`BackendError` (:class:`ReadFailedError` for a failed read) if it cannot."""
         self._roll = float(roll_deg)
         self._point = 0
-        self._target = self.session.target(0)
+        self._target = self.session.target(0, self._roll)
         self._reset_counters()
         self._take_nominal(self._roll)
         reading = self.session.nominal(self._roll)
@@ -343,10 +357,10 @@ class LineCalEnv(gym.Env):
                                   self._failure or Failure.BACKEND)
         self.session.set_nominal(roll, reading, self._quality)
 
-    def _episode_target(self, stated) -> BoxReading:
-        """The episode's target: ``stated`` (x1, z1, x2, z2 mm) or the plan's for the point."""
+    def _stated_target(self, stated) -> BoxReading | None:
+        """The episode's target as stated (x1, z1, x2, z2 mm; used as it is), or None: the plan's."""
         if stated is None:
-            return self.session.target(self._point)
+            return None
         target = np.asarray(stated, dtype=float).reshape(-1)
         if target.shape != (4,) or not np.all(np.isfinite(target)) or np.any(np.abs(target) > OBS_LIMIT_MM):
             raise ValueError(f"target must be 4 finite readings x1, z1, x2, z2 within ±{OBS_LIMIT_MM:g} mm, got {stated!r}")

@@ -36,6 +36,8 @@ class Failure(str, Enum):
     # the adjustment itself (a point's outcome)
     STEP_LIMIT = "step-limit"
     NOT_ACCEPTED = "not-accepted"
+    # a pose off the line whose target does not fit the screens around the nominal reading
+    OUTSIDE_FIELD = "outside-field"
 
     def __str__(self) -> str:
         return self.value

@@ -23,6 +23,14 @@ Pattern syntax (``linecal plan --offsets``, a run config's ``off_line.offsets``)
 Which points get them (``--offset-points``, ``off_line.at_points``): ``all``, a count ``N``
 (N points spread evenly over the line, its first and last among them), or a list
 ``0,5,11`` of point indices.
+
+Where the beam really lands: an offset is relative to the roll's *nominal reading*, which on a
+real arm sits millimetres off the screens' centres at every roll but the one the box was
+aligned to (joint zeros of a few 0.1° turn into 6-12 mm at 500 mm). :func:`fit_offset` fits
+each offset into the readable field (:class:`ScreenField`, less :data:`SCREEN_MARGIN_MM`)
+around that reading, and drops the ones that would shrink below :data:`MIN_FIT_SCALE` of their
+design size; :meth:`linecal_env.session.LineSession.offset_fit` applies it once a roll's
+nominal reading is known.
 """
 
 from __future__ import annotations
@@ -33,12 +41,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 #: Most offsets per point and most off-line poses per roll (a night is a few thousand poses).
 MAX_OFFSETS = 64
 MAX_POSES_PER_ROLL = 5000
 #: Largest offset (mm): beyond this no box screen reads it.
 MAX_OFFSET_MM = 200.0
+#: What an offset leaves of the readable field at its edge (mm): room for the cross's arms.
+SCREEN_MARGIN_MM = 3.0
+#: The readable half field (x, z mm) of the EO-5012 on the shipped cells' screens: 50 mm x 37.5 mm.
+DEFAULT_HALF_FIELD_MM = (25.0, 18.75)
+#: An offset that fits the field only shrunk below this fraction of its design size is dropped.
+MIN_FIT_SCALE = 0.25
 
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 
@@ -194,3 +209,145 @@ def spread_points(count: int, n_points: int | None) -> tuple[int, ...]:
     if count == 1:
         return (0,)
     return tuple(sorted({int(round(v)) for v in np.linspace(0, n_points - 1, count)}))
+
+
+# -- fitting offsets into the screens around the nominal reading -----------------------------
+@dataclass(frozen=True)
+class ScreenField:
+    """Where both screens read, and what an offset must leave of it.
+
+    ``bounds``: ``(low, high)`` mm of ``x1, z1, x2, z2`` — each screen's readable area in the
+    box frame, screen 2 *unfolded* across the beam splitter
+    (:mod:`linecal_env.optics.box_geometry`): the same +x and +z as screen 1, camera 2's
+    mirrored image already turned back by its pixel → mm map. A field that is off-centre in
+    camera 2's image is therefore flipped in x here (image left = box +x). ``margin_mm``: what a
+    target must stay inside each bound by (the cross's arms).
+    """
+
+    bounds: tuple[tuple[float, float], ...]
+    margin_mm: float = SCREEN_MARGIN_MM
+
+    def __post_init__(self) -> None:
+        bounds = tuple((float(lo), float(hi)) for lo, hi in self.bounds)
+        if len(bounds) != 4 or not all(math.isfinite(lo) and math.isfinite(hi) for lo, hi in bounds):
+            raise ValueError(f"a screen field needs finite (low, high) mm of x1, z1, x2, z2, got {self.bounds!r}")
+        if not (math.isfinite(self.margin_mm) and self.margin_mm >= 0):
+            raise ValueError(f"margin must be a finite number of mm >= 0, got {self.margin_mm!r}")
+        if any(hi - lo <= 2 * self.margin_mm for lo, hi in bounds):
+            raise ValueError(f"screen field {bounds} leaves no room inside a margin of {self.margin_mm:g} mm")
+        object.__setattr__(self, "bounds", bounds)
+
+    @classmethod
+    def centred(cls, half_x: float, half_z: float, margin_mm: float = SCREEN_MARGIN_MM,
+                screen2: tuple[float, float] | None = None) -> ScreenField:
+        """Both screens ±``half_x`` × ±``half_z`` mm about their centres (``screen2``: its own
+        half field, if it differs)."""
+        hx2, hz2 = (half_x, half_z) if screen2 is None else screen2
+        return cls(((-half_x, half_x), (-half_z, half_z), (-hx2, hx2), (-hz2, hz2)), margin_mm)
+
+    def usable(self) -> np.ndarray:
+        """``(4, 2)``: low and high of x1, z1, x2, z2 a target may reach (the bounds less the margin)."""
+        return np.array(self.bounds) + np.array([self.margin_mm, -self.margin_mm])
+
+    def contains(self, reading: npt.ArrayLike, tol_mm: float = 1e-9) -> bool:
+        """Whether an absolute reading ``x1, z1, x2, z2`` (mm) is inside the usable field."""
+        r = np.asarray(reading, dtype=float).reshape(4)
+        usable = self.usable()
+        return bool(np.all(r >= usable[:, 0] - tol_mm) and np.all(r <= usable[:, 1] + tol_mm))
+
+    def describe(self) -> str:
+        """``"x1 -25..25, z1 -18.75..18.75, x2 ..., z2 ... mm less 3 mm"``."""
+        parts = ", ".join(f"{n} {lo:g}..{hi:g}" for n, (lo, hi) in zip(("x1", "z1", "x2", "z2"), self.bounds))
+        return f"{parts} mm less {self.margin_mm:g} mm"
+
+
+#: The shipped cells' screens read by EO-5012 cameras (the field a backend that does not say is given).
+DEFAULT_FIELD = ScreenField.centred(*DEFAULT_HALF_FIELD_MM)
+
+
+@dataclass(frozen=True)
+class OffsetFit:
+    """One off-line pose's offset fitted into the field: ``design`` (4,) ``x1, z1, x2, z2`` mm
+    relative to the nominal reading, ``scale`` in [0, 1] (1: it fits as designed) and the
+    ``min_scale`` below which it is dropped."""
+
+    design: tuple[float, ...]
+    scale: float = 1.0
+    min_scale: float = MIN_FIT_SCALE
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "design", tuple(float(v) for v in np.asarray(self.design, dtype=float).reshape(4)))
+
+    @property
+    def dropped(self) -> bool:
+        """Too small to be worth the move once fitted (below ``min_scale`` of its design size)."""
+        return self.scale < self.min_scale
+
+    @property
+    def shrunk(self) -> bool:
+        return self.scale < 1.0
+
+    @property
+    def target(self) -> np.ndarray:
+        """The target actually used (4,): ``scale · design`` (mm relative to the nominal reading)."""
+        return self.scale * np.asarray(self.design, dtype=float)
+
+    def describe(self) -> str:
+        x, z = self.design[:2]
+        if not self.shrunk:
+            return f"offset ({x:g}, {z:g}) mm fits"
+        if self.dropped:
+            return (f"offset ({x:g}, {z:g}) mm would fit the screens around the nominal reading only at "
+                    f"{100 * self.scale:.0f} % of its size, below {100 * self.min_scale:.0f} %: dropped")
+        return f"offset ({x:g}, {z:g}) mm fits the screens around the nominal reading at {100 * self.scale:.0f} % of its size"
+
+
+def fit_offset(offset: npt.ArrayLike, nominal: npt.ArrayLike, field: ScreenField,
+               min_scale: float = MIN_FIT_SCALE) -> OffsetFit:
+    """``offset`` (``x, z`` on both screens, or ``x1, z1, x2, z2``; mm, relative to the nominal
+    reading) scaled down, keeping its direction, just enough that ``nominal + offset`` stays
+    inside ``field`` less its margin on both screens; ``nominal``: the roll's absolute nominal
+    reading ``x1, z1, x2, z2`` (or a :class:`~linecal_env.readings.BoxReading`'s 6 values).
+
+    Per offset, not the whole pattern by the worst one's factor: an offset's length information
+    grows with its size (σ_L ∝ σ_p / r), so only those pointing at the near edge give any up,
+    and keeping each direction keeps what the pattern says about the box's roll. A bound the
+    nominal reading already lies beyond allows no motion toward it (scale 0: dropped). Pure:
+    the same stored nominal reading gives the same targets on a resumed night.
+    """
+    o = np.asarray(offset, dtype=float).reshape(-1)
+    if o.shape == (2,):
+        o = np.array([o[0], o[1], o[0], o[1]])
+    n = np.asarray(nominal, dtype=float).reshape(-1)
+    if n.shape == (6,):  # a BoxReading's array: x1, z1, gamma1, x2, z2, gamma2
+        n = n[[0, 1, 3, 4]]
+    if o.shape != (4,) or n.shape != (4,) or not (np.all(np.isfinite(o)) and np.all(np.isfinite(n))):
+        raise ValueError(f"fit_offset needs a finite offset (x, z) or (x1, z1, x2, z2) and nominal reading, got "
+                         f"{offset!r}, {nominal!r}")
+    usable = field.usable()
+    scale = 1.0
+    for k in range(4):
+        if o[k] > 0:
+            scale = min(scale, (usable[k, 1] - n[k]) / o[k])
+        elif o[k] < 0:
+            scale = min(scale, (n[k] - usable[k, 0]) / -o[k])
+    return OffsetFit(tuple(o.tolist()), float(max(0.0, scale)), float(min_scale))
+
+
+def fit_pattern(offsets: Sequence[npt.ArrayLike], nominal: npt.ArrayLike, field: ScreenField,
+                min_scale: float = MIN_FIT_SCALE) -> list[OffsetFit]:
+    """:func:`fit_offset` of every offset of a pattern around one nominal reading."""
+    return [fit_offset(o, nominal, field, min_scale) for o in offsets]
+
+
+def describe_fits(fits: Sequence[OffsetFit]) -> str:
+    """``"16 offsets: 11 fit, 4 shrunk (smallest to 41 %), 1 dropped (below 25 %)"``."""
+    shrunk = [f for f in fits if f.shrunk and not f.dropped]
+    dropped = [f for f in fits if f.dropped]
+    text = f"{len(fits)} offsets: {len(fits) - len(shrunk) - len(dropped)} fit, {len(shrunk)} shrunk"
+    if shrunk:
+        text += f" (smallest to {100 * min(f.scale for f in shrunk):.0f} %)"
+    text += f", {len(dropped)} dropped"
+    if fits:
+        text += f" (below {100 * fits[0].min_scale:.0f} %)"
+    return text

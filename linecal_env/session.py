@@ -5,9 +5,12 @@ belongs to: the plan, the nominal reading of every roll (what "on the constraint
 the poses accepted so far (from which the next point's start pose is predicted), the
 acceptance test and the reward. A pose off the line (:mod:`linecal_env.off_line`) has a
 *target*: the reading, relative to the nominal one, that it is adjusted to instead of zero
-(:meth:`LineSession.target`); it starts from its point's accepted pose moved across the beam. The env composes one session; the campaign restores a
-resumed night into it (stored nominal readings, stored accepted poses) through its public
-methods.
+(:meth:`LineSession.target`): its design offset fitted into the screens' readable field around
+the roll's nominal reading (:meth:`LineSession.offset_fit`), so a pattern stays on the screens
+wherever the real beam lands; it starts from its point's accepted pose moved across the beam to
+that target. The env composes one session; the campaign restores a resumed night into it
+(stored nominal readings, stored accepted poses) through its public methods, and the targets
+follow from the stored nominal readings alone.
 
 Also here, because the env and the policies must agree on them: :class:`JogScale` (what an
 action of 1 commands, and the norm clipping of jogs) and :class:`Reward`.
@@ -25,6 +28,7 @@ import numpy as np
 from linecal_env.backend import UnreachableError
 from linecal_env.fusion import FusedReading
 from linecal_env.line_plan import LinePlan, UnplannableLineError, tool_offset
+from linecal_env.off_line import OffsetFit, ScreenField, fit_offset
 from linecal_env.readings import Acceptance, BoxReading
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import homogeneous, invert_transform, rotation_exp, rotation_log
@@ -124,7 +128,9 @@ class LineSession:
     ``plan``: where the points lie; ``robot``: the controller's (nominal) model, which turns
     joints into tool poses; ``acceptance``: when a relative reading is on the constraint;
     ``predict_from_accepted``: start each point from the poses accepted before it instead of
-    the nominal model's line. Rolls are in degrees, poses (4, 4) in the base frame, mm.
+    the nominal model's line; ``field``: the screens' readable field the off-line targets are
+    fitted into (None: the design's offsets as they are). Rolls are in degrees, poses (4, 4) in
+    the base frame, mm.
     """
 
     def __init__(
@@ -134,12 +140,14 @@ class LineSession:
         acceptance: Acceptance,
         reward: Reward | None = None,
         predict_from_accepted: bool = True,
+        field: ScreenField | None = None,
     ):
         self.plan = plan
         self.robot = robot
         self.acceptance = acceptance
         self.reward = reward or Reward()
         self.predict_from_accepted = predict_from_accepted
+        self.field = field
         self._nominal: dict[float, BoxReading] = {}
         self._nominal_quality: dict[float, list[FusedReading]] = {}
         self._accepted: dict[float, dict[int, np.ndarray]] = {}  # roll → point → controller tool pose
@@ -177,10 +185,25 @@ class LineSession:
             raise KeyError(f"no nominal reading for roll {roll_deg:g}°")
         return reading - nominal
 
-    def target(self, point: int) -> BoxReading:
-        """What ``point`` is adjusted to, relative to the nominal reading: zero on the line,
-        the plan's target off it (mm; cross angles zero)."""
-        return BoxReading.from_target(self.plan.target_reading(point))
+    def offset_fit(self, point: int, roll_deg: float | None = None) -> OffsetFit | None:
+        """How the design offset of ``point`` fits the screens at ``roll_deg``
+        (:func:`~linecal_env.off_line.fit_offset` around the roll's nominal reading, in
+        :attr:`field`); None for a point on the line. Without a field, a roll or the roll's
+        nominal reading yet, the design's offset as it is (scale 1)."""
+        if not self.plan.is_off_line(point):
+            return None
+        design = self.plan.target_reading(point)
+        nominal = None if roll_deg is None else self.nominal(roll_deg)
+        if self.field is None or nominal is None:
+            return OffsetFit(tuple(design.tolist()))
+        return fit_offset(design, nominal.as_array(), self.field)
+
+    def target(self, point: int, roll_deg: float | None = None) -> BoxReading:
+        """What ``point`` is adjusted to at ``roll_deg``, relative to the nominal reading: zero
+        on the line, off it the design's offset fitted into the field (:meth:`offset_fit`; the
+        design's as it is without a roll); mm, cross angles zero."""
+        fit = self.offset_fit(point, roll_deg)
+        return BoxReading.from_target(np.zeros(4) if fit is None else fit.target)
 
     # -- the planned branch ---------------------------------------------------------------
     def planned_joints(self, point: int, roll_deg: float) -> np.ndarray:
@@ -212,14 +235,14 @@ class LineSession:
         From the two nearest accepted points before it, the drift per point (the true line as
         the nominal model sees it) is extrapolated; from one, the line direction is stepped
         along; from none, the nominal model's line is used. A pose off the line starts from its
-        point's pose (accepted, or predicted so) moved across the beam to its target.
+        point's pose (accepted, or predicted so) moved across the beam to its target (:meth:`target`).
         """
         roll = float(roll_deg)
         base = self.plan.base_point(point)
         if base != point:
             from_base = self._accepted.get(roll, {}).get(base) if self.predict_from_accepted else None
             start = self.predicted_pose(base, roll) if from_base is None else from_base
-            return start @ tool_offset(self.robot, self.plan.target_reading(point), roll)
+            return start @ tool_offset(self.robot, self.target(point, roll).target(), roll)
         planned = self.plan.target_pose(self.robot, point, roll)
         done = [k for k in self.accepted_points(roll) if k < point]  # off-line poses are numbered after the line
         if not self.predict_from_accepted or not done:

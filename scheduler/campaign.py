@@ -28,6 +28,14 @@ stage, after checking the stored nominal readings off the night's timeline, so i
 exactly as the uninterrupted night ran. Points a set already rejected are not retried.
 What is done about each :class:`~linecal_env.failures.Failure` is one table,
 :data:`FAILURE_ACTIONS`.
+
+Poses off the line are adjusted to their design offset fitted into the screens around the
+roll's nominal reading (:meth:`~linecal_env.session.LineSession.offset_fit`): the targets follow
+from the stored nominal reading alone, so a resumed night uses the same ones, and each pose's
+target is stored with it. An offset that would shrink below a quarter of its size is not
+attempted: it is stored as a rejected point (``outside-field``, 0 moves) with an
+``off_line_dropped`` event; after each nominal reading an ``off_line_fit`` event says how the
+roll's pattern fits.
 """
 
 from __future__ import annotations
@@ -52,6 +60,7 @@ from linecal_env.fusion import FusionConfig
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
 from linecal_env.line_plan import LinePlan, UnplannableLineError
+from linecal_env.off_line import describe_fits, fit_pattern
 from linecal_env.readings import BoxReading
 from scheduler.run_config import RunConfig
 from scheduler.store import CampaignStore, PoseRecord
@@ -93,6 +102,8 @@ FAILURE_ACTIONS: dict[Failure, Action] = {
     # the same command would be refused the same way again
     Failure.UNREACHABLE: Action.ABORT,
     Failure.SAFETY: Action.ABORT,
+    # a pose off the line whose offset fits the screens only below a quarter of its size
+    Failure.OUTSIDE_FIELD: Action.ABORT,
 }
 
 
@@ -334,6 +345,14 @@ class Campaign:
                         continue
                     if self._stop.is_set() or not cfg.time_window.is_open(self.now()):
                         return "stopped"
+                    fit = env.session.offset_fit(point, roll)
+                    if fit is not None and fit.dropped:  # not attempted: the screens have no room for it
+                        self.store.record_rejected_point(set_id, line_id, float(roll), point,
+                                                         Failure.OUTSIDE_FIELD.value, 0, self._stamp())
+                        self.event("off_line_dropped", f"line {line_id} roll {roll:g} point {point}: {fit.describe()}",
+                                   set_id, point)
+                        bar.update(1)
+                        continue
                     key = PointKey(set_id, line_id, float(roll), point)
                     self._begin_stage(key, policy)
                     outcome = self._point_with_suspenders(env, policy, set_id, point, roll)
@@ -474,7 +493,20 @@ class Campaign:
         fusion = [{"used": q.frames_used, "rejected": q.frames_rejected, "std": q.std.tolist()} for q in env.nominal_quality]
         self.store.record_nominal(set_id, line_id, float(roll), reading.as_array(), fusion, self._stamp())
         self._save_clock()
+        self._log_off_line_fit(env, set_id, line_id, roll)
         return True
+
+    def _log_off_line_fit(self, env: LineCalEnv, set_id: int, line_id: int, roll: float) -> None:
+        """An ``off_line_fit`` event: where the roll's nominal reading landed and how the line's
+        offsets fit the screens around it (nothing for a line without poses off it)."""
+        design, nominal, field = env.line.off_line, env.session.nominal(roll), env.session.field
+        if design is None or nominal is None or field is None:
+            return
+        fits = fit_pattern(design.offsets_mm, nominal.as_array(), field)
+        x1, z1, _, x2, z2, _ = nominal.as_array()
+        self.event("off_line_fit", f"line {line_id} roll {roll:g}: nominal reading x1 {x1:+.2f}, z1 {z1:+.2f}, "
+                   f"x2 {x2:+.2f}, z2 {z2:+.2f} mm on screens {field.describe()}; the pattern's {describe_fits(fits)}",
+                   set_id)
 
     def _replay_nominal_stage(self, key: PointKey) -> None:
         """On a Reseedable cell, set the check of a stored nominal reading up as the night took

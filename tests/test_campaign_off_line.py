@@ -11,12 +11,14 @@ import pytest
 import yaml
 
 from drivers.sim.pybullet_cell import PyBulletCell
+from drivers.sim.random_cell import write_random_cell
 from linecal_env.env import EnvSettings, LineCalEnv
 from linecal_env.identification import load_csv
 from linecal_env.line_plan import LinePlan
-from linecal_env.off_line import OffLinePoses
+from linecal_env.off_line import DEFAULT_FIELD, OffLinePoses, fit_offset
 from linecal_env.readings import BoxReading
 from linecal_env.shipped import shipped_config
+from scheduler.campaign import Campaign
 from scheduler.cli import main
 from scheduler.run_config import load_run_config
 from scheduler.store import CampaignStore, PoseRecord
@@ -118,3 +120,48 @@ def test_bad_off_line_designs_are_refused_with_the_config(tmp_path, off_line, ex
     err = capsys.readouterr().err
     assert expected in err and "lines" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_night_fits_the_pattern_around_an_off_centre_nominal_reading_and_resumes_to_the_same_targets(
+        tmp_path, monkeypatch):
+    """A random cell (joint zeros ~0.3°): at roll 180 the beam lands ~9 mm off screen 2's centre.
+    The square is fitted around it, the 60 mm offset cannot fit and is dropped unattempted, and
+    a night stopped after its first off-line pose resumes to the targets the stored nominal
+    reading gives; every target used is stored, inside the field, and nothing left the screens."""
+    cell = write_random_cell("motoman_mh180", 0, tmp_path / "cell.yaml")
+    design = "18,12;-18,12;-18,-12;18,-12;60,0"
+    path = write_config(tmp_path, points=2, rolls=[180], off_line={"offsets": design, "at_points": [1]})
+    config = yaml.safe_load(path.read_text())
+    config["backend"] = {"kind": "sim", "cell": str(cell)}
+    config["identification"] = {"method": "constraint", "params": ["dtheta2", "dtheta3"]}
+    path.write_text(yaml.safe_dump(config))
+    end_stage = Campaign._end_stage
+
+    def stop_after_the_first_off_line_pose(self, key, policy):
+        end_stage(self, key, policy)
+        if key.point == 2:
+            self.request_stop()
+
+    monkeypatch.setattr(Campaign, "_end_stage", stop_after_the_first_off_line_pose)
+    assert main(["run", str(path), "--no-progress", "--no-report"]) == 3  # stopped: resume
+    monkeypatch.setattr(Campaign, "_end_stage", end_stage)
+    assert main(["run", str(path), "--no-progress", "--no-report"]) == 0
+    with CampaignStore(tmp_path / "out" / "campaign.sqlite", readonly=True) as store:
+        nominal = store.nominal(1, 0, 180.0)
+        poses, rejected = store.poses(), store.rejected_points()
+        events = store.events()
+    assert np.max(np.abs(nominal[[0, 1, 3, 4]])) > 8  # the beam really lands off the centres
+    absolute = nominal[[0, 1, 3, 4]]
+    off = {p["point"]: np.array(p["target"]) for p in poses if p["target"] is not None}
+    assert sorted(off) == [2, 3, 4, 5] and len(poses) == 2 + 4
+    designs = OffLinePoses.parse(design, [1]).offsets_mm
+    for point, target in off.items():
+        fit = fit_offset(designs[point - 2], nominal, DEFAULT_FIELD)
+        assert target.tolist() == fit.target.tolist()  # exactly what the stored nominal reading gives
+        assert DEFAULT_FIELD.contains(absolute + target)
+    # Without the fit (18, 12) would have left the usable field: it is the one shrunk.
+    assert not DEFAULT_FIELD.contains(absolute + np.tile(designs[0], 2)) and 0.25 < off[2][0] / 18 < 1
+    # The 60 mm offset: dropped, counted as a rejected point with its reason, never moved to.
+    assert [(r["point"], r["reason"], r["moves"]) for r in rejected] == [(6, "outside-field", 0)]
+    assert [e["point"] for e in events if e["kind"] == "off_line_dropped"] == [6]
+    assert any(e["kind"] == "off_line_fit" and "roll 180" in e["message"] for e in events)

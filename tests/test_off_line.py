@@ -10,7 +10,17 @@ import pytest
 
 from linecal_env import load_robot
 from linecal_env.line_plan import LinePlan
-from linecal_env.off_line import OffLineError, OffLinePoses, parse_offsets, parse_points
+from linecal_env.off_line import (
+    DEFAULT_FIELD,
+    OffLineError,
+    OffLinePoses,
+    ScreenField,
+    describe_fits,
+    fit_offset,
+    fit_pattern,
+    parse_offsets,
+    parse_points,
+)
 from linecal_env.optics.box_geometry import BoxGeometry, offset_for_reading
 from linecal_env.rotations import homogeneous, rot_y
 from scheduler import cli
@@ -120,6 +130,13 @@ def test_plan_cli_predicts_off_line_beside_on_line(tmp_path, capsys):
     assert result["length_scale_seen"] is True and result["on_line"]["length_scale_seen"] is False
     assert "dd4" in result["on_line"]["fixed"] and result["predicted"]["dd4"]["std"] < 0.2
     assert result["off_line_poses"] == 4 * 3 * 4 and result["poses"] == 4 * (6 + 12)
+    # Where each roll's nominal reading may land for the default priors, and what it leaves of the square.
+    assert "nominal reading per roll" in printed and "2σ off:" in printed
+    spread = {r["roll_deg"]: r for r in result["nominal_reading"]}
+    assert sorted(spread) == [0, 90, 180, 270]
+    assert max(spread[0]["std_mm"].values()) < 1e-6  # the box is set up where the beam lands at roll 0
+    assert min(spread[90]["std_mm"].values()) > 1  # the other rolls land mm off
+    assert 0 < spread[90]["at_2_sigma"]["shrunk_fraction"] + spread[90]["at_2_sigma"]["dropped_fraction"] <= 1
 
 
 @pytest.mark.parametrize("args, expected", [
@@ -156,3 +173,77 @@ def test_the_session_starts_an_off_line_pose_from_its_accepted_point():
     session.accept(90.0, 5, plan.target_pose(robot, 5, 90.0))  # an accepted off-line pose does not steer the line
     np.testing.assert_allclose(session.predicted_pose(2, 90.0)[:3, 3],
                                (accepted @ homogeneous(np.eye(3), [0, -100.0, 0]))[:3, 3], atol=1e-9)
+
+
+def test_a_pattern_is_fitted_into_the_field_around_an_off_centre_nominal_reading():
+    """Each offset keeps its direction and shrinks just enough to stay 3 mm inside both screens
+    (EO-5012: ±25 x ±18.75 mm, so x within ±22 and z within ±15.75) around the nominal reading;
+    below a quarter of its size it is dropped."""
+    assert DEFAULT_FIELD == ScreenField.centred(25, 18.75)
+    np.testing.assert_array_equal(DEFAULT_FIELD.usable(), [[-22, 22], [-15.75, 15.75]] * 2)
+    nominal = (7.0, -2.0, 12.0, -3.75)  # x1, z1, x2, z2 mm: screen 2 (farther) further off
+    offsets = ((20, 0), (-20, 0), (0, 15), (0, -15), (20, 15))
+    fits = fit_pattern(offsets, nominal, DEFAULT_FIELD)
+    # (20, 0): screen 2 has 22 - 12 = 10 mm of room, screen 1 15: half the offset.
+    # (0, -15): screen 2 has 15.75 - 3.75 = 12 mm below it (screen 1 13.75): 80 %.
+    # (20, 15): x limits it to half; z would allow more.
+    assert [f.scale for f in fits] == pytest.approx([0.5, 1, 1, 0.8, 0.5], abs=1e-15)
+    np.testing.assert_allclose([f.target for f in fits], [[10, 0, 10, 0], [-20, 0, -20, 0], [0, 15, 0, 15],
+                                                          [0, -12, 0, -12], [10, 7.5, 10, 7.5]], atol=1e-12)
+    assert [f.shrunk for f in fits] == [True, False, False, True, True] and not any(f.dropped for f in fits)
+    assert all(DEFAULT_FIELD.contains(np.add(nominal, f.target)) for f in fits)
+    assert describe_fits(fits) == "5 offsets: 2 fit, 3 shrunk (smallest to 50 %), 0 dropped (below 25 %)"
+    # Near the edge: 1 mm of room for 20 mm is 5 %: dropped; beyond the edge: nothing toward it.
+    near = fit_offset((20, 0), (20.5, 0, 21.0, 0), DEFAULT_FIELD)
+    assert near.scale == pytest.approx(0.05, abs=1e-15) and near.dropped and "5 %" in near.describe()
+    beyond = fit_pattern(((20, 0), (-20, 0)), (21.0, 0, 23.0, 0), DEFAULT_FIELD)
+    assert [f.scale for f in beyond] == [0.0, 1.0] and beyond[0].dropped
+    # A BoxReading's six values (with its cross angles) are taken as well; a field off-centre
+    # on screen 2 (box frame, unfolded: its own x bounds) limits by its own bounds.
+    assert fit_offset((20, 0), (7.0, -2.0, 0.1, 12.0, -3.75, 0.2), DEFAULT_FIELD).scale == pytest.approx(0.5, abs=1e-15)
+    shifted = ScreenField(((-25, 25), (-18.75, 18.75), (-30, 20), (-18.75, 18.75)))
+    assert fit_offset((20, 0), (0, 0, 12, 0), shifted).scale == pytest.approx(0.25, abs=1e-15)  # 17 - 12 = 5 mm
+    assert fit_offset((-20, 0), (0, 0, 12, 0), shifted).scale == 1.0
+    with pytest.raises(ValueError, match="no room"):
+        ScreenField.centred(3, 3)
+
+
+def test_the_session_fits_each_roll_around_its_own_nominal_reading():
+    from linecal_env.line_plan import tool_offset
+    from linecal_env.readings import Acceptance, BoxReading
+    from linecal_env.session import LineSession
+
+    robot = load_robot(MH180_LASER)
+    q0 = np.radians([float(v) for v in PLACEMENT.split(",")])
+    plan = LinePlan(q0, 3, -100.0, (0.0, 90.0), off_line=OffLinePoses.parse("cross:20", [1]))  # poses 3..6
+    session = LineSession(plan, robot, Acceptance((0.06, 0.06), 0.05), field=DEFAULT_FIELD)
+    assert session.offset_fit(1, 90.0) is None and session.target(3, 90.0) == BoxReading.from_target([20, 0, 20, 0])
+    session.set_nominal(0.0, BoxReading(0.1, 0.0, 0.0, 0.1, 0.0, 0.0))
+    session.set_nominal(90.0, BoxReading(7.0, -2.0, 0.0, 12.0, -3.75, 0.0))
+    assert session.target(3, 0.0) == BoxReading.from_target([20, 0, 20, 0])  # the aligned roll: as designed
+    np.testing.assert_allclose(session.target(3, 90.0).target(), [10, 0, 10, 0], atol=1e-12)
+    assert session.offset_fit(4, 90.0).scale == 1.0  # (-20, 0) has room
+    session.accept(90.0, 1, plan.target_pose(robot, 1, 90.0))
+    np.testing.assert_allclose(session.predicted_pose(3, 90.0),  # started at the fitted target
+                               plan.target_pose(robot, 1, 90.0) @ tool_offset(robot, [10, 0, 10, 0], 90.0), atol=1e-9)
+
+
+def test_the_predicted_nominal_reading_is_where_a_true_arm_reads():
+    """The spread's sensitivity times an arm's errors (prior-sized, every parameter) is the
+    nominal reading that arm gives in a box set up where its beam lands at the nominal pose."""
+    from linecal_env.identification.priors import ParameterPriors
+    from linecal_env.kinematic_errors import PARAMETER_NAMES, KinematicErrors
+    from linecal_env.nominal_spread import nominal_reading_sensitivity, nominal_spread
+
+    robot = load_robot(MH180_LASER)
+    q0 = np.radians([float(v) for v in PLACEMENT.split(",")])
+    plan = LinePlan(q0, 3, -100.0, (0.0, 180.0), off_line=OffLinePoses.parse("ring:20x15:8"))
+    errors = np.random.default_rng(1).normal(size=len(PARAMETER_NAMES)) * ParameterPriors().std(PARAMETER_NAMES)
+    true = robot.nominal().with_errors(KinematicErrors.from_dict(dict(zip(PARAMETER_NAMES, errors))))
+    box = BoxGeometry.from_nominal_pose(true.laser_pose(q0), 500.0, half_width=np.inf, half_height=np.inf)
+    read = box.readings(true.laser_pose(plan.planned_joints(robot, 0, 180.0)))[0][:4]
+    predicted = nominal_reading_sensitivity(robot, plan, 180.0, 500.0, 150.0) @ errors
+    assert np.max(np.abs(read)) > 2 and np.max(np.abs(predicted - read)) < 0.05
+    zero, half_turn = nominal_spread(robot, plan, 500.0, 150.0, DEFAULT_FIELD)
+    assert zero.shrunk_fraction == zero.dropped_fraction == 0 and half_turn.std_mm.min() > 2
+    assert 0 < half_turn.shrunk_fraction < 1 and "2σ off" in half_turn.describe()

@@ -61,6 +61,7 @@ from drivers.sim.physics import PhysicsClient
 from drivers.sim.ray_caster import BoxRayCaster
 from drivers.sim.robot_body import RobotBody
 from linecal_env.backend import Backend, BackendError, CameraFrame, PointKey, check_exposure_s
+from linecal_env.off_line import ScreenField
 from linecal_env.optics.box_geometry import BoxGeometry
 from linecal_env.robot_config import ConfigError
 from linecal_env.robot_model import RobotModel
@@ -388,6 +389,12 @@ class PyBulletCell(Backend):
         if camera not in (1, 2):
             raise ValueError(f"camera must be 1 or 2, got {camera!r}")
         return self.cameras[camera - 1].calibration()
+
+    def screen_field(self) -> ScreenField:
+        """What the cameras read (the :class:`~linecal_env.backend.ReadableField` capability):
+        each camera's image field, centred on its screen (box frame, screen 2 unfolded)."""
+        (hx1, hz1), (hx2, hz2) = (camera.half_field_mm for camera in self.cameras)
+        return ScreenField.centred(hx1, hz1, screen2=(hx2, hz2))
 
     @property
     def time(self) -> float:

@@ -276,8 +276,11 @@ class IdentificationResult:
         if self.considered is not None and self.considered.names:
             priors = ", ".join(f"{n} {display_value(n, float(v)):.3g}" for n, v in
                                zip(self.considered.names, self.considered.prior_std))
+            b = self.considered.backlash_std
+            backlash = (f"; the joints' backlash {math.degrees(float(np.max(b))):.3g} deg on each joint zero"
+                        if b is not None and np.any(b) else "")
             lines.append("std: the noise's part (noise std) and what the parameters not estimated can do to the "
-                         f"estimates, with their prior std (deg, mm): {priors}")
+                         f"estimates, with their prior std (deg, mm): {priors}{backlash}")
         kind = "psi, unweighted" if self.method.startswith("thesis") else "in noise sigmas"
         lines.append(
             f"condition number {self.condition_number:.4g}, rms residual {self.rms_residual:.4g} "

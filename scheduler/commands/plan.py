@@ -42,6 +42,12 @@ one set's.
 (``all``, a count, or indices); the prediction is printed beside the same design without them.
 The offsets must fit on the screens (``--screen-half-size``, default the cell's cameras' field
 or the EO-5012's 25 x 18.75 mm) with :data:`SCREEN_MARGIN_MM` to spare for the cross's arms.
+A night fits each roll's offsets around where the beam really lands (the roll's nominal
+reading, :func:`linecal_env.off_line.fit_offset`); from a nominal pose (``--cell``,
+``--hardware``, ``--nominal-joints``) the plan says beforehand how much room that leaves: per
+roll, the nominal reading's spread for arms with the default priors' errors
+(:func:`linecal_env.nominal_spread.nominal_spread`) and the share of the pattern shrunk or
+dropped when the reading lands 2σ off.
 
 Every refusal is bad input: one line naming the option or the config's file and key, exit 2.
 """
@@ -62,7 +68,9 @@ from linecal_env.identification import BoxSpec, LaserLine, NoiseModel, Unreachab
 from linecal_env.identification.parameter_sets import KEYWORDS
 from linecal_env.identification.plan import PlanResult, predict, predict_line_plan, side_by_side
 from linecal_env.line_plan import LinePlan, UnplannableLineError
-from linecal_env.off_line import OffLineError, OffLinePoses
+from linecal_env.nominal_spread import RollSpread, nominal_spread
+from linecal_env.off_line import DEFAULT_HALF_FIELD_MM, OffLineError, OffLinePoses, ScreenField
+from linecal_env.off_line import SCREEN_MARGIN_MM as _MARGIN_MM
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import matrix_to_pose, pose_to_matrix
 from linecal_env.thesis_scenario import TABLE_4_1_LINE
@@ -85,11 +93,11 @@ MAX_POINTS = 500  # poses per roll (a run config's line has at most as many)
 MAX_SETS = 10_000  # as many as a run config may ask for (scheduler.run_config.MAX_SETS)
 MAX_LINE_LENGTH_MM = 10_000.0
 MAX_BOX_DISTANCE_MM = 20_000.0
-DEFAULT_SCREEN_HALF_MM = (25.0, 18.75)  # the EO-5012's field on the shipped cells' screens: 50 mm x 37.5 mm
+DEFAULT_SCREEN_HALF_MM = DEFAULT_HALF_FIELD_MM  # the EO-5012's field on the shipped cells' screens: 50 mm x 37.5 mm
 DEFAULT_SCREEN_SEPARATION_MM = 150.0
-# An offset leaves this much of the field: the cross's arms need some of it, and the nominal
-# reading itself sits up to ~1 mm off the screen's centre on the shipped cells.
-SCREEN_MARGIN_MM = 3.0
+# An offset leaves this much of the field: the cross's arms need some of it (where the nominal
+# reading itself lands, the night fits the offsets around it).
+SCREEN_MARGIN_MM = _MARGIN_MM
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
 #: The campaign's fusion stops at this fraction of one frame's std (scheduler.run_config.FusionSpec).
 FUSED_STD_RATIO = 0.5
@@ -490,17 +498,29 @@ def _run_nominal_joints(args: argparse.Namespace, robot: RobotModel, cell: CellD
     off_line = _off_line(args, points, None if cell is None else cell.screen_half_mm)
     branch_noise = noise if cell is None else cell.branch_noise()
     results = []
+    spread: list[RollSpread] = []
     try:
         on_line = LinePlan(q0, points, args.spacing, rolls).with_planned_branches(robot, box, branch_noise, names)
         planned = {f"{r:g}": np.degrees(on_line.planned_joints(robot, 0, r)) for r in rolls}
         for design in (None, off_line) if off_line is not None else (None,):
             line_plan = LinePlan(q0, points, args.spacing, rolls, on_line.roll_joints, design)
             results.append(predict_line_plan(robot, line_plan, box, noise, names))
+        if off_line is not None:  # where the nominal readings land: room for the pattern
+            field = ScreenField.centred(*_screen_half(args, None if cell is None else cell.screen_half_mm))
+            spread = nominal_spread(robot, line_plan, box.distance, box.screen2_y, field)
     except UnplannableLineError as exc:
         hint = "--cell/--hardware (the laser's tool) or --tool, " if cell is None and args.tool is None else ""
         raise CliError(f"--nominal-joints: {exc}; try {hint}another --nominal-joints, --points, --spacing or "
                        "--offsets") from None
-    return _report(robot, results, args, names, noise, planned, notes)
+    return _report(robot, results, args, names, noise, planned, notes, spread)
+
+
+def _screen_half(args: argparse.Namespace, cell_half: tuple[float, float] | None) -> tuple[float, float]:
+    """The screens' readable half field (x, z mm): ``--screen-half-size``, the cell's cameras' or the EO-5012's."""
+    if args.screen_half_size is not None:
+        x, z = parse_numbers(args.screen_half_size, 2, "--screen-half-size", "25,18.75")
+        return float(x), float(z)
+    return DEFAULT_SCREEN_HALF_MM if cell_half is None else cell_half
 
 
 def _off_line(args: argparse.Namespace, points: int, cell_half: tuple[float, float] | None) -> OffLinePoses | None:
@@ -512,10 +532,7 @@ def _off_line(args: argparse.Namespace, points: int, cell_half: tuple[float, flo
         off_line.points_of(points)
     except OffLineError as exc:
         raise CliError(f"--offsets: {exc}") from None
-    if args.screen_half_size is not None:
-        half = tuple(parse_numbers(args.screen_half_size, 2, "--screen-half-size", "25,18.75"))
-    else:
-        half = DEFAULT_SCREEN_HALF_MM if cell_half is None else cell_half
+    half = _screen_half(args, cell_half)
     if min(half) <= SCREEN_MARGIN_MM:
         raise CliError(f"--screen-half-size: {half[0]:g},{half[1]:g} mm leaves no room for a cross; give the readable "
                        "half field of the screens in mm, e.g. 25,18.75")
@@ -540,9 +557,11 @@ def predict_sets(robot: RobotModel, one: PlanResult, names: tuple[str, ...], noi
 
 
 def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespace, names: tuple[str, ...],
-            noise: NoiseModel, planned: dict[str, np.ndarray], notes: list[str]) -> int:
+            noise: NoiseModel, planned: dict[str, np.ndarray], notes: list[str],
+            spread: list[RollSpread] | None = None) -> int:
     """Print ``notes``, the design (beside the on-line one when it has off-line poses, and
-    beside N sets with --sets N), the planned joints of point 0 per roll; write the JSON."""
+    beside N sets with --sets N), the planned joints of point 0 per roll, where each roll's
+    nominal reading may land (``spread``) and how much of the pattern that leaves; write the JSON."""
     final = results[-1]
     sets = args.sets
     joint = [predict_sets(robot, r, names, noise, sets) for r in results] if sets > 1 else []
@@ -562,6 +581,12 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         print(side_by_side([results[0], joint[0], final, joint[1]],
                            ("on the line, 1 set", f"on the line, {sets} sets", "with off-line, 1 set",
                             f"with off-line, {sets} sets")))
+    if spread:
+        print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "
+              "lengths 0.3 mm, the laser 0.5 mm / 0.3°; the box set up at the nominal pose), and the off-line pattern "
+              "fitted around it when it lands 2σ off (offsets shrunk to stay on the screens; dropped below 25 %):")
+        for roll in spread:
+            print("  " + roll.describe())
     payload = final.to_json()
     if joint:
         payload["joint_fit"] = {"sets": sets, **joint[-1].to_json()}
@@ -571,6 +596,8 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
             payload["on_line"]["joint_fit"] = {"sets": sets, **joint[0].to_json()}
     if planned:
         payload["planned_joints_deg"] = {r: q.tolist() for r, q in planned.items()}
+    if spread:
+        payload["nominal_reading"] = [roll.to_json() for roll in spread]
     if args.json is not None:
         write_text_atomically(args.json, json.dumps(payload, indent=2, allow_nan=False) + "\n")
         print(f"wrote {args.json}")
