@@ -158,7 +158,7 @@ def _accuracy_line(block: Any) -> str:
     noise = block.get("relative_distance_mm_rms_noise_only")
     if noise is not None:
         text += f"; the noise alone {noise:.3f} mm"
-    costs = [(n, v) for n, v in (block.get("held_cost_mm_rms") or {}).items() if v is not None][:3]
+    costs = [(n, v) for n, v in (block.get("held_cost_mm_rms") or {}).items() if v is not None and v >= 5e-4][:3]
     if costs:
         text += "; largest unseen: " + ", ".join(f"{n} {v:.3f} mm" for n, v in costs)
     text += ")"
@@ -183,6 +183,8 @@ def unseen_advice(name: str) -> str:
                 "the TCP length and state it as identification.priors dd6 (its std)")
     if name in ("dtheta6", "laser_ry"):
         return "a roll about the beam: J6's zero needs a mechanical reference (mastering fixture)"
+    if name == "dd3":
+        return "with J2 parallel to J3 only dd2 + dd3 is seen, whatever the design: measure one of them"
     if name.startswith(("dtheta1", "dd1", "dalpha0", "da0")):
         return "the base frame: no relative figure sees it"
     if name.startswith(LENGTH_PREFIXES):
