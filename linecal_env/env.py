@@ -125,18 +125,14 @@ class ReadFailedError(BackendError):
         self.reason = reason
 
 
-def check_jog_limits(backend: Backend, jog: JogScale) -> None:
-    """Raise ValueError if ``jog`` exceeds the jog limits of a :class:`JogLimited` backend."""
+def within_jog_limits(backend: Backend, jog: JogScale) -> JogScale:
+    """``jog`` clipped to the jog limits of a :class:`JogLimited` backend (its safety envelope):
+    a stricter envelope makes smaller jogs, never a night that cannot start."""
     limited = capability(backend, JogLimited)
     if limited is None:
-        return
+        return jog
     mm, rad = limited.jog_limits()
-    if jog.max_mm > mm * (1 + 1e-9) or jog.max_rad > rad * (1 + 1e-9):
-        raise ValueError(
-            f"the env jogs up to {jog.max_mm:g} mm / {np.degrees(jog.max_rad):g} deg but the backend's safety limits "
-            f"allow {mm:g} mm / {np.degrees(rad):g} deg per jog; set max_jog_mm <= {mm:g} and "
-            f"max_jog_deg <= {np.degrees(rad):g} (or raise the limits in the hardware config)"
-        )
+    return JogScale(min(jog.max_mm, mm), min(jog.max_rad, rad))
 
 
 class LineCalEnv(gym.Env):
@@ -157,8 +153,7 @@ class LineCalEnv(gym.Env):
         self.owns_backend = owns_backend
         self.settings = settings or EnvSettings()
         self.render_mode = render_mode
-        self.jog_scale = self.settings.jog_scale
-        check_jog_limits(backend, self.jog_scale)
+        self.jog_scale = within_jog_limits(backend, self.settings.jog_scale)
         self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
         limit = np.array([OBS_LIMIT_MM, OBS_LIMIT_MM, OBS_LIMIT_DEG] * 2, dtype=np.float32)
         self.observation_space = spaces.Box(-limit, limit, dtype=np.float32)

@@ -250,13 +250,15 @@ class JogLimitedCell(PyBulletCell):
         return 2.0, float(np.radians(0.2))
 
 
-def test_env_settings_beyond_the_backends_jog_limits_are_refused():
+def test_env_settings_beyond_the_backends_jog_limits_are_clipped_to_them():
+    """A stricter envelope (2 mm / 0.2 deg) than the env's default jogs (5 mm / 0.5 deg): smaller jogs."""
     cell = JogLimitedCell("default", overrides={"readings": {"mode": "analytic"}, **SMALL})
     try:
         plan = LinePlan(cell.nominal_joints, points=4)
-        with pytest.raises(ValueError, match=r"5 mm / 0\.5 deg.*allow 2 mm / 0\.2 deg.*max_jog_mm <= 2"):
-            LineCalEnv(cell, plan, EnvSettings(readings="analytic"), owns_backend=False)
-        env = LineCalEnv(cell, plan, EnvSettings(readings="analytic", max_jog_mm=2.0, max_jog_deg=0.2), owns_backend=False)
+        env = LineCalEnv(cell, plan, EnvSettings(readings="analytic"), owns_backend=False)
+        assert env.jog_scale.max_mm == 2.0 and env.jog_scale.max_rad == pytest.approx(np.radians(0.2))
+        looser = LineCalEnv(cell, plan, EnvSettings(readings="analytic", max_jog_mm=1.0), owns_backend=False)
+        assert looser.jog_scale.max_mm == 1.0  # a smaller request stands
         env.reset(seed=1, options={"point": 1})
         T0 = cell.tool_pose()
         env.step(np.full(6, -1.0, dtype=np.float32))
