@@ -10,7 +10,8 @@ as the demo fits it (joints, twists, laser). What is checked against the simulat
   estimates' z-scores have an RMS near 1 (noise-only std would give z of tens);
 - the predicted relative distance error agrees with the one the truth shows after correction;
 - what the night tells the user to enter does not depend on the model the fit starts from (the
-  nominal model, or the night's own export run again).
+  nominal model, or the night's own export run again);
+- `linecal plan`'s predicted accuracy for the design is what the night then predicts.
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ import pytest
 from drivers.sim.pybullet_cell import PyBulletCell
 from drivers.sim.random_cell import write_random_cell
 from linecal_env.calibration.accuracy import accuracy_figures, choose_pairs
-from linecal_env.calibration.predicted_accuracy import predicted_accuracy
+from linecal_env.calibration.predicted_accuracy import planned_accuracy, predicted_accuracy
 from linecal_env.calibration.result_file import IdentifiedParameters
 from linecal_env.calibration.validation import sample_workspace
 from linecal_env.collection import box_spec
-from linecal_env.identification import NoiseModel, identify
+from linecal_env.identification import NoiseModel, identify, predict
 from linecal_env.identification.parameter_sets import parse_parameter_list
 from linecal_env.identification.simulated_night import NightDesign, NightNoise, simulate_night
 from linecal_env.kinematic_errors import KinematicErrors
@@ -96,3 +97,12 @@ def test_what_to_enter_does_not_depend_on_where_the_fit_starts(nights):
         # the second fit's estimates are offsets on top of the export's: all but nothing
         for k, name in enumerate(result.names):
             assert abs(again.value(name)) < 0.1 * result.std[k], (name, again.value(name), result.std[k])
+
+
+def test_the_plan_predicts_what_the_night_will_predict(nights):
+    """linecal plan's figure for a design (before any data) is the night's own, within 10 %."""
+    for robot, _, data, fit_noise, result in nights[:2]:
+        planned = planned_accuracy(robot, predict(robot, data, DEMO_PARAMETERS, fit_noise))
+        night = predicted_accuracy(robot, IdentifiedParameters.from_result(result))
+        assert planned.distance_mm == pytest.approx(night.distance_mm, rel=0.1)
+        assert planned.distance_noise_mm == pytest.approx(night.distance_noise_mm, rel=0.25)

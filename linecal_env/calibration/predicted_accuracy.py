@@ -36,6 +36,8 @@ import numpy as np
 from linecal_env.calibration.accuracy import accuracy_figures, choose_pairs
 from linecal_env.calibration.result_file import IdentifiedParameters
 from linecal_env.calibration.validation import WorkspaceSampling, sample_workspace
+from linecal_env.identification.plan import PlanResult
+from linecal_env.identification.uncertainty import correlation_matrix
 from linecal_env.kinematic_errors import ANGULAR_PARAMETERS, KinematicErrors
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import rotation_log
@@ -215,6 +217,23 @@ class _PairSensitivity:
 
 def _rms(variances: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.maximum(variances, 0.0))))
+
+
+def planned_accuracy(robot: RobotModel, plan: PlanResult, n_poses: int = DEFAULT_POSES,
+                     seed: int = DEFAULT_SEED) -> PredictedAccuracy:
+    """:func:`predicted_accuracy` of a planned design (:func:`~linecal_env.identification.plan.predict`):
+    what a night of it would predict for itself, its estimates at zero."""
+    if plan.total_covariance is None or plan.noise_covariance is None or plan.considered is None:
+        raise ValueError("the plan has no covariance with priors (linecal_env.identification.plan.predict makes one)")
+    c = plan.considered
+    identified = IdentifiedParameters(
+        method="plan", robot=robot.name, data=plan.description, source="plan", names=plan.names,
+        values=np.zeros(len(plan.names)), std=np.sqrt(np.clip(np.diag(plan.total_covariance), 0.0, None)),
+        correlation=correlation_matrix(plan.total_covariance), considered=c.names,
+        prior_std=np.asarray(c.prior_std, dtype=float), sensitivity=np.asarray(c.sensitivity, dtype=float),
+        noise_std=np.sqrt(np.clip(np.diag(plan.noise_covariance), 0.0, None)),
+        noise_correlation=correlation_matrix(plan.noise_covariance))
+    return predicted_accuracy(robot, identified, n_poses, seed)
 
 
 def worth_applying(correction_mm: float, sigma_mm: float) -> bool:

@@ -59,6 +59,7 @@ class PlanResult:
     # std (P,) and covariance (P, P) a night of this design would report, and those parameters.
     total_std: np.ndarray | None = None
     total_covariance: np.ndarray | None = field(default=None, repr=False, compare=False)
+    noise_covariance: np.ndarray | None = field(default=None, repr=False, compare=False)
     considered: ConsideredParameters | None = field(default=None, repr=False, compare=False)
 
     def requested_order(self) -> tuple[str, ...]:
@@ -162,6 +163,7 @@ def predict(
         n_off_line=int(data.off_line.sum()),
         total_std=np.sqrt(np.clip(np.diag(total), 0.0, None)),
         total_covariance=total,
+        noise_covariance=cov,
         considered=considered,
     )
 

@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 
 from linecal_env.atomic_files import write_text_atomically
+from linecal_env.calibration.predicted_accuracy import planned_accuracy
 from linecal_env.identification import BoxSpec, LaserLine, NoiseModel, UnreachableLineError, plan
 from linecal_env.identification.parameter_sets import KEYWORDS
 from linecal_env.identification.plan import PlanResult, predict, predict_line_plan, side_by_side
@@ -581,6 +582,12 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         print(side_by_side([results[0], joint[0], final, joint[1]],
                            ("on the line, 1 set", f"on the line, {sets} sets", "with off-line, 1 set",
                             f"with off-line, {sets} sets")))
+    for label, r in (("", final), (f", {sets} sets", joint[-1] if joint else None)):
+        if r is not None and r.names:
+            acc = planned_accuracy(robot, r)
+            print(f"predicted relative accuracy after correction{label}: distance {acc.distance_mm:.3f} mm RMS, rotation "
+                  f"{acc.rotation_deg:.4f} deg (1 sigma; the noise alone {acc.distance_noise_mm:.3f} mm; largest unseen: "
+                  + ", ".join(f"{n} {v:.3f} mm" for n, v in list(acc.held_cost_mm.items())[:3]) + ")")
     if spread:
         print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "
               "lengths 0.3 mm, the laser 0.5 mm / 0.3°; the box set up at the nominal pose), and the off-line pattern "
@@ -588,6 +595,8 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         for roll in spread:
             print("  " + roll.describe())
     payload = final.to_json()
+    if final.names:
+        payload["predicted_accuracy"] = planned_accuracy(robot, final).to_json()
     if joint:
         payload["joint_fit"] = {"sets": sets, **joint[-1].to_json()}
     if len(results) > 1:
