@@ -53,7 +53,8 @@ MEANING = (
     "values of those parameters, which stay in the arm; relative_*: distance and rotation between pose "
     "pairs (what linecal validate and a ballbar measure), absolute_*: tool pose in the base frame "
     "(includes the base errors a line cannot see); *_noise_only: the noise's part alone; joint_zero_only_*: "
-    "only the joint zeros entered; held_cost_*: each parameter not estimated, its prior alone; "
+    "only the joint zeros entered; held_cost_*: each parameter not estimated, its prior alone, net of "
+    "what the estimates absorb of it; "
     "correction_*: how much the correction changes the same pairs (RMS); backlash, repeatability and "
     "deflection come on top"
 )
@@ -68,8 +69,8 @@ class PredictedAccuracy:
     ``distance_noise_mm``: the relative distance with the estimates' noise alone.
     ``joint_zero_only_distance_mm``: relative distance when only the joint zeros are entered
     (the other estimates' effect stays as a bias). ``held_cost_mm``: per considered parameter,
-    its share of the relative distance figure (its prior alone, correlations ignored), largest
-    first. ``poses``/``pairs``/``seed``: the random design. ``parameters``: the estimates,
+    what its prior std alone does to the relative distances, net of what the estimates absorb of
+    it (dd3 beside a fitted dd2 costs nothing), largest first. ``poses``/``pairs``/``seed``: the random design. ``parameters``: the estimates,
     ``considered``: the parameters held or not estimated whose priors went in.
     ``correction_distance_mm`` / ``correction_rotation_deg``: what the correction changes.
     """
@@ -166,8 +167,10 @@ def predicted_accuracy(
     # Only the joint zeros entered: the other estimates stay uncorrected, -x̂ as a bias.
     rest = np.array([0.0 if n.startswith("dtheta") else identified.value(n) for n in names] + [0.0] * len(considered))
     zeros_only = pair.distance_var(cov) + (pair.g @ rest) ** 2
-    held = pair.g[:, len(names):] ** 2 * np.diag(cov)[len(names):]
-    cost = {n: float(np.sqrt(np.mean(held[:, k]))) for k, n in enumerate(considered)}
+    # What each considered parameter alone does to the pairs, net of what the estimates absorb of it.
+    S = identified.sensitivity[[identified.names.index(n) for n in names]] if considered else np.zeros((len(names), 0))
+    net = pair.g[:, : len(names)] @ S - pair.g[:, len(names):]  # (M, C) mm per unit true value
+    cost = {n: float(np.sqrt(np.mean(net[:, k] ** 2)) * identified.prior_std[k]) for k, n in enumerate(considered)}
     return PredictedAccuracy(
         distance_mm=_rms(pair.distance_var(cov)),
         rotation_deg=math.degrees(_rms(pair.rotation_var(cov))),
