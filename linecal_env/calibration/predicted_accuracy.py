@@ -70,8 +70,9 @@ class PredictedAccuracy:
     ``joint_zero_only_distance_mm``: relative distance when only the joint zeros are entered
     (the other estimates' effect stays as a bias). ``held_cost_mm``: per considered parameter,
     what its prior std alone does to the relative distances, net of what the estimates absorb of
-    it (dd3 beside a fitted dd2 costs nothing), largest first. ``poses``/``pairs``/``seed``: the random design. ``parameters``: the estimates,
-    ``considered``: the parameters held or not estimated whose priors went in.
+    it (dd3 beside a fitted dd2 costs nothing), largest first. ``poses``/``pairs``/``seed``: the
+    random design. ``parameters``: the estimates, ``considered``: the parameters held or not
+    estimated whose priors went in.
     ``correction_distance_mm`` / ``correction_rotation_deg``: what the correction changes.
     """
 
