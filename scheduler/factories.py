@@ -79,14 +79,10 @@ def campaign_noise(config: RunConfig, backend: Backend) -> NoiseModel:
     decimals, HSES's encoder pulses) adds each joint's rounding, step²/12, to its variance, so
     the sigmas are then per joint.
     """
-    ratio, repeatability = config.fusion.target_std_ratio, backend.joint_repeatability_rad()
     resolution = capability(backend, JointResolution)
-    steps = np.zeros(6) if resolution is None else np.asarray(resolution.joint_resolution_rad(), dtype=float)
-    if not np.any(steps > 0):
-        noise = NoiseModel.for_fused_readings(backend.reading_repeatability(), ratio, repeatability)
-    else:
-        per_joint = tuple(np.broadcast_to(np.asarray(repeatability, dtype=float), (6,)))  # each joint its own step
-        noise = NoiseModel.for_fused_readings(backend.reading_repeatability(), ratio, per_joint).with_joint_quantization(steps)
+    noise = NoiseModel.for_campaign(backend.reading_repeatability(), config.fusion.target_std_ratio,
+                                    backend.joint_repeatability_rad(),
+                                    None if resolution is None else resolution.joint_resolution_rad())
     return with_reading_scale(noise, config)
 
 

@@ -333,6 +333,13 @@ def trust_verdict(store: CampaignStore, across: dict | None, result: dict | None
     return {"verdict": verdict, "summary": summary, "reasons": [{"level": lvl, "text": t} for lvl, t in reasons]}
 
 
+def largest_unseen(acc: dict[str, Any], most: int) -> list[tuple[str, float]]:
+    """The ``most`` parameters not estimated that cost the predicted accuracy most (mm of relative
+    distance, largest first; those that cost nothing — under 0.5 µm — left out)."""
+    costs = acc.get("held_cost_mm_rms") or {}
+    return [(n, v) for n, v in costs.items() if v is not None and v >= 5e-4][:most]
+
+
 def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
     """What the predicted accuracy rests on: a warning when the correction is not worth applying,
     and whether most of it is measured or the assumed priors of what the night could not see."""
@@ -345,8 +352,7 @@ def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
         out.append((WARN, f"not worth applying: the correction changes pair distances by {moved:.3f} mm RMS, no more "
                           f"than its own uncertainty ({total:.3f} mm) would"))
     if isinstance(noise, (int, float)) and noise**2 < 0.5 * total**2:
-        costs = acc.get("held_cost_mm_rms") or {}
-        top = ", ".join(f"{n} {v:.2f} mm" for n, v in list(costs.items())[:4] if v is not None)
+        top = ", ".join(f"{n} {v:.2f} mm" for n, v in largest_unseen(acc, 4))
         out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly what the night could not see "
                           f"({top}; assumed priors, not measured; the data alone would give {noise:.3f} mm): estimate "
                           "them (poses off the line, identification.params) or state their priors "

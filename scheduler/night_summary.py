@@ -38,6 +38,7 @@ from linecal_env.calibration.result_file import (
 from linecal_env.identification.result import display_value
 from linecal_env.kinematic_errors import DH_GROUPS, LASER_NAMES, parameter_unit
 from linecal_env.robot_config import ConfigError, load_robot
+from scheduler.night_facts import largest_unseen
 
 LENGTH_PREFIXES = ("da", "dd")
 MAX_LOST_LINES = 10  # rejected points listed one by one; the report has them all
@@ -158,7 +159,7 @@ def _accuracy_line(block: Any) -> str:
     noise = block.get("relative_distance_mm_rms_noise_only")
     if noise is not None:
         text += f"; the noise alone {noise:.3f} mm"
-    costs = [(n, v) for n, v in (block.get("held_cost_mm_rms") or {}).items() if v is not None and v >= 5e-4][:3]
+    costs = largest_unseen(block, 3)
     if costs:
         text += "; largest unseen: " + ", ".join(f"{n} {v:.3f} mm" for n, v in costs)
     text += ")"

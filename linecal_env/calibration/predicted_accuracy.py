@@ -227,16 +227,16 @@ def planned_accuracy(robot: RobotModel, plan: PlanResult, n_poses: int = DEFAULT
                      seed: int = DEFAULT_SEED) -> PredictedAccuracy:
     """:func:`predicted_accuracy` of a planned design (:func:`~linecal_env.identification.plan.predict`):
     what a night of it would predict for itself, its estimates at zero."""
-    if plan.total_covariance is None or plan.noise_covariance is None or plan.considered is None:
+    total = plan.total_covariance
+    if total is None or plan.noise_covariance is None or plan.considered is None:
         raise ValueError("the plan has no covariance with priors (linecal_env.identification.plan.predict makes one)")
     c = plan.considered
     identified = IdentifiedParameters(
         method="plan", robot=robot.name, data=plan.description, source="plan", names=plan.names,
-        values=np.zeros(len(plan.names)), std=np.sqrt(np.clip(np.diag(plan.total_covariance), 0.0, None)),
-        correlation=correlation_matrix(plan.total_covariance), considered=c.names,
+        values=np.zeros(len(plan.names)), std=np.sqrt(np.clip(np.diag(total), 0.0, None)),
+        correlation=correlation_matrix(total), considered=c.names,
         prior_std=np.asarray(c.prior_std, dtype=float), sensitivity=np.asarray(c.sensitivity, dtype=float),
-        noise_std=np.sqrt(np.clip(np.diag(plan.noise_covariance), 0.0, None)),
-        noise_correlation=correlation_matrix(plan.noise_covariance))
+        noise_std=np.asarray(plan.predicted_std, dtype=float), noise_correlation=correlation_matrix(plan.noise_covariance))
     return predicted_accuracy(robot, identified, n_poses, seed)
 
 

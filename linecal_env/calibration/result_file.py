@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from linecal_env.identification.result import IdentificationResult
+from linecal_env.identification.result import ConsideredParameters, IdentificationResult, api_value
+from linecal_env.identification.uncertainty import covariance_from
 from linecal_env.kinematic_errors import ANGULAR_PARAMETERS, PARAMETER_NAMES, KinematicErrors, parameter_unit
 from linecal_env.yaml_io import read_text_file
 
@@ -221,9 +222,7 @@ class IdentifiedParameters:
         if self.noise_std is None or self.noise_correlation is None:
             return self.covariance(names)
         idx = [self.names.index(n) for n in names]
-        corr = np.nan_to_num(self.noise_correlation[np.ix_(idx, idx)])
-        np.fill_diagonal(corr, 1.0)
-        return corr * np.outer(self.noise_std[idx], self.noise_std[idx])
+        return covariance_from(self.noise_std[idx], self.noise_correlation[np.ix_(idx, idx)])
 
     def error_covariance(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
         """Covariance of the corrected model's parameter errors, over ``names`` then :attr:`considered`.
@@ -308,10 +307,10 @@ def load_result_json_text(text: str, source: str) -> IdentifiedParameters:
         if sigma < 0:
             raise ResultFileError(f"{where}.std: {sigma:g} {unit} is negative; a standard deviation is >= 0 (or null)")
         names.append(name)
-        values.append(_to_api(name, value))
-        std.append(_to_api(name, sigma))
+        values.append(api_value(name, value))
+        std.append(api_value(name, sigma))
         if "noise_std" in entry:
-            noise_std.append(_to_api(name, _number(entry.get("noise_std"), f"{where}.noise_std", allow_null=True)))
+            noise_std.append(api_value(name, _number(entry.get("noise_std"), f"{where}.noise_std", allow_null=True)))
         if isinstance(entry.get("status"), str):
             status[name] = entry["status"]
         if isinstance(entry.get("note"), str):
@@ -364,26 +363,14 @@ def _noise_part(doc: dict, names: tuple[str, ...], noise_std: list[float], sourc
 
 def _considered(block: Any, names: tuple[str, ...], source: str) -> dict[str, Any]:
     """``considered``, ``prior_std`` and ``sensitivity`` (API units) from a result's block (see
-    :meth:`~linecal_env.identification.result.ConsideredParameters.to_json`); empty when absent."""
+    :class:`~linecal_env.identification.result.ConsideredParameters`); empty when absent."""
     if block is None:
         return {}
-    where = f"{source}: considered"
     try:
-        columns = [str(n) for n in block["names"]]
-        sens = block["sensitivity"]
-        rows = [str(n) for n in sens["rows"]]
-        matrix = np.array([[np.nan if v is None else float(v) for v in row] for row in sens["matrix"]], dtype=float)
-        prior = np.array([_to_api(n, float(block["prior_std"][n])) for n in columns])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ResultFileError(f"{where}: expected names, prior_std and sensitivity {{rows, columns, matrix}} ({exc})") from None
-    unknown = [n for n in columns if n not in PARAMETER_NAMES]
-    if unknown or sorted(rows) != sorted(names) or matrix.shape != (len(rows), len(columns)):
-        raise ResultFileError(f"{where}: its names and sensitivity rows must match the estimates ({len(names)}) "
-                              f"and its columns the considered parameters; got {matrix.shape}")
-    factor = np.array([[_to_api(r, 1.0) / _to_api(c, 1.0) for c in columns] for r in rows])
-    order = [rows.index(n) for n in names]
-    return {"considered": tuple(columns), "prior_std": prior,
-            "sensitivity": np.nan_to_num(matrix * factor)[order]}
+        c = ConsideredParameters.from_json(block, names)
+    except ValueError as exc:
+        raise ResultFileError(f"{source}: considered: {exc}") from None
+    return {"considered": c.names, "prior_std": c.prior_std, "sensitivity": c.sensitivity}
 
 
 @dataclass(frozen=True)
@@ -492,8 +479,3 @@ def _number(value: Any, where: str, allow_null: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ResultFileError(f"{where}: expected a finite number, got {value!r}")
     return float(value)
-
-
-def _to_api(name: str, value: float) -> float:
-    """Display units (deg, mm) → API units (rad, mm)."""
-    return math.radians(value) if name in ANGULAR_PARAMETERS else value

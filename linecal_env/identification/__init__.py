@@ -37,14 +37,15 @@ from linecal_env.robot_model import RobotModel
 #: The estimators by name: the constraint method (default), the thesis's psi method, and the
 #: psi method with the 9-parameter laser variant of its stage 1.
 EstimatorName = Literal["constraint", "thesis", "thesis_laser"]
-#: ``(robot, data, names, noise) -> result``; ``names`` and ``noise`` are the constraint
-#: method's (the thesis's method estimates its own parameters, from psi alone).
-Estimator = Callable[[RobotModel, DataSet, Sequence[str], NoiseModel], IdentificationResult]
+#: ``(robot, data, names, noise, priors) -> result``; ``names``, ``noise`` and ``priors`` are the
+#: constraint method's (the thesis's method estimates its own parameters, from psi alone).
+Estimator = Callable[[RobotModel, DataSet, Sequence[str], NoiseModel, ParameterPriors], IdentificationResult]
 
 ESTIMATORS: dict[str, Estimator] = {
-    "constraint": lambda robot, data, names, noise: identify(robot, data, names, noise, FitOptions()),
-    "thesis": lambda robot, data, names, noise: identify_thesis(robot, data),
-    "thesis_laser": lambda robot, data, names, noise: identify_thesis(robot, data, laser_offsets=True),
+    "constraint": lambda robot, data, names, noise, priors: identify(robot, data, names, noise,
+                                                                     FitOptions(priors=priors)),
+    "thesis": lambda robot, data, names, noise, priors: identify_thesis(robot, data),
+    "thesis_laser": lambda robot, data, names, noise, priors: identify_thesis(robot, data, laser_offsets=True),
 }
 ESTIMATOR_NAMES: tuple[str, ...] = get_args(EstimatorName)  # tests check ESTIMATORS has exactly these
 
@@ -56,9 +57,7 @@ def estimate(method: str, robot: RobotModel, data: DataSet, names: Sequence[str]
     estimator = ESTIMATORS.get(method)
     if estimator is None:
         raise ValueError(f"unknown identification method {method!r}; choose from {', '.join(ESTIMATOR_NAMES)}")
-    if method == "constraint" and priors is not None:
-        return identify(robot, data, names, noise or NoiseModel(), FitOptions(priors=priors))
-    return estimator(robot, data, names, noise or NoiseModel())
+    return estimator(robot, data, names, noise or NoiseModel(), priors or ParameterPriors())
 
 __all__ = [
     "BoxSpec",

@@ -93,7 +93,7 @@ def identify(
     # At the nominal geometry: errors already in the model (an earlier export's laser tilt) make
     # directions visible to second order only (J6 through a tilted beam), and what the user is
     # told to enter must not depend on where the fit started.
-    nominal = ConstraintModel(robot.nominal(), data, names, noise)
+    nominal = full if robot.errors is None else ConstraintModel(robot.nominal(), data, names, noise)
     start = analyse(*nominal.jacobian_blocks(x_full, design=True), names, options.rtol, limit,
                     nominal.scale_direction(x_full))
     active, reasons, aliases = start.identifiable, dict(start.reasons), dict(start.aliases)

@@ -44,7 +44,14 @@ import numpy as np
 from scipy import stats
 
 from linecal_env.identification.dataset import DataSet
-from linecal_env.identification.result import IdentificationResult, display_value, json_number
+from linecal_env.identification.result import (
+    ConsideredParameters,
+    IdentificationResult,
+    api_value,
+    display_value,
+    json_number,
+)
+from linecal_env.identification.uncertainty import covariance_from
 from linecal_env.kinematic_errors import parameter_unit
 
 DEFAULT_FALSE_REJECTION = 1e-3  # probability that a healthy set is rejected, per set and round
@@ -86,19 +93,14 @@ class SetEstimate:
     @classmethod
     def from_result(cls, set_id: int, result: IdentificationResult) -> SetEstimate:
         std = np.asarray(result.std, dtype=float)
-        corr = np.nan_to_num(np.asarray(result.correlation, dtype=float))
-        if corr.shape == (len(std), len(std)):
-            np.fill_diagonal(corr, 1.0)
-            cov = corr * np.outer(std, std)
-        else:
-            cov = np.diag(std**2)
+        square = np.shape(result.correlation) == (len(std), len(std))
         c = result.considered
         return cls(
             set_id,
             {n: float(v) for n, v in zip(result.names, result.values)},
             {n: float(s) for n, s in zip(result.names, std)},
             "" if result.converged else f"fit did not converge: {result.message}",
-            cov,
+            result.covariance() if square else np.diag(std**2),
             *(() if c is None else (c.names, np.asarray(c.prior_std, dtype=float), np.asarray(c.sensitivity, dtype=float),
                                     result.noise_covariance())),
         )
@@ -106,44 +108,20 @@ class SetEstimate:
     @classmethod
     def from_json(cls, set_id: int, result: dict[str, Any]) -> SetEstimate:
         """From an :meth:`IdentificationResult.to_json` dict (degrees, mm)."""
-        from linecal_env.kinematic_errors import ANGULAR_PARAMETERS
-
-        def api(n: str, v: float) -> float:
-            return math.radians(v) if n in ANGULAR_PARAMETERS else float(v)
-
         est = result.get("estimates", {})
         names = [n for n, e in est.items() if e.get("value") is not None and e.get("std") is not None]
-        values = {n: api(n, est[n]["value"]) for n in names}
-        std = {n: api(n, est[n]["std"]) for n in names}
-        cov = None
-        corr = result.get("correlation") or {}
-        if corr.get("names") and set(names) <= set(corr["names"]):
-            idx = [corr["names"].index(n) for n in names]
-            R = np.array([[np.nan if v is None else v for v in row] for row in corr["matrix"]], dtype=float)[np.ix_(idx, idx)]
-            R = np.nan_to_num(R)
-            np.fill_diagonal(R, 1.0)
-            s = np.array([std[n] for n in names])
-            cov = R * np.outer(s, s)
+        values = {n: api_value(n, est[n]["value"]) for n in names}
+        std = {n: api_value(n, est[n]["std"]) for n in names}
+        cov = _covariance_json(result.get("correlation"), names, [std[n] for n in names])
         error = "" if result.get("converged", True) else f"fit did not converge: {result.get('message', '')}"
         block = result.get("considered")
         if not (isinstance(block, dict) and cov is not None):
             return cls(set_id, values, std, error, cov)
-        columns = list(block["names"])
-        rows = list(block["sensitivity"]["rows"])
-        matrix = np.array(block["sensitivity"]["matrix"], dtype=float)
-        sens = np.array([[matrix[rows.index(n), j] * api(n, 1.0) / api(c, 1.0) for j, c in enumerate(columns)]
-                         for n in names]).reshape(len(names), len(columns))
-        prior = np.array([api(c, block["prior_std"][c]) for c in columns])
-        noise = None
-        ncorr = result.get("noise_correlation") or {}
-        if ncorr.get("names") and set(names) <= set(ncorr["names"]):
-            idx = [ncorr["names"].index(n) for n in names]
-            R = np.nan_to_num(np.array([[np.nan if v is None else v for v in row] for row in ncorr["matrix"]],
-                                       dtype=float)[np.ix_(idx, idx)])
-            np.fill_diagonal(R, 1.0)
-            s = np.array([api(n, est[n]["noise_std"]) for n in names])
-            noise = R * np.outer(s, s)
-        return cls(set_id, values, std, error, cov, tuple(columns), prior, np.nan_to_num(sens), noise)
+        c = ConsideredParameters.from_json(block, list(est))
+        rows = [list(est).index(n) for n in names]
+        noise = _covariance_json(result.get("noise_correlation"), names,
+                                 [api_value(n, est[n]["noise_std"]) for n in names])
+        return cls(set_id, values, std, error, cov, c.names, c.prior_std, c.sensitivity[rows], noise)
 
     def covariance_of(self, names: Sequence[str]) -> np.ndarray:
         """Covariance (len(names),)² of the named estimates (rad, mm)."""
@@ -251,6 +229,17 @@ class ConsistencyTest:
             "parameters": {g.name: g.to_json() for g in self.gaps},
             "note": self.note,
         }
+
+
+def _covariance_json(block: Any, names: Sequence[str], std: Sequence[float]) -> np.ndarray | None:
+    """The covariance of ``names`` from a result's ``{names, matrix}`` correlation block and their
+    std (API units); None when the block does not cover them."""
+    block = block or {}
+    if not (block.get("names") and set(names) <= set(block["names"])):
+        return None
+    idx = [block["names"].index(n) for n in names]
+    R = np.array([[np.nan if v is None else v for v in row] for row in block["matrix"]], dtype=float)[np.ix_(idx, idx)]
+    return covariance_from(np.asarray(std, dtype=float), R)
 
 
 def consistency_test(

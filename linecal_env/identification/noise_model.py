@@ -119,6 +119,24 @@ class NoiseModel:
             raise ValueError(f"target_std_ratio must be a finite number > 0, got {target_std_ratio!r}")
         return cls(screen_mm=ratio * max(sx, sz), cross_angle_rad=ratio * sg / math.sqrt(2.0), joint_rad=joint_rad)
 
+    @classmethod
+    def for_campaign(
+        cls,
+        per_frame: tuple[float, float, float],
+        target_std_ratio: float,
+        joint_rad: float,
+        joint_step_rad: np.ndarray | None = None,
+    ) -> NoiseModel:
+        """The noise a campaign's fits are weighted with: :meth:`for_fused_readings` with the
+        joints' repeatability ``joint_rad``, plus, when the controller reports its joints in steps
+        (``joint_step_rad`` (6,) rad; zeros or None: no steps), each joint's rounding — the sigmas
+        are then per joint."""
+        steps = np.zeros(6) if joint_step_rad is None else np.asarray(joint_step_rad, dtype=float)
+        if not np.any(steps > 0):
+            return cls.for_fused_readings(per_frame, target_std_ratio, joint_rad)
+        per_joint = tuple(np.broadcast_to(np.asarray(joint_rad, dtype=float), (6,)))  # each joint its own step
+        return cls.for_fused_readings(per_frame, target_std_ratio, per_joint).with_joint_quantization(steps)
+
     @staticmethod
     def quantization_sigma(step_rad) -> float:
         """σ (rad) of rounding to ``step_rad`` (a number or one step per joint; the largest

@@ -55,12 +55,22 @@ class PlanResult:
     data: DataSet | None = field(default=None, repr=False, compare=False)
     scale_seen: bool | None = None  # does the design see the overall length scale (poses off the line)?
     n_off_line: int = 0
-    # With the priors of what the design does not estimate (considered parameters, .priors): the
-    # std (P,) and covariance (P, P) a night of this design would report, and those parameters.
-    total_std: np.ndarray | None = None
-    total_covariance: np.ndarray | None = field(default=None, repr=False, compare=False)
+    # The noise's covariance (P, P: ``predicted_std``'s) and what the design does not estimate
+    # (considered parameters with their priors, .priors): together what a night would report.
     noise_covariance: np.ndarray | None = field(default=None, repr=False, compare=False)
     considered: ConsideredParameters | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def total_covariance(self) -> np.ndarray | None:
+        """The covariance (P, P) a night of this design would report: noise and priors."""
+        if self.noise_covariance is None or self.considered is None:
+            return None
+        return self.noise_covariance + self.considered.covariance()
+
+    @property
+    def total_std(self) -> np.ndarray | None:
+        total = self.total_covariance
+        return None if total is None else np.sqrt(np.clip(np.diag(total), 0.0, None))
 
     def requested_order(self) -> tuple[str, ...]:
         """The identifiable and the held parameters, in the order of the parameter list."""
@@ -76,10 +86,11 @@ class PlanResult:
         return STATUS_WEAK if display_value(name, self.std_of(name)) > WEAK_STD[parameter_unit(name)] else STATUS_OK
 
     def table(self) -> str:
-        total = self.total_std is not None
+        total_std = self.total_std
+        total = total_std is not None
         lines = [f"{'name':<10} {'predicted std':>14}" + (f" {'with priors':>12}" if total else "") + "  unit  status"]
         for k, n in enumerate(self.names):
-            extra = f" {display_value(n, float(self.total_std[k])):>12.5f}" if self.total_std is not None else ""
+            extra = f" {display_value(n, float(total_std[k])):>12.5f}" if total_std is not None else ""
             lines.append(f"{n:<10} {display_value(n, float(self.predicted_std[k])):>14.5f}{extra}  "
                          f"{parameter_unit(n):<4}  {self.status(n)}")
         dash = f" {'-':>12}" if total else ""
@@ -104,13 +115,14 @@ class PlanResult:
         return "held" if name in self.held else "-"
 
     def to_json(self) -> dict[str, Any]:
+        total_std = self.total_std
         return {
             "plan": self.description,
             "predicted": {
                 n: {
                     "std": json_number(display_value(n, float(self.predicted_std[k]))),
-                    **({} if self.total_std is None else
-                       {"std_with_priors": json_number(display_value(n, float(self.total_std[k])))}),
+                    **({} if total_std is None else
+                       {"std_with_priors": json_number(display_value(n, float(total_std[k])))}),
                     "unit": parameter_unit(n),
                     "status": self.status(n),
                 }
@@ -146,7 +158,6 @@ def predict(
     reduced = ConstraintModel(robot, data, ident.identifiable, noise)
     cov = unscaled_covariance(*reduced.jacobian_blocks(reduced.initial_vector(), design=True))
     considered = considered_parameters(reduced, reduced.initial_vector(), priors or ParameterPriors())
-    total = cov + considered.covariance()
     return PlanResult(
         names=ident.identifiable,
         predicted_std=np.sqrt(np.clip(np.diag(cov), 0.0, None)),
@@ -161,8 +172,6 @@ def predict(
         data=data,
         scale_seen=ident.scale_seen,
         n_off_line=int(data.off_line.sum()),
-        total_std=np.sqrt(np.clip(np.diag(total), 0.0, None)),
-        total_covariance=total,
         noise_covariance=cov,
         considered=considered,
     )

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from linecal_env.atomic_files import write_text_atomically
-from linecal_env.kinematic_errors import ANGULAR_PARAMETERS, KinematicErrors, parameter_unit
+from linecal_env.identification.uncertainty import covariance_from
+from linecal_env.kinematic_errors import ANGULAR_PARAMETERS, PARAMETER_NAMES, KinematicErrors, parameter_unit
 
 STATUS_OK = "ok"
 STATUS_WEAK = "weak"  # identifiable, but coarser than WEAK_STD
@@ -76,6 +78,28 @@ class ConsideredParameters:
         if self.backlash_std is not None:
             out = out + np.diag(np.asarray(self.backlash_std, dtype=float) ** 2)
         return out
+
+    @classmethod
+    def from_json(cls, block: Any, estimated: Sequence[str]) -> ConsideredParameters:
+        """Inverse of :meth:`to_json`, the sensitivity's rows in the order of ``estimated`` (which
+        must be its rows); ValueError says what is missing or does not fit."""
+        try:
+            columns = tuple(str(n) for n in block["names"])
+            sens = block["sensitivity"]
+            rows = [str(n) for n in sens["rows"]]
+            matrix = np.array([[np.nan if v is None else float(v) for v in row] for row in sens["matrix"]], dtype=float)
+            prior = np.array([api_value(n, float(block["prior_std"][n])) for n in columns])
+            backlash = block.get("backlash_std") or {}
+            backlash_std = np.array([api_value(n, float(backlash.get(n, 0.0))) for n in estimated])
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ValueError(f"expected names, prior_std and sensitivity {{rows, columns, matrix}} ({exc})") from None
+        unknown = [n for n in columns if n not in PARAMETER_NAMES]
+        if unknown or sorted(rows) != sorted(estimated) or matrix.shape != (len(rows), len(columns)):
+            raise ValueError(f"its sensitivity rows must be the {len(estimated)} estimates and its columns the "
+                             f"considered parameters; got {matrix.shape} for {unknown or 'known'} names")
+        order = [rows.index(n) for n in estimated]
+        to_api = np.array([[1.0 / display_scale(r, c) for c in columns] for r in estimated])
+        return cls(columns, prior, np.nan_to_num(matrix[order]) * to_api, backlash_std)
 
     def to_json(self, estimated: tuple[str, ...]) -> dict[str, Any]:
         """Degrees and mm: ``prior_std`` per name, ``sensitivity`` rows = ``estimated``."""
@@ -158,17 +182,13 @@ class IdentificationResult:
 
     def covariance(self) -> np.ndarray:
         """The reported covariance (P, P) from ``std`` and ``correlation`` (rad², mm², ...)."""
-        corr = np.nan_to_num(np.asarray(self.correlation, dtype=float))
-        np.fill_diagonal(corr, 1.0)
-        return corr * np.outer(self.std, self.std)
+        return covariance_from(self.std, self.correlation)
 
     def noise_covariance(self) -> np.ndarray:
         """The measurement noise's part of :meth:`covariance` (without the considered parameters)."""
         if self.noise_std is None or self.noise_correlation is None:
             return self.covariance()
-        corr = np.nan_to_num(np.asarray(self.noise_correlation, dtype=float))
-        np.fill_diagonal(corr, 1.0)
-        return corr * np.outer(self.noise_std, self.noise_std)
+        return covariance_from(self.noise_std, self.noise_correlation)
 
     def errors(self) -> KinematicErrors:
         """The estimates as :class:`KinematicErrors` (held parameters at zero)."""
@@ -292,6 +312,11 @@ class IdentificationResult:
 def display_value(name: str, value: float) -> float:
     """API units → display units: degrees for angles, mm for lengths."""
     return math.degrees(value) if name in ANGULAR_PARAMETERS else value
+
+
+def api_value(name: str, value: float) -> float:
+    """Display units → API units: radians for angles, mm for lengths."""
+    return math.radians(value) if name in ANGULAR_PARAMETERS else value
 
 
 def display_scale(row: str, column: str) -> float:

@@ -117,6 +117,15 @@ def correlation_matrix(covariance: np.ndarray) -> np.ndarray:
         return covariance / np.outer(d, d)
 
 
+def covariance_from(std: np.ndarray, correlation: np.ndarray) -> np.ndarray:
+    """Covariance from std (P,) and a correlation matrix (P, P); an unknown (NaN) correlation
+    counts as zero, the diagonal as one."""
+    corr = np.nan_to_num(np.asarray(correlation, dtype=float))
+    np.fill_diagonal(corr, 1.0)
+    s = np.asarray(std, dtype=float)
+    return corr * np.outer(s, s)
+
+
 def consider_sensitivity(J_model: np.ndarray, J_nuisance: np.ndarray, J_considered: np.ndarray) -> np.ndarray:
     """``S`` (P, C): how much each estimate moves per unit true value of each considered parameter.
 

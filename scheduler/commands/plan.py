@@ -87,6 +87,7 @@ from scheduler.commands.options import (
     robot_from_argument,
 )
 from scheduler.errors import CliError
+from scheduler.run_config import FusionSpec
 
 SCENARIOS = ("thesis",)
 BOX_MARGIN_MM = 300.0  # default box: this far beyond the end of the line
@@ -100,8 +101,6 @@ DEFAULT_SCREEN_SEPARATION_MM = 150.0
 # reading itself lands, the night fits the offsets around it).
 SCREEN_MARGIN_MM = _MARGIN_MM
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
-#: The campaign's fusion stops at this fraction of one frame's std (scheduler.run_config.FusionSpec).
-FUSED_STD_RATIO = 0.5
 #: NoiseModel fields that are priors of calibration inputs, not measurement noise: N sets
 #: repeat the measurements, never the target the cameras were calibrated with.
 SET_INDEPENDENT_NOISE = ("reading_scale_rel", "reading_scale_camera_rel")
@@ -224,16 +223,10 @@ class CellData:
         return NoiseModel(screen_mm=max(sx, sz), cross_angle_rad=sg, joint_rad=self.joint_repeatability_rad)
 
     def fit_noise(self) -> NoiseModel:
-        """The noise the night's fit is weighted with (:func:`scheduler.factories.campaign_noise`):
-        readings fused to :data:`FUSED_STD_RATIO` of a frame's std, the joints' repeatability and
-        the controller's quantization."""
-        steps = np.asarray(self.joint_resolution_rad, dtype=float)
-        if not np.any(steps > 0):
-            return NoiseModel.for_fused_readings(self.reading_repeatability, FUSED_STD_RATIO,
-                                                 self.joint_repeatability_rad)
-        per_joint = tuple(np.full(6, self.joint_repeatability_rad))
-        noise = NoiseModel.for_fused_readings(self.reading_repeatability, FUSED_STD_RATIO, per_joint)
-        return noise.with_joint_quantization(steps)
+        """The noise the night's fit is weighted with (:func:`scheduler.factories.campaign_noise`,
+        the run config's default fusion)."""
+        return NoiseModel.for_campaign(self.reading_repeatability, FusionSpec().target_std_ratio,
+                                       self.joint_repeatability_rad, self.joint_resolution_rad)
 
 
 def _bad_config(option: str, exc: Exception) -> CliError:
