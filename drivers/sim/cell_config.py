@@ -291,6 +291,15 @@ class CellConfig(StrictModel):
             return float(self.robot.base_height_mm)
         return KNOWN_BASE_HEIGHTS_MM[Path(self.robot.name).stem]
 
+    def reading_repeatability(self) -> tuple[float, float, float]:
+        """1-sigma of one frame's reading (x mm, z mm, gamma rad), the worse camera's."""
+        r = self.readings
+        return (max(r.noise_mm), max(r.noise_mm), float(np.radians(max(r.noise_gamma_deg))))
+
+    def joint_repeatability_rad(self) -> float:
+        """RMS over the joints of the configured stop-to-stop scatter (rad)."""
+        return float(np.sqrt(np.mean(np.square(np.radians(self.motion.repeatability_deg)))))
+
     def with_overrides(self, overrides: dict[str, Any]) -> CellConfig:
         """A copy with nested keys replaced, e.g. ``{"cameras": {"width": 320}}``; validated."""
         data = deep_merge(self.model_dump(exclude_unset=False), overrides)
@@ -346,6 +355,33 @@ def controller_robot(config: CellConfig) -> RobotModel:
         tool = config.robot.tool
         robot = robot.with_tool(pose_to_matrix(np.concatenate([tool.xyz, np.radians(tool.wpr)])))
     return robot.without_limits() if config.robot.ignore_joint_limits else robot
+
+
+def nominal_and_home(config: CellConfig, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """The cell's nominal joints (rad: the pose the box is placed for, from ``box.placement``)
+    and home joints (``robot.home_joints_deg``, else the nominal ones) for the controller model
+    ``robot``; ConfigError names the file and key when one is missing, unreachable or outside
+    the joint limits."""
+    where = config.source_path or "cell config"
+    box, home_cfg = config.box, joints_rad(config.robot.home_joints_deg)
+    if box.placement == "nominal_joints":
+        nominal = placement_value(joints_rad(box.nominal_joints_deg), where, "nominal_joints_deg", box.placement)
+    elif box.placement == "nominal_tool":
+        tool = placement_value(box.nominal_tool, where, "nominal_tool", box.placement)
+        solutions = robot.ik(pose_to_matrix(np.concatenate([tool.xyz, np.radians(tool.wpr)])), q_ref=home_cfg)
+        if len(solutions) == 0:
+            raise ConfigError(f"{where}: box.nominal_tool: the pose has no IK solution inside the joint limits")
+        nominal = solutions[0]
+    else:
+        if home_cfg is None:
+            raise ConfigError(f"{where}: robot.home_joints_deg: needed with box.placement 'explicit'")
+        nominal = home_cfg
+    home = nominal if home_cfg is None else home_cfg
+    for name, q in (("the nominal pose", nominal), ("robot.home_joints_deg", home)):
+        lo, hi = robot.joint_limits.T
+        if np.any(q < lo) or np.any(q > hi):
+            raise ConfigError(f"{where}: {name} {np.round(np.degrees(q), 3).tolist()} deg is outside the joint limits")
+    return nominal, home
 
 
 _T = TypeVar("_T")

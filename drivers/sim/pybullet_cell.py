@@ -50,7 +50,13 @@ from drivers.sim.box_bodies import BoxBodies
 from drivers.sim.box_layout import BoxLayout
 from drivers.sim.camera_images import CrossImager, CrossView
 from drivers.sim.cameras import ScreenCamera
-from drivers.sim.cell_config import CellConfig, controller_robot, joints_rad, load_cell_config, placement_value
+from drivers.sim.cell_config import (
+    CellConfig,
+    controller_robot,
+    load_cell_config,
+    nominal_and_home,
+    placement_value,
+)
 from drivers.sim.clock import MotionTiming, SimClock
 from drivers.sim.controller import EmulatedController
 from drivers.sim.disturbances import Backlash, JointNoise, Vibration
@@ -109,7 +115,7 @@ class PyBulletCell(Backend):
         self.robot: RobotModel = controller_robot(config)
         self.errors = config.kinematic_errors()
         self.true_robot: RobotModel = self.robot.nominal().with_errors(self.errors)
-        self._nominal_joints, self.home_joints = self._nominal_and_home(where)
+        self._nominal_joints, self.home_joints = nominal_and_home(config, self.robot)
         try:
             self.layout = BoxLayout.from_config(config.box)
         except ValueError as exc:
@@ -132,28 +138,6 @@ class PyBulletCell(Backend):
         self.reset(seed=config.seed)
 
     # -- construction -----------------------------------------------------------------------
-    def _nominal_and_home(self, where: str) -> tuple[np.ndarray, np.ndarray]:
-        box, home_cfg = self.config.box, joints_rad(self.config.robot.home_joints_deg)
-        if box.placement == "nominal_joints":
-            nominal = placement_value(joints_rad(box.nominal_joints_deg), where, "nominal_joints_deg", box.placement)
-        elif box.placement == "nominal_tool":
-            tool = placement_value(box.nominal_tool, where, "nominal_tool", box.placement)
-            T = pose_to_matrix(np.concatenate([tool.xyz, np.radians(tool.wpr)]))
-            solutions = self.robot.ik(T, q_ref=home_cfg)
-            if len(solutions) == 0:
-                raise ConfigError(f"{where}: box.nominal_tool: the pose has no IK solution inside the joint limits")
-            nominal = solutions[0]
-        else:
-            if home_cfg is None:
-                raise ConfigError(f"{where}: robot.home_joints_deg: needed with box.placement 'explicit'")
-            nominal = home_cfg
-        home = nominal if home_cfg is None else home_cfg
-        for name, q in (("the nominal pose", nominal), ("robot.home_joints_deg", home)):
-            lo, hi = self.robot.joint_limits.T
-            if np.any(q < lo) or np.any(q > hi):
-                raise ConfigError(f"{where}: {name} {np.round(np.degrees(q), 3).tolist()} deg is outside the joint limits")
-        return nominal, home
-
     def _box_pose(self) -> np.ndarray:
         box = self.config.box
         if box.placement == "explicit":
@@ -413,8 +397,7 @@ class PyBulletCell(Backend):
 
     def reading_repeatability(self) -> tuple[float, float, float]:
         """1-sigma of one frame's reading (x mm, z mm, gamma rad), the worse camera's."""
-        r = self.config.readings
-        return (max(r.noise_mm), max(r.noise_mm), float(np.radians(max(r.noise_gamma_deg))))
+        return self.config.reading_repeatability()
 
     @_serialised
     def idle(self, seconds: float) -> None:
@@ -423,7 +406,7 @@ class PyBulletCell(Backend):
 
     def joint_repeatability_rad(self) -> float:
         """RMS over the joints of the configured stop-to-stop scatter (rad)."""
-        return float(np.sqrt(np.mean(np.square(np.radians(self.config.motion.repeatability_deg)))))
+        return self.config.joint_repeatability_rad()
 
     @_serialised
     def reconnect(self) -> None:

@@ -70,8 +70,7 @@ from linecal_env.identification.parameter_sets import KEYWORDS
 from linecal_env.identification.plan import PlanResult, predict, predict_line_plan, side_by_side
 from linecal_env.line_plan import LinePlan, UnplannableLineError
 from linecal_env.nominal_spread import RollSpread, nominal_spread
-from linecal_env.off_line import DEFAULT_HALF_FIELD_MM, OffLineError, OffLinePoses, ScreenField
-from linecal_env.off_line import SCREEN_MARGIN_MM as _MARGIN_MM
+from linecal_env.off_line import DEFAULT_HALF_FIELD_MM, SCREEN_MARGIN_MM, OffLineError, OffLinePoses, ScreenField
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import matrix_to_pose, pose_to_matrix
 from linecal_env.thesis_scenario import TABLE_4_1_LINE
@@ -95,11 +94,7 @@ MAX_POINTS = 500  # poses per roll (a run config's line has at most as many)
 MAX_SETS = 10_000  # as many as a run config may ask for (scheduler.run_config.MAX_SETS)
 MAX_LINE_LENGTH_MM = 10_000.0
 MAX_BOX_DISTANCE_MM = 20_000.0
-DEFAULT_SCREEN_HALF_MM = DEFAULT_HALF_FIELD_MM  # the EO-5012's field on the shipped cells' screens: 50 mm x 37.5 mm
 DEFAULT_SCREEN_SEPARATION_MM = 150.0
-# An offset leaves this much of the field: the cross's arms need some of it (where the nominal
-# reading itself lands, the night fits the offsets around it).
-SCREEN_MARGIN_MM = _MARGIN_MM
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
 #: NoiseModel fields that are priors of calibration inputs, not measurement noise: N sets
 #: repeat the measurements, never the target the cameras were calibrated with.
@@ -237,7 +232,7 @@ def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | 
     """A simulated cell's robot, tool, nominal pose, box and repeatabilities, as
     :class:`drivers.sim.pybullet_cell.PyBulletCell` builds them (without PyBullet);
     ``robot_text`` / ``tool`` replace its ``robot.name`` / ``robot.tool``."""
-    from drivers.sim.cell_config import ConfigError, controller_robot, joints_rad, load_cell_config
+    from drivers.sim.cell_config import ConfigError, controller_robot, load_cell_config, nominal_and_home
 
     try:
         config = load_cell_config(Path(name) if Path(name).suffix else name)
@@ -258,19 +253,12 @@ def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | 
             robot = robot.without_limits()
     if tool is not None:
         robot = robot.with_tool(tool)
-    box, home = config.box, joints_rad(config.robot.home_joints_deg)
-    key = f"box.nominal_joints_deg of {where}"
+    box, key = config.box, f"box.nominal_joints_deg of {where}"
     nominal: np.ndarray | None
-    if box.placement == "nominal_joints":
-        nominal = joints_rad(box.nominal_joints_deg)
-    elif box.placement == "nominal_tool" and box.nominal_tool is not None:
-        pose = box.nominal_tool
-        solutions = robot.ik(pose_to_matrix(np.concatenate([pose.xyz, np.radians(pose.wpr)])), q_ref=home)
-        nominal = solutions[0] if len(solutions) else None
-        key = f"box.nominal_tool of {where} (no IK solution inside the joint limits)"
-    else:
-        nominal = home
-        key = f"robot.home_joints_deg of {where} (box.placement explicit)"
+    try:
+        nominal, _ = nominal_and_home(config, robot)
+    except ConfigError as exc:  # --nominal-joints may still give one
+        nominal, key = None, str(exc)
     cameras = config.cameras
     scale = cameras.scale_mm_per_px
     return CellData(
@@ -278,9 +266,8 @@ def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | 
         robot=robot,
         nominal_joints=nominal,
         box=BoxSpec(float(box.distance_mm), float(box.screen_separation_mm)),
-        reading_repeatability=(max(config.readings.noise_mm), max(config.readings.noise_mm),
-                               float(np.radians(max(config.readings.noise_gamma_deg)))),
-        joint_repeatability_rad=float(np.sqrt(np.mean(np.square(np.radians(config.motion.repeatability_deg))))),
+        reading_repeatability=config.reading_repeatability(),
+        joint_repeatability_rad=config.joint_repeatability_rad(),
         joint_resolution_rad=np.zeros(6),
         screen_half_mm=(0.5 * cameras.width * scale, 0.5 * cameras.height * scale),
         nominal_key=key,
@@ -514,7 +501,7 @@ def _screen_half(args: argparse.Namespace, cell_half: tuple[float, float] | None
     if args.screen_half_size is not None:
         x, z = parse_numbers(args.screen_half_size, 2, "--screen-half-size", "25,18.75")
         return float(x), float(z)
-    return DEFAULT_SCREEN_HALF_MM if cell_half is None else cell_half
+    return DEFAULT_HALF_FIELD_MM if cell_half is None else cell_half
 
 
 def _off_line(args: argparse.Namespace, points: int, cell_half: tuple[float, float] | None) -> OffLinePoses | None:
