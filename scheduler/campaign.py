@@ -306,8 +306,7 @@ class Campaign:
         params = self.config.identification.params
         names = DEFAULT_PARAMETERS if params is None else parse_parameter_list(",".join(params))
         backend = self._open_backend()
-        sx, sz, sg = backend.reading_repeatability()
-        noise = NoiseModel(screen_mm=max(sx, sz), cross_angle_rad=sg, joint_rad=backend.joint_repeatability_rad())
+        noise = NoiseModel.for_one_frame(backend.reading_repeatability(), backend.joint_repeatability_rad())
         try:
             box = box_spec(backend)
         except NotImplementedError:  # a real cell without box geometry: branches nearest the nominal pose

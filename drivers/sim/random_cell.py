@@ -247,11 +247,7 @@ def plan_lines(config: CellConfig, robot: RobotModel, lines: Sequence[LineDesign
     from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
 
     q0 = np.radians(_nominal_joints_deg(config))
-    r = config.readings
-    noise = NoiseModel(
-        screen_mm=max(r.noise_mm), cross_angle_rad=math.radians(max(r.noise_gamma_deg)),
-        joint_rad=float(np.sqrt(np.mean(np.square(np.radians(config.motion.repeatability_deg))))),
-    )
+    noise = NoiseModel.for_one_frame(config.reading_repeatability(), config.joint_repeatability_rad())
     box = BoxSpec(distance=config.box.distance_mm, screen2_y=config.box.screen_separation_mm)
     plans = []
     for line in lines:

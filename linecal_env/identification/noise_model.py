@@ -99,6 +99,13 @@ class NoiseModel:
         return bool(np.any(self.joint_sigmas() > 0))
 
     @classmethod
+    def for_one_frame(cls, per_frame: tuple[float, float, float], joint_rad: float) -> NoiseModel:
+        """One frame's noise (x mm, z mm, gamma rad of the worse camera; the joints' repeatability,
+        rad): what the campaign chooses a line's IK branches with."""
+        sx, sz, sg = (float(v) for v in per_frame)
+        return cls(screen_mm=max(sx, sz), cross_angle_rad=sg, joint_rad=float(joint_rad))
+
+    @classmethod
     def for_fused_readings(
         cls,
         per_frame: tuple[float, float, float],

@@ -214,8 +214,7 @@ class CellData:
 
     def branch_noise(self) -> NoiseModel:
         """The noise the campaign chooses the rolls' IK branches with: the per-frame figures."""
-        sx, sz, sg = self.reading_repeatability
-        return NoiseModel(screen_mm=max(sx, sz), cross_angle_rad=sg, joint_rad=self.joint_repeatability_rad)
+        return NoiseModel.for_one_frame(self.reading_repeatability, self.joint_repeatability_rad)
 
     def fit_noise(self) -> NoiseModel:
         """The noise the night's fit is weighted with (:func:`scheduler.factories.campaign_noise`,
