@@ -333,6 +333,13 @@ def trust_verdict(store: CampaignStore, across: dict | None, result: dict | None
     return {"verdict": verdict, "summary": summary, "reasons": [{"level": lvl, "text": t} for lvl, t in reasons]}
 
 
+def correction_uncertainty(acc: dict[str, Any]) -> float:
+    """The estimates' own 1σ on the pair distances (mm), what applying the correction risks; a result
+    written before it was recorded gives its whole predicted error instead."""
+    value = acc.get("correction_uncertainty_mm_rms")
+    return float(value if isinstance(value, (int, float)) else acc["relative_distance_mm_rms"])
+
+
 def largest_unseen(acc: dict[str, Any], most: int) -> list[tuple[str, float]]:
     """The ``most`` parameters not estimated that cost the predicted accuracy most (mm of relative
     distance, largest first; those that cost nothing — under 0.5 µm — left out)."""
@@ -347,10 +354,10 @@ def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
         return []
     total, noise = acc["relative_distance_mm_rms"], acc.get("relative_distance_mm_rms_noise_only")
     out: list[tuple[str, str]] = []
-    moved = acc.get("correction_distance_mm_rms")
-    if isinstance(moved, (int, float)) and not worth_applying(moved, total):
+    moved, sigma = acc.get("correction_distance_mm_rms"), correction_uncertainty(acc)
+    if isinstance(moved, (int, float)) and not worth_applying(moved, sigma):
         out.append((WARN, f"not worth applying: the correction changes pair distances by {moved:.3f} mm RMS, no more "
-                          f"than its own uncertainty ({total:.3f} mm) would"))
+                          f"than its own uncertainty ({sigma:.3f} mm) would"))
     if isinstance(noise, (int, float)) and noise**2 < 0.5 * total**2:
         top = ", ".join(f"{n} {v:.2f} mm" for n, v in largest_unseen(acc, 4))
         out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly what the night could not see "

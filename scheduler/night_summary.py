@@ -38,7 +38,7 @@ from linecal_env.calibration.result_file import (
 from linecal_env.identification.result import display_value
 from linecal_env.kinematic_errors import DH_GROUPS, LASER_NAMES, parameter_unit
 from linecal_env.robot_config import ConfigError, load_robot
-from scheduler.night_facts import largest_unseen
+from scheduler.night_facts import correction_uncertainty, largest_unseen
 
 LENGTH_PREFIXES = ("da", "dd")
 MAX_LOST_LINES = 10  # rejected points listed one by one; the report has them all
@@ -208,8 +208,9 @@ def quality_flags(identified: IdentifiedParameters, doc: dict[str, Any]) -> list
     else:
         flags.append("no weak estimates (every std within 0.1 deg / 0.1 mm)")
     block = doc.get("predicted_accuracy") or {}
-    sigma, moved = block.get("relative_distance_mm_rms"), block.get("correction_distance_mm_rms")
-    if isinstance(sigma, (int, float)) and isinstance(moved, (int, float)) and not worth_applying(moved, sigma):
+    moved = block.get("correction_distance_mm_rms")
+    sigma = correction_uncertainty(block) if isinstance(block.get("relative_distance_mm_rms"), (int, float)) else None
+    if isinstance(sigma, float) and isinstance(moved, (int, float)) and not worth_applying(moved, sigma):
         flags.append(f"NOT worth applying as it is: the correction changes pair distances by {moved:.3f} mm RMS but "
                      f"is itself uncertain by {sigma:.3f} mm (1 sigma), no more than noise would make it (worth "
                      "applying: above 1.4x its uncertainty); re-identify without the weak estimates "

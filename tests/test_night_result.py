@@ -249,7 +249,7 @@ def test_a_correction_no_larger_than_its_uncertainty_is_flagged(nights):
     identified = load_result_json(nights["finished"] / "result.json")
     doc = json.loads((nights["finished"] / "result.json").read_text())
     assert doc["predicted_accuracy"]["correction_distance_mm_rms"] > 0
-    doc["predicted_accuracy"].update(relative_distance_mm_rms=1.0, correction_distance_mm_rms=1.3)
+    doc["predicted_accuracy"].update(correction_uncertainty_mm_rms=1.0, correction_distance_mm_rms=1.3)
     assert any(f.startswith("NOT worth applying") for f in quality_flags(identified, doc))
     doc["predicted_accuracy"].update(correction_distance_mm_rms=3.0)
     assert not any(f.startswith("NOT worth applying") for f in quality_flags(identified, doc))

@@ -55,7 +55,8 @@ MEANING = (
     "(includes the base errors a line cannot see); *_noise_only: the noise's part alone; joint_zero_only_*: "
     "only the joint zeros entered; held_cost_*: each parameter not estimated, its prior alone, net of "
     "what the estimates absorb of it; "
-    "correction_*: how much the correction changes the same pairs (RMS); backlash, repeatability and "
+    "correction_*: how much the correction changes the same pairs (RMS), correction_uncertainty: the "
+    "estimates' own 1-sigma on them (what applying risks); backlash, repeatability and "
     "deflection come on top"
 )
 
@@ -90,15 +91,18 @@ class PredictedAccuracy:
     absolute_orientation_deg: float = math.nan
     joint_zero_only_distance_mm: float = math.nan
     held_cost_mm: dict[str, float] = field(default_factory=dict)
+    correction_sigma_mm: float = math.nan
 
     @property
     def worth_applying(self) -> bool:
         """The correction is clearly more than its uncertainty: its RMS exceeds √2 × its own 1σ.
 
         The correction's mean square is the true correction's plus the estimate's variance; the
-        rule asks for the true part, ``sqrt(correction² − σ²)``, to exceed σ.
+        rule asks for the true part, ``sqrt(correction² − σ²)``, to exceed σ. σ is the estimates'
+        own (``correction_sigma_mm``: noise and the bias of what was not estimated), not the
+        unseen parameters' true values, which stay in the arm whether or not it is applied.
         """
-        return worth_applying(self.correction_distance_mm, self.distance_mm)
+        return worth_applying(self.correction_distance_mm, self.correction_sigma_mm)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -116,6 +120,7 @@ class PredictedAccuracy:
             "considered": list(self.considered),
             "correction_distance_mm_rms": _finite(self.correction_distance_mm),
             "correction_rotation_deg_rms": _finite(self.correction_rotation_deg),
+            "correction_uncertainty_mm_rms": _finite(self.correction_sigma_mm),
             "meaning": MEANING,
         }
 
@@ -162,6 +167,8 @@ def predicted_accuracy(
     cov = identified.error_covariance(names)
     noise = np.zeros_like(cov)
     noise[: len(names), : len(names)] = identified.noise_covariance(names)
+    estimates = np.zeros_like(cov)
+    estimates[: len(names), : len(names)] = cov[: len(names), : len(names)]
     base = corrected.fk(q)
     dp, dw = tool_sensitivity(corrected, q, names + considered)
     pair = _PairSensitivity.of(base, pairs, dp, dw)
@@ -187,6 +194,7 @@ def predicted_accuracy(
         absolute_orientation_deg=math.degrees(_rms(np.einsum("nik,kl,nil->n", dw, cov, dw))),
         joint_zero_only_distance_mm=_rms(zeros_only),
         held_cost_mm=dict(sorted(cost.items(), key=lambda kv: -kv[1])),
+        correction_sigma_mm=_rms(pair.distance_var(estimates)),
     )
 
 
