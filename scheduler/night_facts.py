@@ -347,6 +347,18 @@ def largest_unseen(acc: dict[str, Any], most: int) -> list[tuple[str, float]]:
     return [(n, v) for n, v in costs.items() if v is not None and v >= 5e-4][:most]
 
 
+def tcp_note(acc: dict[str, Any]) -> str | None:
+    """What the figures assume of the TCP (taught on the arm after the calibration is entered)
+    and what the parameters it takes in would cost one taken from a drawing."""
+    costs = {n: v for n, v in (acc.get("tcp_cost_mm_rms") or {}).items() if isinstance(v, (int, float))}
+    if not costs:
+        return None
+    listed = ", ".join(f"{n} {v:.3f} mm" for n, v in costs.items())
+    return (f"for a TCP taught on the arm after the calibration is entered (the controller's TCP teach takes in "
+            f"{', '.join(costs)}, which moves the tool along J6 as a longer tool would and no line sees); with a "
+            f"TCP from a drawing add {listed}")
+
+
 def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
     """What the predicted accuracy rests on: a warning when the correction is not worth applying,
     and whether most of it is measured or the assumed priors of what the night could not see."""
@@ -367,6 +379,9 @@ def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
     else:
         out.append((OK, f"predicted relative distance error {total:.3f} mm RMS after correction, most of it measured "
                         "(the estimates' noise), the rest the priors of what the night could not see"))
+    note = tcp_note(acc)
+    if note:
+        out.append((INFO, f"the predicted figures are {note}"))
     return out
 
 

@@ -38,7 +38,7 @@ from linecal_env.calibration.result_file import (
 from linecal_env.identification.result import display_value
 from linecal_env.kinematic_errors import DH_GROUPS, LASER_NAMES, parameter_unit
 from linecal_env.robot_config import ConfigError, load_robot
-from scheduler.night_facts import correction_uncertainty, largest_unseen
+from scheduler.night_facts import correction_uncertainty, largest_unseen, tcp_note
 
 LENGTH_PREFIXES = ("da", "dd")
 MAX_LOST_LINES = 10  # rejected points listed one by one; the report has them all
@@ -163,6 +163,9 @@ def _accuracy_line(block: Any) -> str:
     if costs:
         text += "; largest unseen: " + ", ".join(f"{n} {v:.3f} mm" for n, v in costs)
     text += ")"
+    note = tcp_note(block)
+    if note:
+        text += f", {note}"
     zeros = block.get("joint_zero_only_distance_mm_rms")
     if zeros is not None:
         text += f"; only the joint zeros entered: {zeros:.3f} mm"
@@ -179,9 +182,6 @@ def _accuracy_line(block: Any) -> str:
 
 def unseen_advice(name: str) -> str:
     """What a person does about a parameter the night could not see (one clause)."""
-    if name == "dd6":
-        return ("the tool's length along the J6 axis, along which the beam runs (no pose of a line sees it): measure "
-                "the TCP length and state it as identification.priors dd6 (its std)")
     if name in ("dtheta6", "laser_ry"):
         return "a roll about the beam: J6's zero needs a mechanical reference (mastering fixture)"
     if name == "dd3":

@@ -104,3 +104,28 @@ def test_histogram_png(thesis_errors):
     report = validate_accuracy(robot, true, model_reach(true), 20, seed=2)
     png = accuracy_histograms_png(report, "test")
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_a_taught_tcp_takes_in_dd6_and_nothing_the_arm_shows():
+    """dd6 moves the tool along J6 exactly as a longer tool would: a correction that leaves it
+    out is perfect once the TCP is taught on the arm (and only then); a joint-zero error is not
+    a tool length, and a taught TCP leaves it in the figures."""
+    from linecal_env.calibration.tcp_teach import taught_tool, teach_joints
+
+    robot = load_robot("motoman_mh180").with_tool(homogeneous(np.eye(3), [0.0, 0.0, 250.0]))
+    dd6 = robot.with_errors(KinematicErrors.from_dict({"dd6": 0.4}))
+    teach = teach_joints(dd6, sample_workspace(robot, 5, np.random.default_rng(1)))
+    assert len(teach) >= 4
+    tool = taught_tool(robot, teach)
+    assert tool[:3, 3] == pytest.approx(robot.tool[:3, 3] + [0.0, 0.0, 0.4], abs=1e-6)
+    model = validate_accuracy(robot, robot, model_reach(dd6), 40, seed=3, perfect=dd6)
+    taught = validate_accuracy(robot, robot, model_reach(dd6), 40, seed=3, perfect=dd6, teach_tcp=True)
+    assert model.stats(AFTER)["relative_distance_mm"].rms > 0.1
+    assert taught.stats(AFTER)["relative_distance_mm"].max < 1e-6
+    assert taught.stats(BEFORE)["relative_distance_mm"].max < 1e-6
+    assert any("TCP taught" in n for n in taught.notes)
+    zero = robot.with_errors(KinematicErrors.from_dict({"dtheta2": math.radians(0.1)}))
+    kept = validate_accuracy(robot, robot, model_reach(zero), 40, seed=3, perfect=zero, teach_tcp=True)
+    assert kept.stats(AFTER)["relative_distance_mm"].rms > 0.5
+    with pytest.raises(ValueError, match="true arm"):
+        validate_accuracy(robot, robot, model_reach(zero), 40, seed=3, teach_tcp=True)

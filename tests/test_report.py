@@ -227,17 +227,19 @@ def test_pulses_where_the_robot_config_has_pulses_per_degree(night, tmp_path):
 
 
 def test_predicted_accuracy_adds_what_the_night_could_not_see():
-    """An estimate's std and a considered parameter's prior, each checked with plain FK."""
+    """An estimate's std and a considered parameter's prior, each checked with plain FK; dd6,
+    which a TCP taught on the arm takes in, only in what it costs a TCP from a drawing."""
     robot = load_robot("motoman_mh180")
-    std, prior = math.radians(0.01), 0.2  # dtheta2 estimated to 0.01 deg; dd6 unseen, 0.2 mm
+    std, prior = math.radians(0.01), 0.2  # dtheta2 estimated to 0.01 deg; dd5 or dd6 unseen, 0.2 mm
 
-    def one(sigma: float, considered: bool) -> IdentifiedParameters:
-        extra = dict(considered=("dd6",), prior_std=np.array([prior]), sensitivity=np.zeros((1, 1))) if considered else {}
+    def one(sigma: float, considered: str | None) -> IdentifiedParameters:
+        extra = dict(considered=(considered,), prior_std=np.array([prior]), sensitivity=np.zeros((1, 1))) \
+            if considered else {}
         return IdentifiedParameters("test", robot.name, "", "test", ("dtheta2",), np.zeros(1), np.array([sigma]),
                                     np.eye(1), **extra)
 
-    acc = predicted_accuracy(robot, one(std, False))
-    assert predicted_accuracy(robot, one(2 * std, False))["relative_distance_mm_rms"] == pytest.approx(
+    acc = predicted_accuracy(robot, one(std, None))
+    assert predicted_accuracy(robot, one(2 * std, None))["relative_distance_mm_rms"] == pytest.approx(
         2 * acc["relative_distance_mm_rms"], rel=1e-6)
     # independent: move a parameter on the same poses and pairs and measure the pair distances with plain FK
     rng = np.random.default_rng(acc["seed"])
@@ -251,11 +253,16 @@ def test_predicted_accuracy_adds_what_the_night_could_not_see():
         return float(np.sqrt(np.mean((d1 - d0) ** 2)))
 
     assert acc["relative_distance_mm_rms"] == pytest.approx(moved("dtheta2", std), rel=2e-3)
-    both = predicted_accuracy(robot, one(std, True))
-    assert both["held_cost_mm_rms"]["dd6"] == pytest.approx(moved("dd6", prior), rel=2e-3)
-    assert both["relative_distance_mm_rms"] == pytest.approx(math.hypot(moved("dtheta2", std), moved("dd6", prior)),
+    both = predicted_accuracy(robot, one(std, "dd5"))
+    assert both["held_cost_mm_rms"]["dd5"] == pytest.approx(moved("dd5", prior), rel=2e-3)
+    assert both["relative_distance_mm_rms"] == pytest.approx(math.hypot(moved("dtheta2", std), moved("dd5", prior)),
                                                              rel=0.05)  # the cross term averages out over pairs
     assert both["relative_distance_mm_rms_noise_only"] == pytest.approx(acc["relative_distance_mm_rms"], rel=1e-9)
+    taught = predicted_accuracy(robot, one(std, "dd6"))
+    assert moved("dd6", prior) > 0.1 * prior  # it does move the pairs' distances ...
+    assert taught["tcp_cost_mm_rms"] == {"dd6": pytest.approx(moved("dd6", prior), rel=2e-3)}
+    assert "dd6" not in taught["held_cost_mm_rms"]  # ... but the taught TCP takes it in
+    assert taught["relative_distance_mm_rms"] == pytest.approx(acc["relative_distance_mm_rms"], rel=1e-9)
 
 
 # -- in a real browser --------------------------------------------------------------------

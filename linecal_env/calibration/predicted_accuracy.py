@@ -20,6 +20,11 @@ beside the same with the noise alone (what the estimates' scatter costs) and wit
 joint zeros entered (what a controller that takes nothing else reaches). Non-kinematic effects
 (backlash, repeatability, deflection) come on top. Units: mm and rad inside, mm and degrees out.
 
+The figures are for a TCP taught on the arm after the calibration is entered, as `linecal
+validate` judges it: what only moves the tool by a constant flange-frame translation (dd6,
+:data:`~linecal_env.calibration.tcp_teach.TCP_PARAMETERS`) is in the taught TCP, and its prior's
+cost for a TCP taken from a drawing is reported apart (``tcp_cost_mm``).
+
 Beside it, the size of the correction itself on the same pairs: a correction smaller than its own
 uncertainty is more likely to make the robot worse than better.
 """
@@ -35,6 +40,7 @@ import numpy as np
 
 from linecal_env.calibration.accuracy import accuracy_figures, choose_pairs
 from linecal_env.calibration.result_file import IdentifiedParameters
+from linecal_env.calibration.tcp_teach import TCP_PARAMETERS
 from linecal_env.calibration.validation import WorkspaceSampling, sample_workspace
 from linecal_env.identification.plan import PlanResult
 from linecal_env.identification.uncertainty import correlation_matrix
@@ -54,7 +60,8 @@ MEANING = (
     "pairs (what linecal validate and a ballbar measure), absolute_*: tool pose in the base frame "
     "(includes the base errors a line cannot see); *_noise_only: the noise's part alone; joint_zero_only_*: "
     "only the joint zeros entered; held_cost_*: each parameter not estimated, its prior alone, net of "
-    "what the estimates absorb of it; "
+    "what the estimates absorb of it; tcp_cost_*: what dd6 (in a TCP taught on the arm, not in the figures) "
+    "costs a TCP taken from a drawing; "
     "correction_*: how much the correction changes the same pairs (RMS), correction_uncertainty: the "
     "estimates' own 1-sigma on them (what applying risks); backlash, repeatability and "
     "deflection come on top"
@@ -71,7 +78,8 @@ class PredictedAccuracy:
     ``joint_zero_only_distance_mm``: relative distance when only the joint zeros are entered
     (the other estimates' effect stays as a bias). ``held_cost_mm``: per considered parameter,
     what its prior std alone does to the relative distances, net of what the estimates absorb of
-    it (dd3 beside a fitted dd2 costs nothing), largest first. ``poses``/``pairs``/``seed``: the
+    it (dd3 beside a fitted dd2 costs nothing), largest first; ``tcp_cost_mm`` the same for the
+    parameters a taught TCP takes in (left out of every other figure). ``poses``/``pairs``/``seed``: the
     random design. ``parameters``: the estimates, ``considered``: the parameters held or not
     estimated whose priors went in.
     ``correction_distance_mm`` / ``correction_rotation_deg``: what the correction changes.
@@ -92,6 +100,7 @@ class PredictedAccuracy:
     joint_zero_only_distance_mm: float = math.nan
     held_cost_mm: dict[str, float] = field(default_factory=dict)
     correction_sigma_mm: float = math.nan
+    tcp_cost_mm: dict[str, float] = field(default_factory=dict)
 
     @property
     def worth_applying(self) -> bool:
@@ -113,6 +122,7 @@ class PredictedAccuracy:
             "absolute_orientation_deg_rms": _finite(self.absolute_orientation_deg),
             "joint_zero_only_distance_mm_rms": _finite(self.joint_zero_only_distance_mm),
             "held_cost_mm_rms": {k: _finite(v) for k, v in self.held_cost_mm.items()},
+            "tcp_cost_mm_rms": {k: _finite(v) for k, v in self.tcp_cost_mm.items()},
             "poses": self.poses,
             "pairs": self.pairs,
             "seed": self.seed,
@@ -171,14 +181,22 @@ def predicted_accuracy(
     estimates[: len(names), : len(names)] = cov[: len(names), : len(names)]
     base = corrected.fk(q)
     dp, dw = tool_sensitivity(corrected, q, names + considered)
+    untaught = _PairSensitivity.of(base, pairs, dp, dw)
+    in_tcp = np.array([n in TCP_PARAMETERS for n in names + considered])
+    dp[:, :, in_tcp] = dw[:, :, in_tcp] = 0.0  # a TCP taught on the arm takes their effect in
     pair = _PairSensitivity.of(base, pairs, dp, dw)
     # Only the joint zeros entered: the other estimates stay uncorrected, -x̂ as a bias.
     rest = np.array([0.0 if n.startswith("dtheta") else identified.value(n) for n in names] + [0.0] * len(considered))
     zeros_only = pair.distance_var(cov) + (pair.g @ rest) ** 2
     # What each considered parameter alone does to the pairs, net of what the estimates absorb of it.
     S = identified.sensitivity[[identified.names.index(n) for n in names]] if considered else np.zeros((len(names), 0))
-    net = pair.g[:, : len(names)] @ S - pair.g[:, len(names):]  # (M, C) mm per unit true value
-    cost = {n: float(np.sqrt(np.mean(net[:, k] ** 2)) * identified.prior_std[k]) for k, n in enumerate(considered)}
+
+    def held_cost(sens: _PairSensitivity, in_the_tcp: bool) -> dict[str, float]:
+        net = sens.g[:, : len(names)] @ S - sens.g[:, len(names):]  # (M, C) mm per unit true value
+        return {n: float(np.sqrt(np.mean(net[:, k] ** 2)) * identified.prior_std[k])
+                for k, n in enumerate(considered) if (n in TCP_PARAMETERS) == in_the_tcp}
+
+    cost, tcp_cost = held_cost(pair, False), held_cost(untaught, True)  # the latter: a TCP from a drawing
     return PredictedAccuracy(
         distance_mm=_rms(pair.distance_var(cov)),
         rotation_deg=math.degrees(_rms(pair.rotation_var(cov))),
@@ -195,6 +213,7 @@ def predicted_accuracy(
         joint_zero_only_distance_mm=_rms(zeros_only),
         held_cost_mm=dict(sorted(cost.items(), key=lambda kv: -kv[1])),
         correction_sigma_mm=_rms(pair.distance_var(estimates)),
+        tcp_cost_mm=tcp_cost,
     )
 
 

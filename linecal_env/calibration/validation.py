@@ -10,6 +10,11 @@ the simulated cell with its backlash and repeatability). With ``perfect`` (the t
 known in simulation) a third figure shows what a perfect calibration would reach: the floor
 set by everything that is not kinematic.
 
+With ``teach_tcp`` (the simulator's true arm given as ``perfect``) each model's controller first
+teaches the TCP on the true arm (:mod:`~linecal_env.calibration.tcp_teach`, the 4-point
+method): dd6 and anything else that moves the tool by a constant flange-frame translation goes
+into the taught TCP, as it does on a real cell, and the figures judge the arm.
+
 Every figure of :mod:`~linecal_env.calibration.accuracy` is reported (absolute, registered,
 relative). Same seed, same numbers. Units: mm, rad inside; mm, deg in reports.
 """
@@ -25,6 +30,7 @@ import numpy as np
 
 from linecal_env.calibration.accuracy import AccuracyFigures, ErrorStats, accuracy_figures, choose_pairs
 from linecal_env.calibration.compensation import compensate
+from linecal_env.calibration.tcp_teach import taught_tool, teach_joints
 from linecal_env.robot_model import RobotModel
 
 Reach = Callable[[np.ndarray], np.ndarray]  # controller joints (N, 6) rad -> true tool poses (N, 4, 4)
@@ -156,13 +162,29 @@ def validate_accuracy(
     perfect: RobotModel | None = None,
     sampling: WorkspaceSampling | None = None,
     description: str = "",
+    teach_tcp: bool = False,
 ) -> ValidationReport:
     """Before/after (and perfect-model) figures on ``n_poses`` random poses (see the module docstring)."""
     rng = np.random.default_rng(seed)
     q_nominal = sample_workspace(nominal, n_poses, rng, sampling)
     targets = nominal.fk(q_nominal)
+    notes = []
+    keep = np.ones(len(targets), dtype=bool)
+    before_joints = q_nominal  # the controller as it is: the nominal model commands these
+    if teach_tcp:
+        if perfect is None:
+            raise ValueError("a TCP teach needs the true arm (perfect)")
+        teach = teach_joints(perfect, q_nominal)
+        taught = {label: model.with_tool(taught_tool(model, teach)) for label, model in ((BEFORE, nominal), (AFTER, corrected))}
+        before = compensate(targets, nominal, taught[BEFORE], hints=q_nominal)
+        before_joints, keep = before.joints, before.reachable
+        moved = {label.split(" (")[0]: np.linalg.norm(m.tool[:3, 3] - nominal.tool[:3, 3]) for label, m in taught.items()}
+        notes.append(f"TCP taught on the true arm ({len(teach)} orientations at one point, the controllers' 4-point "
+                     "method; dd6 and the tool's own length go into it): it moved the tool "
+                     + ", ".join(f"{k} {v:.3f} mm" for k, v in moved.items()))
+        corrected = taught[AFTER]
     after = compensate(targets, nominal, corrected, hints=q_nominal)
-    keep = after.reachable.copy()
+    keep &= after.reachable
     ideal = None
     if perfect is not None:
         ideal = compensate(targets, nominal, perfect, hints=q_nominal)
@@ -170,11 +192,10 @@ def validate_accuracy(
     if keep.sum() < 2:
         raise ValueError(f"only {int(keep.sum())} of {n_poses} poses are reachable after correction")
     pairs = choose_pairs(int(keep.sum()), rng)
-    joints = {BEFORE: q_nominal[keep], AFTER: after.joints[keep]}
+    joints = {BEFORE: before_joints[keep], AFTER: after.joints[keep]}
     if ideal is not None:
         joints[PERFECT] = ideal.joints[keep]
     figures = {label: accuracy_figures(targets[keep], reach(q), pairs) for label, q in joints.items()}
-    notes = []
     warned = sum(1 for i in np.flatnonzero(keep) if after.reasons[i])
     if warned:
         notes.append(f"{warned} pose(s) near a singularity (corrected solution > 5 deg from the nominal one)")

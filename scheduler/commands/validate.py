@@ -6,7 +6,11 @@ nominal model) and after (the corrected model of RESULT), and with a perfect mod
 simulator's truth: what is left is the cell's backlash and repeatability). Reported: absolute
 errors in the base frame, the same after a best-fit base transform, and relative errors
 between pose pairs — a line constraint never fixes the base frame, so the relative figures are
-the ones the calibration can be judged by. ``--json`` and ``--plot`` are written atomically
+the ones the calibration can be judged by. ``--tcp taught`` (the default) teaches each model's
+TCP on the true arm first, as a user does after entering a calibration (the controllers'
+4-point method, :mod:`linecal_env.calibration.tcp_teach`): dd6, which nothing measured through
+the arm tells from the tool's length, goes into it, and the figures judge what the calibration
+corrects; ``--tcp model`` keeps each model's own tool (a TCP from a drawing). ``--json`` and ``--plot`` are written atomically
 after everything is computed. Same seed, same numbers. ``--result`` may be a campaign's output
 folder (``linecal run``; an unfinished night's folder is refused, naming the missing sets) and
 the first line printed says which sets went in.
@@ -16,12 +20,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from linecal_env.atomic_files import write_files_atomically
 from linecal_env.calibration import WorkspaceSampling, correct_robot, validate_accuracy
 from linecal_env.calibration.accuracy_plot import accuracy_histograms_png
 from linecal_env.calibration.result_file import IdentifiedParameters
+from linecal_env.calibration.tcp_teach import TCP_PARAMETERS
 from linecal_env.calibration.validation import AFTER, PERFECT, ValidationReport
 from linecal_env.kinematic_errors import PARAMETER_NAMES
 from scheduler.commands.options import MAX_SEED, check_count
@@ -43,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="identification result (linecal identify --json) or a campaign output folder (linecal run)")
     parser.add_argument("--poses", type=int, default=200, metavar="N", help="random poses (default 200)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed of poses and cell (default 0)")
+    parser.add_argument("--tcp", choices=("taught", "model"), default="taught",
+                        help="taught (default): each model's TCP taught on the true arm first (dd6 goes into it, as "
+                        "on a real cell); model: the models' own tool, as from a drawing")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON (mm, deg)")
     parser.add_argument("--plot", type=Path, metavar="PNG", help="write before/after histograms")
     parser.set_defaults(func=run)
@@ -81,14 +90,14 @@ def run(args: argparse.Namespace) -> int:
         try:
             report = validate_accuracy(
                 cell.robot, corrected.model, CellReach(cell, args.seed), args.poses, args.seed,
-                perfect=cell.true_robot, sampling=sampling, description=description,
+                perfect=cell.true_robot, sampling=sampling, description=description, teach_tcp=args.tcp == "taught",
             )
         except ValueError as exc:
             raise CliError(str(exc)) from None
     finally:
         cell.close()
     print(report.table())
-    for line in prediction_lines(loaded.path, report, identified):
+    for line in prediction_lines(loaded.path, report, identified, args.tcp == "taught"):
         print(line)
     files: dict[Path, str | bytes] = {}
     if args.json is not None:
@@ -102,18 +111,24 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def prediction_lines(result_path: Path, report: ValidationReport, identified: IdentifiedParameters) -> list[str]:
+def prediction_lines(result_path: Path, report: ValidationReport, identified: IdentifiedParameters,
+                     taught: bool) -> list[str]:
     """What the result predicted for itself beside what was measured, and what it left uncorrected."""
     lines = []
-    left = [n for n in PARAMETER_NAMES if n not in identified.names]
+    left = [n for n in PARAMETER_NAMES if n not in identified.names and not (taught and n in TCP_PARAMETERS)]
     if left:
         lines.append(f"not corrected by this result (held or not estimated; in the figures above as the arm has them): "
                      f"{', '.join(left)}")
+    if taught:
+        lines.append(f"in the taught TCP, not the result: {', '.join(TCP_PARAMETERS)} (--tcp model shows them uncorrected)")
     try:
         block = json.loads(result_path.read_text()).get("predicted_accuracy") or {}
     except (OSError, ValueError):
         block = {}
     predicted = block.get("relative_distance_mm_rms")
+    if not taught and isinstance(predicted, (int, float)):  # the prediction is for a taught TCP
+        costs = [v for v in (block.get("tcp_cost_mm_rms") or {}).values() if isinstance(v, (int, float))]
+        predicted = math.hypot(predicted, *costs)
     if isinstance(predicted, (int, float)) and predicted > 0:
         after = report.stats(AFTER)["relative_distance_mm"].rms
         perfect = report.stats(PERFECT)["relative_distance_mm"].rms if PERFECT in report.figures else float("nan")
