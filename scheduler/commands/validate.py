@@ -132,7 +132,9 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
     if isinstance(predicted, (int, float)) and predicted > 0:
         after = report.stats(AFTER)["relative_distance_mm"].rms
         perfect = report.stats(PERFECT)["relative_distance_mm"].rms if PERFECT in report.figures else float("nan")
+        kinematic = math.sqrt(max(after**2 - perfect**2, 0.0))  # the floor is independent of the model's errors
         lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS (1 sigma, kinematics only); measured "
                      f"after: {after:.3f} mm ({after / predicted:.2f}x), of which the perfect model's floor (backlash, "
-                     f"repeatability) {perfect:.3f} mm")
+                     f"repeatability) {perfect:.3f} mm; the kinematic part, (after² − floor²)^½: {kinematic:.3f} mm "
+                     f"({kinematic / predicted:.2f}x the prediction)")
     return lines
