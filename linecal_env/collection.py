@@ -10,7 +10,7 @@ the next move.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -110,9 +110,13 @@ def run_point(env: LineCalEnv, policy: AdjustmentPolicy, point: int, roll_deg: f
 
 
 def outcomes_to_dataset(
-    outcomes: list[PointOutcome], box: BoxSpec, set_id: int = 0, line_id: int = 0, source: str = ""
+    outcomes: list[PointOutcome], box: BoxSpec, set_id: int = 0, line_id: int = 0, source: str = "",
+    nominals: Mapping[float, BoxReading | None] | None = None,
 ) -> DataSet:
-    """Accepted outcomes → DataSet (gamma = mean of the two cameras' angles)."""
+    """Accepted outcomes → DataSet (gamma = mean of the two cameras' angles).
+
+    ``nominals``: each roll's absolute nominal reading (where its line meets the box; the
+    data set's ``nominal_readings``), None where unknown."""
     ok = [o for o in outcomes if o.success]
     if not ok:
         raise ValueError("no accepted poses to build a data set from")
@@ -122,6 +126,12 @@ def outcomes_to_dataset(
             raise ValueError(f"point {o.point} (roll {o.roll_deg:g}°) is accepted but has no reading")
         rows.append(o.reading.dataset_row())
     readings = np.array(rows)
+    nominal = {} if nominals is None else {float(r): v for r, v in nominals.items()}
+
+    def absolute(roll: float) -> np.ndarray:
+        reading = nominal.get(float(roll))
+        return np.full(4, np.nan) if reading is None else reading.residual()[:4]
+
     return DataSet(
         joints=np.array([o.joints for o in ok]),
         set_ids=np.full(len(ok), set_id),
@@ -131,6 +141,7 @@ def outcomes_to_dataset(
         box=box,
         source=source,
         targets=np.array([np.zeros(4) if o.target is None else o.target for o in ok]),
+        nominal_readings=np.array([absolute(o.roll_deg) for o in ok]),
     )
 
 
@@ -159,7 +170,9 @@ def collect_line(
                 log.warning("roll %g° point %d rejected: %s", roll, point, outcome.describe())
                 if point == 0:
                     break
-    return outcomes_to_dataset(outcomes, box_spec(env.backend), set_id, line_id, source="collect_line"), outcomes
+    nominals = {roll: env.session.nominal(roll) for roll in rolls}
+    return outcomes_to_dataset(outcomes, box_spec(env.backend), set_id, line_id, source="collect_line",
+                               nominals=nominals), outcomes
 
 
 def box_spec(backend) -> BoxSpec:

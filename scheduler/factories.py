@@ -50,6 +50,13 @@ def set_dataset(store: CampaignStore, set_id: int, box: BoxSpec) -> DataSet:
     poses = store.poses(set_id)
     if not poses:
         raise ValueError(f"set {set_id} has no accepted poses")
+    # Each group's absolute nominal reading (stored x1, z1, γ1, x2, z2, γ2): where its line meets the box.
+    nominal: dict[tuple[int, float], np.ndarray] = {}
+    for p in poses:
+        key = (int(p["line"]), float(p["roll"]))
+        if key not in nominal:
+            stored = store.nominal(set_id, *key)
+            nominal[key] = np.full(4, np.nan) if stored is None else np.asarray(stored, dtype=float)[[0, 1, 3, 4]]
     return DataSet(
         joints=np.array([[p[f"q{i}"] for i in range(1, 7)] for p in poses]),
         set_ids=np.array([p["set_id"] for p in poses]),
@@ -59,6 +66,7 @@ def set_dataset(store: CampaignStore, set_id: int, box: BoxSpec) -> DataSet:
         box=box,
         source=f"{store.path} set {set_id}",
         targets=np.array([p.get("target") or [0.0] * 4 for p in poses]),  # off-line poses: their target
+        nominal_readings=np.array([nominal[(int(p["line"]), float(p["roll"]))] for p in poses]),
     )
 
 

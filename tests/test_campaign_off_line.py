@@ -80,6 +80,9 @@ def test_a_night_collects_stores_and_identifies_the_off_line_poses(tmp_path):
             assert np.hypot(p["x1"] - p["target"][0], p["z1"] - p["target"][1]) <= 3 * 50 / 320  # 3 px
     night = load_csv(out / "poses.csv")
     assert night.off_line.sum() == len(ROLLS) * 8
+    with CampaignStore(out / "campaign.sqlite", readonly=True) as store:  # each roll's absolute nominal reading
+        stored = np.array([store.nominal(k[0], k[1], float(k[2]))[[0, 1, 3, 4]] for k in night.group_keys])
+    np.testing.assert_allclose(night.group_nominal_readings(), stored, atol=1e-9)
     assert "target_x1" in (out / "poses.csv").read_text()
     result = json.loads((out / "result.json").read_text())
     assert result["reading_scale"]["off_line_poses"] == len(ROLLS) * 8

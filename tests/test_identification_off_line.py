@@ -4,6 +4,7 @@ millimetres, and the cameras' scale error as a calibration input with its own un
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,7 +26,7 @@ from linecal_env.identification.dataset import BoxSpec, parse_csv, to_csv_text
 from linecal_env.identification.simulated_night import NightDesign, NightNoise, simulate_night
 from linecal_env.off_line import OffLinePoses
 from linecal_env.optics.box_geometry import BoxGeometry
-from linecal_env.rotations import homogeneous
+from linecal_env.rotations import homogeneous, rotation_exp
 
 ROBOT = load_robot("configs/hardware/robot_motoman_mh180_laser.yaml")
 ERRORS = load_cell_config("default").kinematic_errors()  # δa1 0.3, δa2 −0.4, δd4 0.25 mm, ...
@@ -98,6 +99,10 @@ def test_off_line_targets_survive_csv_subsets_and_joins():
     d = data()
     back = parse_csv(to_csv_text(d), "night.csv")
     np.testing.assert_array_equal(back.targets, d.targets)
+    np.testing.assert_array_equal(back.nominal_readings, d.nominal_readings)  # where each line meets the box
+    assert "nominal_x1" in to_csv_text(d).splitlines()[2]
+    unknown = parse_csv(to_csv_text(replace(d, nominal_readings=None)), "old.csv")
+    assert unknown.nominal_readings is None and not unknown.group_nominal_readings().any()
     assert "target_x1" in to_csv_text(d).splitlines()[2]
     assert "target_x1" not in to_csv_text(data(off_line=None))
     part = d.subset(d.roll_ids == 0)
@@ -138,3 +143,32 @@ def test_a_simulated_night_reads_its_targets_through_each_cameras_scale():
     noisy = simulate_night(ROBOT, TRUE, box, BoxSpec(500.0, 150.0), design, NightNoise(), np.random.default_rng(0))
     residual = noisy.readings[noisy.off_line, :4] - noisy.targets[noisy.off_line]
     assert 0 < np.abs(residual).max() < NightNoise().tolerance_mm + 0.1  # accepted within the threshold
+
+
+def test_lines_that_meet_the_box_obliquely_bias_no_length():
+    """Issue 25 item 5: the box is one rigid body, square to one roll's line at most. Here it is
+    set up 12 and 7 mrad off the beam, so every roll's nominal reading sits 3-9 mm off the screens'
+    centres and its line meets them obliquely; a screen met at an angle reads an offset across the
+    beam 1/cos(angle) times longer, a scale the offsets would put into every length (+0.07 mm in
+    d4, 55 ppm, had the model taken each line as square to the screens). Noise-free, the true
+    model fits the data exactly and the fit returns every length."""
+    tilted = homogeneous(rotation_exp(np.array([0.012, 0.0, 0.007])), [0.0, 0.0, 0.0])
+    box = BoxGeometry.from_nominal_pose(TRUE.laser_pose(Q0) @ tilted, 500.0, 150.0, half_width=25.0, half_height=18.75)
+    design = NightDesign(Q0, sets=1, points=6, spacing_mm=-100.0, rolls_deg=ROLLS,
+                         off_line=OffLinePoses.parse("square:10x8", 3, 6))
+    exact = NightNoise((0.0, 0.0), 0.0, (0.0,) * 6, 0.0, 0.0)
+    d = simulate_night(ROBOT, TRUE, box, BoxSpec(500.0, 150.0), design, exact, np.random.default_rng(0))
+    nominal = d.group_nominal_readings()
+    assert np.abs(nominal).max() > 8 and np.abs(nominal[:, 2:] - nominal[:, :2]).max() / 150.0 > 0.01
+    noise = NoiseModel(reading_scale_rel=1e-5)
+    # The true model with its lines (the nuisance: each group's line and the box's roll about it).
+    truth = ConstraintModel(TRUE, d, ("dd4",), noise)
+    x = truth.initial_vector()
+    for _ in range(4):
+        _, J_nuisance = truth.jacobian_blocks(x)
+        x[truth.n_params:] += np.linalg.lstsq(J_nuisance, -truth.residuals(x), rcond=None)[0]
+    assert np.abs(truth.physical_residuals(x)[:, :4]).max() < 1e-9  # mm
+    result = identify(ROBOT, d, noise=noise)
+    assert not set(LENGTHS) & set(result.fixed)
+    for name in LENGTHS:
+        assert result.value(name) == pytest.approx(ERRORS.get(name), abs=1e-4), name

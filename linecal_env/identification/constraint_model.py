@@ -11,7 +11,9 @@ Per pose, five residuals, in physical units then whitened by the pose's noise:
 - a pose **with readings**: predicted − measured readings ``x1, z1, x2, z2`` (mm), ``gamma``
   (rad, folded), the box placed ``box.distance`` along G's y beyond the group's nominal laser
   origin, its axes ``Ry(−roll)`` from G's (one box for every roll of a line: its axes do not
-  roll with the tool), and read by
+  roll with the tool), tilted so that G's line crosses the screens where the group's absolute
+  nominal reading says (``data.nominal_readings``; none: square to the line, through the
+  centres: :func:`~linecal_env.optics.box_geometry.box_in_line_frame`), and read by
   :class:`~linecal_env.optics.box_geometry.BoxGeometry`. The nuisance frame absorbs the
   nominal reading, so every pose — the nominal one too — is one independent measurement.
 - a pose **without readings**: the laser frame's deviation from G, rotation vector
@@ -57,9 +59,9 @@ from linecal_env.identification.dataset import DataSet, DataSetError
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_twists import apply_twist, joint_twists, laser_frames_and_twists
 from linecal_env.kinematic_errors import KinematicErrors, check_parameter_names
-from linecal_env.optics.box_geometry import BoxGeometry, fold_cross_angle, offset_for_reading
+from linecal_env.optics.box_geometry import BoxGeometry, box_in_line_frame, fold_cross_angle, offset_for_reading
 from linecal_env.robot_model import RobotModel
-from linecal_env.rotations import homogeneous, invert_transform, rot_y, rotation_exp, rotation_log
+from linecal_env.rotations import homogeneous, invert_transform, rotation_exp, rotation_log
 
 NUISANCE_PER_GROUP = 5
 RESIDUALS_PER_POSE = 5
@@ -99,8 +101,9 @@ class ConstraintModel:
                     "the box read the cross in its own axes as at roll 0"
                 )
         self._group_rolls = np.array([k[2] for k in self.data.group_keys], dtype=float)
-        # The box's axes in each group's nuisance frame: they do not roll with the tool.
-        self._box_roll = rot_y(-np.radians(self._group_rolls))
+        # Where each group's line crosses the screens (the box's axes in its nuisance frame
+        # follow: they do not roll with the tool, and tilt as the line meets the box).
+        self._nominal_readings = self.data.group_nominal_readings()
         self._reader = BoxGeometry(np.eye(4), self.data.box.screen2_y, half_width=np.inf, half_height=np.inf)
         self._off_line = self.data.off_line
         self._targets = self.data.target_readings()
@@ -194,10 +197,16 @@ class ConstraintModel:
         if m.any():
             if along is None:
                 along = self.nominal_along(rel)
-            shift = np.stack([0 * along, along + self.data.box.distance, 0 * along], axis=1)
-            box_in_g = homogeneous(self._box_roll, shift)
+            # The box is one rigid body, square to one roll's line at most: each group's line
+            # meets it where (and as obliquely as) its absolute nominal reading says. A screen
+            # met at an angle t reads a move across the beam 1/cos(t) times longer; a model
+            # with every line square to the screens took that ~t²/2 for the arm's scale
+            # (issue 25: +0.03 mm in d4 noise-free at t ≈ 10 mrad, nominal readings ~10 mm off).
+            box_in_g = box_in_line_frame(self._nominal_readings, along + self.data.box.distance,
+                                         self.data.box.screen2_y, self._group_rolls)
             in_box = invert_transform(box_in_g[self._group[m]]) @ rel[m]
             predicted, _ = self._reader.readings(in_box)
+            predicted[:, :4] -= self._nominal_readings[self._group[m]]  # relative to the nominal reading
             if scales is not None:
                 eps = np.asarray(scales, dtype=float)
                 predicted[:, :4] = predicted[:, :4] * (1.0 + np.repeat(eps, 2))

@@ -20,9 +20,11 @@ a block (all five or none); a row may leave all five reading cells empty (no rea
 pose). Poses deliberately *off* the line (:mod:`linecal_env.off_line`) carry the reading they
 were adjusted to in the optional block ``target_x1, target_z1, target_x2, target_z2`` (mm,
 relative to the nominal reading like the readings; empty or zero on the line); such a pose
-needs readings. Column names are case-insensitive; unknown columns are ignored, a column given twice
-is an error. Files with readings must give ``# box_distance_mm`` (the readings mean nothing
-without it); a missing ``# screen2_y_mm`` takes the shipped box's 150 mm, with a note. ``# joint_units: deg`` (default) or ``rad`` says what the
+needs readings. The optional block ``nominal_x1, nominal_z1, nominal_x2, nominal_z2`` (mm) gives
+each row its group's *absolute* nominal reading — where that group's line crosses the screens,
+which says how obliquely it meets them (:attr:`DataSet.nominal_readings`); empty cells: unknown.
+Column names are case-insensitive; unknown columns are ignored, a column given twice is an error.
+Files with readings must give ``# box_distance_mm`` (the readings mean nothing without it); a missing ``# screen2_y_mm`` takes the shipped box's 150 mm, with a note. ``# joint_units: deg`` (default) or ``rad`` says what the
 joint columns hold; data whose every angle is within ±2π (radians, by the look of it) are refused
 unless the file says ``# joint_units: deg``.
 
@@ -52,6 +54,7 @@ JOINT_COLUMNS = tuple(f"q{i}" for i in range(1, 7))
 ID_COLUMNS = ("set", "line", "roll")
 READING_COLUMNS = READING_NAMES  # x1, z1, x2, z2 (mm), gamma (deg in the CSV)
 TARGET_COLUMNS = ("target_x1", "target_z1", "target_x2", "target_z2")  # mm; off-line poses only
+NOMINAL_COLUMNS = ("nominal_x1", "nominal_z1", "nominal_x2", "nominal_z2")  # mm; the group's absolute nominal reading
 METADATA_KEYS = ("box_distance_mm", "screen2_y_mm")
 JOINT_UNITS = ("deg", "rad")
 
@@ -99,6 +102,13 @@ class DataSet:
     ``targets``: (N, 4) the reading ``x1, z1, x2, z2`` (mm, relative to the nominal reading)
     each pose was adjusted to — zeros on the line, the stated offset for a pose off it
     (:mod:`linecal_env.off_line`); ``None`` when every pose is on the line.
+    ``nominal_readings``: (N, 4) the *absolute* reading ``x1, z1, x2, z2`` (mm) of each pose's
+    group's nominal pose (the group's first pose's row is the one used): where the group's line
+    crosses the screens. The box is square to one roll's line at most; the others meet it
+    obliquely, and an oblique screen reads an offset across the beam longer by ``1/cos`` of the
+    angle (:func:`~linecal_env.optics.box_geometry.box_in_line_frame`), which the scale the
+    off-line poses measure must not absorb. ``None`` (or NaN rows): unknown, every line taken as
+    square to the screens.
     ``source``: where the data came from (file name or generator), for reports.
     """
 
@@ -112,6 +122,7 @@ class DataSet:
     rows: np.ndarray | None = None  # (N,) file row of each pose, for messages; None: pose index
     notes: tuple[str, ...] = ()  # what the loader fixed or doubts, for the user (one line each)
     targets: np.ndarray | None = None
+    nominal_readings: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         joints = np.array(self.joints, dtype=float)
@@ -159,6 +170,15 @@ class DataSet:
                     "but without readings; an off-line pose is measured by its readings"
                 )
             object.__setattr__(self, "targets", targets if off.any() else None)
+        if self.nominal_readings is not None:
+            nominal = np.array(self.nominal_readings, dtype=float)
+            if nominal.shape != (n, 4):
+                raise DataSetError(f"nominal_readings must have shape ({n}, 4), got {nominal.shape}")
+            partial = np.isnan(nominal).any(axis=1) & ~np.isnan(nominal).all(axis=1)
+            if partial.any() or np.isinf(nominal).any():
+                row = int(np.argmax(partial | np.isinf(nominal).any(axis=1)))
+                raise DataSetError(f"pose {row}: nominal reading must be four finite numbers or none")
+            object.__setattr__(self, "nominal_readings", None if np.isnan(nominal).all() else nominal)
         keys = np.stack([self.set_ids, self.line_ids, self.roll_ids], axis=1)
         _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
         order = np.argsort(first)  # groups numbered in order of first appearance
@@ -213,6 +233,13 @@ class DataSet:
         """(N, 4) targets, zeros for every pose on the line (mm)."""
         return np.zeros((self.n_poses, 4)) if self.targets is None else self.targets.copy()
 
+    def group_nominal_readings(self) -> np.ndarray:
+        """(G, 4) each group's absolute nominal reading ``x1, z1, x2, z2`` (mm), from its first
+        pose's row; zeros where unknown (the line square to the screens, through their centres)."""
+        if self.nominal_readings is None:
+            return np.zeros((self.n_groups, 4))
+        return np.nan_to_num(self.nominal_readings[self.nominal_index], nan=0.0)
+
     @property
     def sets(self) -> list[int]:
         """Set ids in order of first appearance."""
@@ -230,6 +257,7 @@ class DataSet:
             readings=None if self.readings is None else self.readings[idx],
             rows=None if self.rows is None else self.rows[idx],
             targets=None if self.targets is None else self.targets[idx],
+            nominal_readings=None if self.nominal_readings is None else self.nominal_readings[idx],
         )
 
     def describe_rows(self, mask: np.ndarray | None = None) -> str:
@@ -247,7 +275,7 @@ class DataSet:
 
     def without_readings(self) -> DataSet:
         """The poses on the line, without their readings (a pose off the line is nothing without them)."""
-        return replace(self.subset(~self.off_line), readings=None, targets=None)
+        return replace(self.subset(~self.off_line), readings=None, targets=None, nominal_readings=None)
 
     @staticmethod
     def concatenate(parts: list[DataSet]) -> DataSet:
@@ -275,6 +303,9 @@ class DataSet:
             notes=tuple(dict.fromkeys(n for p in parts for n in p.notes)),
             targets=(np.concatenate([p.target_readings() for p in parts])
                      if any(p.targets is not None for p in parts) else None),
+            nominal_readings=(np.concatenate([p.nominal_readings if p.nominal_readings is not None
+                                              else np.full((p.n_poses, 4), np.nan) for p in parts])
+                              if any(p.nominal_readings is not None for p in parts) else None),
         )
 
 
@@ -347,12 +378,13 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
             raise DataSetError(f"{name}: row {header_line}, column '{col}': missing from the header ({','.join(header)})")
     present_readings = _all_or_none(READING_COLUMNS, "readings", columns, name, header_line)
     present_targets = _all_or_none(TARGET_COLUMNS, "targets", columns, name, header_line)
+    present_nominals = _all_or_none(NOMINAL_COLUMNS, "nominal readings", columns, name, header_line)
     if present_targets and not present_readings:
         raise DataSetError(
             f"{name}: row {header_line}: target columns without reading columns; poses off the line are "
             f"measured by their readings ({','.join(READING_COLUMNS)})"
         )
-    joints, ids, readings, rows, targets = [], [], [], [], []
+    joints, ids, readings, rows, targets, nominals = [], [], [], [], [], []
     for offset, row in enumerate(reader, start=1):
         lineno = header_line + offset
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
@@ -384,6 +416,17 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
                     raise DataSetError(f"{name}: row {lineno}: a pose off the line (target {target} mm) needs its "
                                        "readings x1..gamma")
                 targets.append(target)
+        if present_nominals:
+            cells = [row[columns[c]].strip() for c in NOMINAL_COLUMNS]
+            if all(not c for c in cells):
+                nominals.append([np.nan] * 4)
+            else:
+                nominal = [_number(cells[k], name, lineno, c) for k, c in enumerate(NOMINAL_COLUMNS)]
+                for column, mm in zip(NOMINAL_COLUMNS, nominal):
+                    if abs(mm) > MAX_READING_MM:
+                        raise DataSetError(f"{name}: row {lineno}, column '{column}': {mm:g} mm is beyond the "
+                                           f"±{MAX_READING_MM:g} mm a screen reading can be")
+                nominals.append(nominal)
     if not joints:
         raise DataSetError(f"{name}: no data rows after the header (row {header_line})")
     q = np.array(joints, dtype=float)
@@ -421,6 +464,7 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
         rows=np.array(rows),
         notes=tuple(notes),
         targets=np.array(targets, dtype=float) if present_targets else None,
+        nominal_readings=np.array(nominals, dtype=float) if present_nominals else None,
     )
 
 
@@ -513,6 +557,7 @@ def to_csv_text(data: DataSet) -> str:
     out.write(f"# box_distance_mm: {data.box.distance!r}\n# screen2_y_mm: {data.box.screen2_y!r}\n")
     writer = csv.writer(out, lineterminator="\n")
     header = list(ID_COLUMNS) + list(JOINT_COLUMNS) + (list(READING_COLUMNS) if data.readings is not None else [])
+    header += list(NOMINAL_COLUMNS) if data.nominal_readings is not None else []
     header += list(TARGET_COLUMNS) if data.targets is not None else []
     writer.writerow(header)
     q = np.degrees(data.joints)
@@ -524,6 +569,9 @@ def to_csv_text(data: DataSet) -> str:
                 row += [""] * 5
             else:
                 row += [repr(float(v)) for v in r[:4]] + [repr(float(np.degrees(r[4])))]
+        if data.nominal_readings is not None:
+            n = data.nominal_readings[i]
+            row += [""] * 4 if np.isnan(n).any() else [repr(float(v)) for v in n]
         if data.targets is not None:
             t = data.targets[i]
             row += [repr(float(v)) for v in t] if np.any(t != 0) else [""] * 4

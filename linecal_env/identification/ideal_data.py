@@ -155,7 +155,7 @@ def generate(true_robot: RobotModel, spec: IdealDataSpec, rng: np.random.Generat
         joints.append(q)
         frames.append(true_robot.laser_pose(q))
         roll_ids.append(np.full(len(targets), int(round(roll_deg))))
-    readings = None
+    readings = nominal = None
     if spec.with_readings:
         # One box for every roll, set up from the first group's nominal pose (Eq. 4.9).
         geometry = BoxGeometry.from_nominal_pose(
@@ -163,6 +163,9 @@ def generate(true_robot: RobotModel, spec: IdealDataSpec, rng: np.random.Generat
         )
         readings = np.concatenate([relative_readings(f, geometry, spec.reading_noise, rng) for f in frames])
         readings[:, :4] *= 1.0 + np.repeat(np.asarray(spec.reading_scale_error, dtype=float), 2)
+        # Each group's absolute nominal reading (where its line meets the box), noise-free.
+        nominal = np.concatenate([np.tile(geometry.readings(f[0])[0][:4], (len(f), 1)) for f in frames])
+        nominal *= 1.0 + np.repeat(np.asarray(spec.reading_scale_error, dtype=float), 2)
     per_roll = np.zeros((spec.points + len(off), 4))
     if off:
         per_roll[spec.points:] = [t for _, t in off]
@@ -180,6 +183,7 @@ def generate(true_robot: RobotModel, spec: IdealDataSpec, rng: np.random.Generat
         source=f"ideal data: {true_robot.name}, {spec.points} points x rolls {list(spec.rolls_deg)}"
         + (f" + {len(off)} off-line poses per roll" if off else ""),
         targets=np.tile(per_roll, (len(spec.rolls_deg), 1)) if off else None,
+        nominal_readings=nominal,
     )
 
 

@@ -10,7 +10,8 @@ jogging loop), in milliseconds per set:
 - point ``k`` is ``k · spacing`` mm along that line, **accepted within the threshold**: each
   camera's cross centre is off its nominal by a point drawn uniformly in a disc of
   ``tolerance_mm`` (the env's ``threshold_px`` in screen mm), the cross angle uniformly within
-  ``± angle_tolerance_rad`` — those residual readings are recorded, as on the cell;
+  ``± angle_tolerance_rad`` — those residual readings are recorded, as on the cell, with each
+  roll's absolute nominal reading (``DataSet.nominal_readings``, as the campaign stores it);
 - **readings** of the cell's own box model (its finite screens), each image (the nominal
   one too) with Gaussian noise of the *fused* reading (per camera, mm; gamma averaged over
   the two cameras as the campaign stores it);
@@ -123,7 +124,7 @@ def simulate_night(
     parts = []
     for set_id in range(design.sets):
         pose_in_set = 0
-        joints, readings, rolls, targets = [], [], [], []
+        joints, readings, rolls, targets, nominals = [], [], [], [], []
         for roll in design.rolls_deg:
             q_nominal = _nominal_joints(robot, plan, roll)
             scatter_nominal = rng.normal(0.0, 1.0, 6) * np.asarray(noise.joint_rad)
@@ -159,6 +160,7 @@ def simulate_night(
             joints += group_q
             readings += group_r
             targets += group_t
+            nominals += [nominal_reading[:4] * scale] * len(group_q)  # absolute, as the store keeps it
             rolls += [int(round(roll))] * len(group_q)
         n = len(joints)
         parts.append(
@@ -171,6 +173,7 @@ def simulate_night(
                 box=spec,
                 source="simulated night",
                 targets=np.array(targets) if off else None,
+                nominal_readings=np.array(nominals),
             )
         )
     return DataSet.concatenate(parts)

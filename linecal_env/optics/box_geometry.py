@@ -102,6 +102,37 @@ class BoxGeometry:
         return out, inside
 
 
+def box_in_line_frame(
+    nominal_reading: npt.ArrayLike, distance_mm: npt.ArrayLike, screen2_y: float, roll_deg: npt.ArrayLike
+) -> np.ndarray:
+    """The box frame (…, 4, 4) in a line's frame, from where the line crosses the screens.
+
+    The line's frame has its origin at the group's nominal laser origin and +Y along the line;
+    ``nominal_reading`` (…, 4) is the group's *absolute* nominal reading ``x1, z1, x2, z2``
+    (mm): the line meets screen 1 at ``(x1, 0, z1)`` and screen 2 at ``(x2, screen2_y, z2)``
+    of the box frame, ``distance_mm`` along the line from the origin to screen 1. The box is one
+    rigid body, square to one roll's line only (the one it was set up at): every other line
+    meets its screens obliquely, at the angle ``((x2 − x1), (z2 − z1)) / screen2_y`` its nominal
+    reading shows. The box's axes are the smallest turn of ``Ry(−roll)`` (the box does not roll
+    with the tool) that puts the line through both crossing points; all zeros give
+    ``[Ry(−roll), (0, distance, 0)]``, the box square to the line.
+    """
+    n = np.asarray(nominal_reading, dtype=float)
+    D = np.broadcast_to(np.asarray(distance_mm, dtype=float), n.shape[:-1])
+    roll = np.broadcast_to(np.radians(np.asarray(roll_deg, dtype=float)), n.shape[:-1])
+    # The line's direction in the box frame, and the smallest rotation taking it onto +Y.
+    u = np.stack([n[..., 2] - n[..., 0], np.full(n.shape[:-1], float(screen2_y)), n[..., 3] - n[..., 1]], -1)
+    u /= np.linalg.norm(u, axis=-1, keepdims=True)
+    axis = np.cross(u, np.array([0.0, 1.0, 0.0]))
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, u[..., 1:2])
+    square = rotation_exp(np.where(sin > 0, axis / np.where(sin > 0, sin, 1.0), 0.0) * angle)
+    rotation = rot_y(-roll) @ square
+    on_screen1 = np.stack([n[..., 0], np.zeros(n.shape[:-1]), n[..., 1]], -1)
+    crossing = np.stack([0 * D, D, 0 * D], -1)
+    return homogeneous(rotation, crossing - np.einsum("...ij,...j->...i", rotation, on_screen1))
+
+
 def offset_for_reading(
     target: npt.ArrayLike, distance_mm: npt.ArrayLike, screen2_y: float, roll_deg: npt.ArrayLike
 ) -> np.ndarray:
