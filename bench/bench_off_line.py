@@ -7,8 +7,9 @@
    FANUC S-420iF), with the noise the campaign weights that cell's fits by (fused readings,
    joint repeatability) and a chrome-on-glass camera calibration (10 ppm): the box placement
    (the nominal pose a run config's line starts from) searched over random placements inside
-   the joint limits, scored by the worst predicted std of the identifiable non-base lengths
-   with a small off-line design; then, at the cell's own placement and at the best one, the
+   the joint limits (:func:`linecal_env.placement_search.search_placements`, the search of
+   ``linecal plan --search``: usable placements only, on the campaign's branches), scored by the
+   worst predicted std of the identifiable non-base lengths with a small off-line design; then, at the cell's own placement and at the best one, the
    on-line design beside off-line designs of growing size, for one set and for a night of
    four; then what limits it (the camera scale, the offsets' size, the joints' repeatability).
 2. **Accuracy** on the default cell's own arm (δa1 0.3, δa2 −0.4, δd4 0.25 mm, ...): simulated
@@ -53,9 +54,11 @@ from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_
 from linecal_env.identification.plan import PlanResult, line_plan_data, predict
 from linecal_env.identification.simulated_night import NightDesign, NightNoise, simulate_night
 from linecal_env.kinematic_errors import KinematicErrors
-from linecal_env.line_plan import LinePlan, UnplannableLineError
-from linecal_env.off_line import OffLinePoses
+from linecal_env.line_plan import LinePlan
+from linecal_env.off_line import OffLinePoses, ScreenField
 from linecal_env.optics.box_geometry import BoxGeometry
+from linecal_env.placement import LineDesign
+from linecal_env.placement_search import search_placements
 from linecal_env.robot_model import RobotModel
 from linecal_env.shipped import shipped_config
 from scheduler.campaign import Campaign
@@ -95,7 +98,12 @@ class Cell:
     noise: NoiseModel  # as the campaign weights this cell's fits, with a glass-target camera scale
     night_noise: NightNoise
     half_field: tuple[float, float]
-    floor_mm: float
+    base_height_mm: float  # the base frame above the floor
+
+    @property
+    def floor_mm(self) -> float:
+        """Validation poses' lowest tool height in the base frame: 100 mm above the floor."""
+        return -self.base_height_mm + 100.0
 
 
 def load_cell(name: str) -> Cell:
@@ -112,7 +120,7 @@ def load_cell(name: str) -> Cell:
         )
         return Cell(name, sim.robot, sim.true_robot, sim.errors, sim.nominal_joints, box_spec(sim),
                     replace(noise, reading_scale_rel=GLASS_TARGET_SCALE), night, sim.cameras[0].half_field_mm,
-                    -cfg.base_height_mm + 100.0)
+                    cfg.base_height_mm)
     finally:
         sim.close()
 
@@ -149,22 +157,15 @@ def worst_length(p: PlanResult) -> float:
 
 # -- 1. design analysis ------------------------------------------------------------------------
 def search(cell: Cell, trials: int, seed: int) -> tuple[np.ndarray, float, int]:
-    """Best placement (worst identifiable length std with :data:`SEARCH_DESIGN`), its score, valid trials."""
-    rng = np.random.default_rng(seed)
-    lo, hi = cell.robot.joint_limits.T
-    best: tuple[float, np.ndarray] = (math.inf, cell.nominal_joints)
-    valid = 0
-    for _ in range(trials):
-        q = rng.uniform(np.maximum(lo, -np.pi) + 0.2, np.minimum(hi, np.pi) - 0.2)
-        q[5] = 0.0
-        try:
-            score = worst_length(predict_plan(cell, planned(cell, q, off_line(*SEARCH_DESIGN))))
-        except (UnplannableLineError, ValueError):
-            continue  # a roll or a point out of reach
-        valid += 1
-        if score < best[0]:
-            best = (score, q)
-    return best[1], best[0], valid
+    """Best placement (worst identifiable length std with :data:`SEARCH_DESIGN`), its score, usable
+    trials; the cell's own placement if none is usable."""
+    design = LineDesign(POINTS, SPACING, ROLLS, None, off_line(*SEARCH_DESIGN))
+    found = search_placements(cell.robot, design, cell.box, cell.noise, trials, seed,
+                              base_height_mm=cell.base_height_mm, field=ScreenField.centred(*cell.half_field),
+                              objective=lambda robot, p: worst_length(p), screening_points=None)
+    if found.best is None:
+        return cell.nominal_joints, math.inf, 0
+    return found.best.nominal_joints, found.best.score, found.valid
 
 
 def length_row(label: str, p: PlanResult, sets: int) -> str:
@@ -177,8 +178,8 @@ def analysis(cell: Cell, trials: int, seed: int) -> tuple[list[str], np.ndarray]
     t0 = time.perf_counter()
     best, score, valid = search(cell, trials, seed)
     out = [f"#### {CELLS[cell.name]} (`{cell.name}` cell)", ""]
-    out.append(f"Placement search: {valid} of {trials} random placements plannable (every roll's points inside "
-               f"the limits); best {np.round(np.degrees(best), 1).tolist()} deg, worst length std "
+    out.append(f"Placement search: {valid} of {trials} random placements usable (every pose the campaign plans a "
+               f"margin inside the limits, away from singularities, tool and box clear of the floor and the base); best {np.round(np.degrees(best), 1).tolist()} deg, worst length std "
                f"{score:.4f} mm with {SEARCH_DESIGN[0]} at {SEARCH_DESIGN[1]} points ({time.perf_counter() - t0:.0f} s).")
     out.append("")
     header = "| design | poses per set (off the line) | sets | worst length std (mm) | " + " | ".join(LENGTHS) + " |"

@@ -89,6 +89,7 @@ class CellJob:
     poses: int = 200
     validate_seed: int = 0
     timeout_s: float = 3600.0
+    search: int = 0  # > 0: the box goes where `linecal plan --search N` puts it
 
 
 @dataclass
@@ -102,6 +103,7 @@ class CellOutcome:
     error: str = ""
     stage: str = ""
     nominal_joints_deg: list[float] = field(default_factory=list)
+    planned: dict[str, Any] = field(default_factory=dict)  # --search-placement: plan's placement_search block
     errors: dict[str, float] = field(default_factory=dict)
     truth_vs_cell_max_diff: float | None = None  # deg|mm: night's model vs the cell's nominal table
     estimates: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -125,8 +127,15 @@ def run_cell(job: CellJob) -> CellOutcome:
         cell_path = write_random_cell(job.robot, job.seed, job.folder / "cell.yaml", lines=job.lines)
         cell = read_yaml(cell_path)
         out.errors = dict(cell["errors"])
-        out.nominal_joints_deg = list(cell["box"]["nominal_joints_deg"])
         out.seconds["cell"] = time.perf_counter() - t0
+        if job.search:
+            stage = "plan"
+            t0 = time.perf_counter()
+            out.planned = plan_placement(job, cell_path)
+            cell["box"]["nominal_joints_deg"] = out.planned["best_joints_deg"]
+            cell_path.write_text(yaml.safe_dump(cell, sort_keys=False, default_flow_style=None))
+            out.seconds["plan"] = time.perf_counter() - t0
+        out.nominal_joints_deg = list(cell["box"]["nominal_joints_deg"])
         stage = "night"
         night = job.folder / "night"
         shutil.rmtree(night, ignore_errors=True)  # a fresh night, never a resumed old one
@@ -156,6 +165,26 @@ def run_cell(job: CellJob) -> CellOutcome:
     except Exception as exc:  # a failed cell is reported, never ends the benchmark
         out.stage, out.error = stage, f"{type(exc).__name__}: {exc}"
     return out
+
+
+def plan_placement(job: CellJob, cell_path: Path) -> dict[str, Any]:
+    """``linecal plan --cell CELL --search N`` for the run config's first line, sets, parameters and
+    camera scale: the placement the user would put the box at (its ``placement_search`` block)."""
+    config, _ = load_run_config(job.run_config)
+    line = config.lines[0]
+    args = ["plan", "--cell", str(cell_path), "--points", str(line.points), "--spacing", f"{line.spacing_mm:g}",
+            "--rolls", ",".join(f"{r:g}" for r in line.rolls), "--sets", str(config.sets),
+            "--search", str(job.search), "--seed", str(job.seed)]
+    if line.off_line is not None:
+        at = line.off_line.at_points
+        args += ["--offsets", line.off_line.offsets, "--offset-points", ",".join(map(str, at)) if isinstance(at, list) else str(at)]
+    if config.identification.params is not None:
+        args += ["--params", ",".join(config.identification.params)]
+    if config.identification.reading_scale_ppm is not None:
+        args += ["--noise", f"reading_scale_ppm={config.identification.reading_scale_ppm:g}"]
+    plan_file = job.folder / "plan.json"
+    _linecal([*args, "--json", str(plan_file)], job.folder / "plan.log", job.timeout_s)
+    return dict(json.loads(plan_file.read_text())["placement_search"])
 
 
 def write_run_config(base: Path, cell: Path, output: Path, readings: str, path: Path) -> Path:
@@ -392,6 +421,9 @@ def main() -> None:
     parser.add_argument("--validate-seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2, help="cells at once (default 2)")
     parser.add_argument("--timeout", type=float, default=3600.0, help="seconds per linecal command (default 3600)")
+    parser.add_argument("--search-placement", type=int, default=0, metavar="N",
+                        help="place each cell's box where `linecal plan --search N` puts it (the user's path to the "
+                        "complete calibration) instead of the random placement (default 0: random)")
     args = parser.parse_args()
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     unknown = [r for r in robots if r not in BASE_CELLS]
@@ -403,7 +435,7 @@ def main() -> None:
     lines = line_designs(run_config)
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = [CellJob(robot, args.seed + k, args.out / "cells" / f"{robot}-{args.seed + k:04d}", run_config, lines,
-                    args.readings, args.poses, args.validate_seed, args.timeout)
+                    args.readings, args.poses, args.validate_seed, args.timeout, args.search_placement)
             for robot in robots for k in range(args.cells)]
     for job in jobs:
         job.folder.mkdir(parents=True, exist_ok=True)
@@ -429,7 +461,8 @@ def main() -> None:
     outcomes.sort(key=lambda o: order[(o.robot, o.seed)])
     nights = [o.seconds["night"] for o in outcomes if "night" in o.seconds]
     header = (f"`python bench/bench_random_cells.py --cells {args.cells} --robots {','.join(robots)} --seed {args.seed}"
-              f"{f' --run-config {args.run_config}' if args.run_config else f' --design {args.design}'}` "
+              f"{f' --run-config {args.run_config}' if args.run_config else f' --design {args.design}'}"
+              f"{f' --search-placement {args.search_placement}' if args.search_placement else ''}` "
               f"({run_config.name}, readings {args.readings}, validation {args.poses} poses seed {args.validate_seed}) on "
               f"{machine()}; {wall:.0f} s wall with {args.workers} workers"
               + (f", night median {np.median(nights):.0f} s" if nights else "") + ".")

@@ -12,7 +12,7 @@ nominal reading taken on one branch can be reproduced. Each roll's branch is fix
 point 0 (``roll_joints``); along the line each point takes the solution nearest the point
 before it. :meth:`LinePlan.with_planned_branches` picks each roll's branch for
 identifiability: the combination whose identification Jacobian (the constraint method's
-design Jacobian at the planned poses, :func:`linecal_env.identification.plan.predict`) is
+design Jacobian at the planned poses, :func:`linecal_env.identification.plan.condition_number`) is
 best conditioned. Without ``roll_joints`` the branch is the one nearest ``nominal_joints``.
 
 Poses off the line (``off_line``, :class:`~linecal_env.off_line.OffLinePoses`) are numbered
@@ -331,7 +331,7 @@ class _IdentifiabilityScore:
         # when a plan is optimised.
         from linecal_env.identification.dataset import DataSet
         from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
-        from linecal_env.identification.plan import predict
+        from linecal_env.identification.plan import condition_number
 
         joints = np.concatenate([self.paths[i][b] for i, b in enumerate(combo)])
         n = len(joints)
@@ -347,7 +347,7 @@ class _IdentifiabilityScore:
         )
         names = DEFAULT_PARAMETERS if self.names is None else tuple(self.names)
         try:
-            c = float(predict(self.robot, data, names, self.noise).condition_number)
+            c = condition_number(self.robot, data, names, self.noise)
         except (ValueError, np.linalg.LinAlgError):
             return float("inf")
         return c if np.isfinite(c) else float("inf")

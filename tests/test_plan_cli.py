@@ -234,6 +234,45 @@ def test_n_sets_are_the_joint_fit_of_n_copies_priors_counted_once():
     assert noise_for_sets(noise, 4).screen_mm == pytest.approx(noise.screen_mm / 2)
 
 
+# -- --search N: the box placement ------------------------------------------------------------------
+#: A small design (a second a placement; the pattern at 3 points: no screening, tests/test_placement_search.py
+#: has it); seed 0's six draws on the MH180 give two usable placements.
+SEARCH_DESIGN = ("--cell", "default", "--points", "4", "--rolls", "0,180", "--params", "joints,twists,lengths",
+                 "--offsets", "square:10x7.5", "--offset-points", "3")
+SEARCH = (*SEARCH_DESIGN, "--search", "6", "--seed", "0", "--no-progress")
+
+
+def test_search_designs_the_placement_and_the_line_it_prints_plans(tmp_path, capsys):
+    out = tmp_path / "search.json"
+    code, printed, err = _plan([*SEARCH, "--json", str(out)], capsys)
+    assert code == 0, err
+    doc = json.loads(out.read_text())
+    block = doc["placement_search"]
+    assert (block["trials"], block["seed"]) == (6, 0) and 1 <= block["valid"] <= 6
+    assert block["valid"] + sum(block["rejected"].values()) >= 6 and "650 mm" in block["floor"]
+    best = block["best_joints_deg"]
+    assert block["config_joints_deg"] == [10.0, 25.0, -5.0, 20.0, -35.0, 0.0] and block["config_problem"] == ""
+    assert not block["best_is_config"] and block["best_score_mm"] <= block["config_score_mm"]
+    lo, hi = np.degrees(load_cell_data("default").robot.joint_limits).T
+    assert np.all(np.array(best) >= lo + 5) and np.all(np.array(best) <= hi - 5)  # the placement margin
+    assert f"box.nominal_joints_deg: {best}" in printed and f"a run config's line: nominal_joints_deg: {best}" in printed
+    # the prediction printed below the search is at the best placement
+    assert doc["predicted_accuracy"]["relative_distance_mm_rms"] == pytest.approx(block["best_score_mm"], rel=1e-9)
+    # the line it prints plans: linecal plan from the best placement predicts the same
+    again = tmp_path / "again.json"
+    code, _, err = _plan([*SEARCH_DESIGN, "--nominal-joints", ",".join(f"{v:g}" for v in best), "--json", str(again)],
+                         capsys)
+    assert code == 0, err
+    redo = json.loads(again.read_text())
+    assert redo["planned_joints_deg"] == doc["planned_joints_deg"] and redo["predicted"] == doc["predicted"]
+    assert redo["predicted_accuracy"]["relative_distance_mm_rms"] == pytest.approx(block["best_score_mm"], rel=1e-9)
+    # the same seed, the same search
+    third = tmp_path / "third.json"
+    code, _, err = _plan([*SEARCH, "--json", str(third)], capsys)
+    assert code == 0, err
+    assert json.loads(third.read_text())["placement_search"] == block
+
+
 # -- bad input ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("argv, expect", [
     (["--cell", "nope", "--points", "12"], ("--cell", "'nope'", "known cells")),
@@ -244,6 +283,15 @@ def test_n_sets_are_the_joint_fit_of_n_copies_priors_counted_once():
     (["--cell", "default", "--hardware", "emulated_motoman"], ("not allowed with",)),
     (["--points", "12"], ("--robot", "--cell")),
     (["--cell", "default", "--sets", "0"], ("--sets", "1..10000")),
+    (["--cell", "default", "--search", "0"], ("--search", "1..2000")),
+    (["--cell", "default", "--search", "100000"], ("--search", "1..2000")),
+    (["--cell", "default", "--search", "5", "--seed", "-1"], ("--seed", "0..")),
+    (["--cell", "default", "--seed", "3"], ("--seed", "--search")),
+    (["--robot", "motoman_mh180", "--line", "1849.5,1354.3,-187.5,112.2,-49.9,15.4,300", "--search", "5"],
+     ("--search", "--line")),
+    (["--cell", "default", "--search", "5", "--ignore-limits"], ("--ignore-limits", "--search")),
+    (["--robot", "motoman_mh180", "--search", "1", "--seed", "0", "--points", "4", "--rolls", "0,180"],
+     ("--search", "no usable placement among the 1 drawn", "nominal pose 1", "--seed")),
     (["--cell", "default", "--tool", "0,0,100"], ("--tool", "6")),
     (["--cell", "default", "--noise", "bogus=1"], ("--noise", "bogus")),
     (["--robot", "motoman_mh180", "--nominal-joints", "-20,30,-5,20,-35,0", "--rolls", "0,90,180,270"],
@@ -268,7 +316,7 @@ def test_help_documents_the_config_options_and_nominal_joints_deg(capsys):
     code, out, _ = _plan(["--help"], capsys)
     assert code == 0
     for text in ("--cell CELL", "--hardware HW.yaml", "--sets N", "--tool X,Y,Z,W,P,R", "nominal_joints_deg",
-                 "box.nominal_joints_deg", "exit 2"):
+                 "box.nominal_joints_deg", "exit 2", "--search N", "--seed S"):
         assert text in out, text
 
 

@@ -13,8 +13,8 @@ from drivers.sim.random_cell import (
     DEMO_LINE,
     DRAW_RANGE,
     ERROR_SIGMA,
-    PlacementLimits,
     RandomCellError,
+    RandomCellLimits,
     draw_errors,
     error_sigma,
     plan_lines,
@@ -136,4 +136,4 @@ def test_bad_requests_and_an_impossible_placement_say_so():
     with pytest.raises(ValueError, match="seed"):
         random_cell("motoman_mh180", -1)
     with pytest.raises(RandomCellError, match="no box placement"):
-        random_cell("motoman_mh180", 1, limits=PlacementLimits(box_min_height_mm=1e5, max_tries=5))
+        random_cell("motoman_mh180", 1, limits=RandomCellLimits(box_min_height_mm=1e5, max_tries=5))

@@ -13,8 +13,9 @@ cameras, motion, disturbances and laser tool stay as shipped) and replaces
   campaign's identifiability choice (:meth:`LinePlan.with_planned_branches`) may pick keeps
   every point a margin inside the limits, away from singularities, with the tool and the box
   clear of the floor and the robot's base, and puts the true beam on both screens at the roll's
-  nominal pose (if no draw has that, the branch the choice does pick must: :class:`PlacementLimits`,
-  :func:`placement_problem`); drawn by rejection sampling;
+  nominal pose (if no draw has that, the branch the choice does pick must: :class:`RandomCellLimits`,
+  :func:`placement_problem`; the geometric rules are :mod:`linecal_env.placement`'s, which the
+  placement search of ``linecal plan --search`` applies too); drawn by rejection sampling;
 - ``name``, ``description`` and ``seed``.
 
 The box stays ``aligned_to: true_robot`` (set up where the real beam lands) as in the shipped
@@ -27,7 +28,6 @@ streams, one for the errors and one for the placement): the same seed gives the 
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,10 +39,17 @@ import yaml
 from drivers.sim.cell_config import CellConfig, controller_robot, known_cells
 from linecal_env.identification.priors import DEFAULT_CLASS_STD, parameter_class
 from linecal_env.kinematic_errors import PARAMETER_NAMES
-from linecal_env.line_plan import TURN_MARGIN_RAD, LinePlan, UnplannableLineError, follow_line
-from linecal_env.off_line import OffLinePoses
+from linecal_env.line_plan import LinePlan, UnplannableLineError, follow_line
 from linecal_env.optics.box_geometry import BoxGeometry
-from linecal_env.robot_config import ConfigError, read_yaml
+from linecal_env.placement import (
+    LineDesign,
+    PlacementLimits,
+    box_problem,
+    pose_problem,
+    sampling_range,
+    turned_paths,
+)
+from linecal_env.robot_config import read_yaml
 from linecal_env.robot_model import RobotModel
 
 #: The shipped cell each robot's random cells start from: a rendered-camera cell with the laser
@@ -74,39 +81,16 @@ def error_sigma(name: str) -> float:
     return ERROR_SIGMA[parameter_class(name)]
 
 
-@dataclass(frozen=True)
-class LineDesign:
-    """One line of a night, as a run config's ``lines`` entry gives it (mm, deg).
-
-    ``params``: the identification's parameter list (names or keywords, as in a run config's
-    ``identification.params``; None: every parameter), which the campaign's branch choice scores.
-    ``off_line``: poses off the line (run config ``lines.off_line``), None for none.
-    """
-
-    points: int = 12
-    spacing_mm: float = -100.0
-    rolls_deg: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)
-    params: tuple[str, ...] | None = ("joints", "twists", "laser")
-    off_line: OffLinePoses | None = None
-
-
 #: The line of ``configs/runs/demo-sim.yaml``: 12 points 100 mm apart away from the box, four rolls.
 DEMO_LINE = LineDesign()
 
 
 @dataclass(frozen=True)
-class PlacementLimits:
-    """What a random box placement must satisfy (deg, mm; world frame: floor at z = 0).
+class RandomCellLimits(PlacementLimits):
+    """What a random box placement must satisfy: every commanded pose and the box inside the
+    geometric :class:`~linecal_env.placement.PlacementLimits` (world frame: floor at z = 0), and
+    the true beam on the screens.
 
-    Every planned pose of every line and roll (the nominal-model IK the campaign commands):
-    ``joint_margin_deg`` inside each joint limit (the backlash approach and the safety
-    envelope need room); the smallest singular value of the tool Jacobian (position rows in
-    metres) above ``min_singular_value`` (the criterion of ``linecal validate``'s poses) and
-    the wrist bent at least ``min_wrist_bend_deg`` (J5 away from 0: no wrist flip within a
-    jog); the laser origin at least ``tool_min_height_mm`` above the floor and
-    ``tool_min_radius_mm`` from the J1 axis. The box centre (the true arm's laser frame at the
-    nominal pose moved ``box.distance_mm`` along the beam) at least ``box_min_height_mm`` above
-    the floor and ``box_min_radius_mm`` from the J1 axis (on a stand, not inside the robot).
     At the nominal pose of every roll, on the IK branch the campaign takes, the true arm's beam
     lands on both screens within ``max_spot_fraction`` of the camera's half field (x and z)
     from the centre: the nominal reading of each roll is taken there without any adjustment,
@@ -115,22 +99,12 @@ class PlacementLimits:
     choose passes are taken first; only if none of the ``max_tries`` draws is such a placement
     are up to ``max_branch_choices`` of those where some branch misses the screens judged by
     the campaign's own (slow: up to ~20 s) identifiability choice of branches
-    (:func:`placement_problem`).
-    Nominal joints are drawn uniformly inside the limits less the margin, with J1 within
-    ±``j1_range_deg`` (the box in the front half) and J4, J6 within ±180°; at most
-    ``max_tries`` draws.
+    (:func:`placement_problem`). At most ``max_tries`` draws
+    (:func:`~linecal_env.placement.sampling_range`).
     """
 
-    joint_margin_deg: float = 5.0
-    min_singular_value: float = 0.03
-    min_wrist_bend_deg: float = 10.0
-    tool_min_height_mm: float = 150.0
-    tool_min_radius_mm: float = 500.0
-    box_min_height_mm: float = 300.0
-    box_min_radius_mm: float = 700.0
     max_spot_fraction: float = 0.75
     max_branch_choices: int = 10
-    j1_range_deg: float = 90.0
     max_tries: int = 2000
 
 
@@ -143,7 +117,7 @@ def random_cell(
     seed: int,
     *,
     lines: Sequence[LineDesign] = (DEMO_LINE,),
-    limits: PlacementLimits = PlacementLimits(),
+    limits: RandomCellLimits = RandomCellLimits(),
 ) -> dict[str, Any]:
     """A complete cell config dict (the ``configs/cells/*.yaml`` schema, degrees and mm) for ``robot``.
 
@@ -182,7 +156,7 @@ def random_cell(
     config = CellConfig.model_validate({**cell, "box": {**box, "nominal_joints_deg": [0.0] * 6}})
     nominal = controller_robot(config)
     true_robot = nominal.nominal().with_errors(config.kinematic_errors())
-    lo, hi = _sampling_range(nominal, limits)
+    lo, hi = sampling_range(nominal, limits)
     problems: dict[str, int] = {}
     deferred: list[list[float]] = []  # draws that only the campaign's (slow) branch choice can judge
     for _ in range(limits.max_tries):
@@ -244,16 +218,14 @@ def plan_lines(config: CellConfig, robot: RobotModel, lines: Sequence[LineDesign
     # Imported here: the identification is a heavier layer, needed only to choose branches.
     from linecal_env.identification.dataset import BoxSpec
     from linecal_env.identification.noise_model import NoiseModel
-    from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
 
     q0 = np.radians(_nominal_joints_deg(config))
     noise = NoiseModel.for_one_frame(config.reading_repeatability(), config.joint_repeatability_rad())
     box = BoxSpec(distance=config.box.distance_mm, screen2_y=config.box.screen_separation_mm)
     plans = []
     for line in lines:
-        names = DEFAULT_PARAMETERS if line.params is None else parse_parameter_list(line.params)
         plan = LinePlan(q0, points=line.points, spacing=line.spacing_mm, rolls_deg=line.rolls_deg, off_line=line.off_line)
-        plan = plan.with_planned_branches(robot, box, noise, names)
+        plan = plan.with_planned_branches(robot, box, noise, line.parameter_names())
         for roll in plan.rolls_deg:
             for point in range(plan.n_poses):
                 plan.planned_joints(robot, point, roll)
@@ -271,13 +243,13 @@ def placement_problem(
     robot: RobotModel,
     true_robot: RobotModel,
     lines: Sequence[LineDesign] = (DEMO_LINE,),
-    limits: PlacementLimits = PlacementLimits(),
+    limits: RandomCellLimits = RandomCellLimits(),
     choose_branches: bool = True,
 ) -> str:
     """Why the box placement of ``config`` is unusable (``"reason: details"``), or "" if every line plans.
 
     ``robot``: the cell's controller model (:func:`~drivers.sim.cell_config.controller_robot`); ``true_robot``: its true arm,
-    which the box is aligned to. Checked: the nominal pose and the box (:class:`PlacementLimits`),
+    which the box is aligned to. Checked: the nominal pose and the box (:class:`RandomCellLimits`),
     then every roll of every line: it must have an IK branch that reaches all its points
     (:meth:`LinePlan.branch_candidates`, the branches the campaign chooses among); EVERY such
     branch, with every J4/J6 turn the campaign may give it (``line_plan._nearest_turns``), must
@@ -293,15 +265,13 @@ def placement_problem(
     """
     q0 = np.radians(_nominal_joints_deg(config))
     height = config.base_height_mm
-    problem = _pose_problem(robot, q0[None], height, limits)
+    problem = pose_problem(robot, q0[None], height, limits)
     if problem:
         return f"nominal pose: {problem}"
     model = true_robot if config.box.aligned_to == "true_robot" else robot
-    centre = BoxGeometry.from_nominal_pose(model.laser_pose(q0), config.box.distance_mm).pose[:3, 3]
-    if centre[2] + height < limits.box_min_height_mm:
-        return f"box low: centre {centre[2] + height:.0f} mm above the floor"
-    if math.hypot(centre[0], centre[1]) < limits.box_min_radius_mm:
-        return f"box near the base: centre {math.hypot(centre[0], centre[1]):.0f} mm from the J1 axis"
+    problem = box_problem(model.laser_pose(q0), config.box.distance_mm, height, limits)
+    if problem:
+        return problem
     half_x, half_z = (0.5 * n * config.cameras.scale_mm_per_px for n in (config.cameras.width, config.cameras.height))
     spots = BoxGeometry.from_nominal_pose(
         model.laser_pose(q0), config.box.distance_mm, config.box.screen_separation_mm,
@@ -320,8 +290,8 @@ def placement_problem(
                         f"{limits.max_spot_fraction:g} of the screens' field at the nominal pose")
             every_spot_seen &= all(seen)
             for q_start in candidates:
-                for path in _turned(np.asarray(follow_line(robot, plan, roll, q_start)), robot.joint_limits):
-                    problem = _pose_problem(robot, path, height, limits)
+                for path in turned_paths(np.asarray(follow_line(robot, plan, roll, q_start)), robot.joint_limits):
+                    problem = pose_problem(robot, path, height, limits)
                     if problem:
                         return f"line: roll {roll:g} deg: {problem}"
     if every_spot_seen and not any(line.off_line is not None for line in lines):
@@ -335,61 +305,13 @@ def placement_problem(
     for plan in plans:  # the branches the campaign will take, off-line poses included
         for roll in plan.rolls_deg:
             q = np.array([plan.planned_joints(robot, k, roll) for k in range(plan.n_poses)])
-            problem = _pose_problem(robot, q, height, limits)
+            problem = pose_problem(robot, q, height, limits)
             if problem:
                 return f"planned line: roll {roll:g} deg: {problem}"
             if not spots.readings(true_robot.laser_pose(q[0]))[1]:
                 return (f"spot (planned): roll {roll:g} deg: on the campaign's branch the true beam misses "
                         f"{limits.max_spot_fraction:g} of the screens' field at the nominal pose")
     return ""
-
-
-def _turned(path: np.ndarray, joint_limits: np.ndarray) -> list[np.ndarray]:
-    """``path`` (points, 6) rad and its copies with J4 or J6 turned by whole turns whose point 0
-    lies where the campaign's turn choice may put it (inside the limits less ``TURN_MARGIN_RAD``)."""
-    out = [path]
-    for j in (3, 5):
-        lo, hi = joint_limits[j, 0] + TURN_MARGIN_RAD, joint_limits[j, 1] - TURN_MARGIN_RAD
-        for k in (-2, -1, 1, 2):
-            turned = path.copy()
-            turned[:, j] += 2 * np.pi * k
-            if lo <= turned[0, j] <= hi:
-                out.append(turned)
-    return out
-
-
-def _pose_problem(robot: RobotModel, q: np.ndarray, base_height: float, limits: PlacementLimits) -> str:
-    """Why some of the controller angles ``q`` (N, 6) rad break ``limits`` ("" if none does)."""
-    margin = math.radians(limits.joint_margin_deg)
-    lo, hi = robot.joint_limits[:, 0] + margin, robot.joint_limits[:, 1] - margin
-    outside = (q < lo) | (q > hi)
-    if outside.any():
-        k, j = np.argwhere(outside)[0]
-        return f"joint limits: J{j + 1} {math.degrees(q[k, j]):.1f} deg within {limits.joint_margin_deg:g} deg of a limit"
-    if np.any(np.abs(np.sin(q[:, 4])) < math.sin(math.radians(limits.min_wrist_bend_deg))):
-        return f"wrist: J5 within {limits.min_wrist_bend_deg:g} deg of straight"
-    J = robot.jacobian(q)
-    J[:, :3, :] *= 1e-3  # mm -> m, as linecal validate's workspace sampling
-    sv = np.linalg.svd(J, compute_uv=False)[:, -1]
-    if np.any(sv <= limits.min_singular_value):
-        return f"singularity: smallest singular value {sv.min():.3g} <= {limits.min_singular_value:g}"
-    laser = robot.laser_pose(q)[:, :3, 3]
-    if np.any(laser[:, 2] + base_height < limits.tool_min_height_mm):
-        return f"tool low: {np.min(laser[:, 2]) + base_height:.0f} mm above the floor"
-    if np.any(np.hypot(laser[:, 0], laser[:, 1]) < limits.tool_min_radius_mm):
-        return f"tool near the base: {np.min(np.hypot(laser[:, 0], laser[:, 1])):.0f} mm from the J1 axis"
-    return ""
-
-
-def _sampling_range(robot: RobotModel, limits: PlacementLimits) -> tuple[np.ndarray, np.ndarray]:
-    """Ranges (6,) deg the nominal joints are drawn from (see :class:`PlacementLimits`)."""
-    lo = np.degrees(robot.joint_limits[:, 0]) + limits.joint_margin_deg
-    hi = np.degrees(robot.joint_limits[:, 1]) - limits.joint_margin_deg
-    cap = np.array([limits.j1_range_deg, np.inf, np.inf, 180.0, np.inf, 180.0])
-    lo, hi = np.maximum(lo, -cap), np.minimum(hi, cap)
-    if np.any(lo >= hi):
-        raise ConfigError(f"{robot.name}: joint ranges too small for a {limits.joint_margin_deg:g} deg margin")
-    return lo, hi
 
 
 def _nominal_joints_deg(config: CellConfig) -> list[float]:
@@ -399,6 +321,5 @@ def _nominal_joints_deg(config: CellConfig) -> list[float]:
 
 
 def _describe(lines: Sequence[LineDesign]) -> str:
-    parts = [f"{ln.points} points x {ln.spacing_mm:g} mm, rolls {'/'.join(f'{r:g}' for r in ln.rolls_deg)}"
-             + (" with off-line poses" if ln.off_line is not None else "") for ln in lines]
+    parts = [ln.describe() for ln in lines]
     return "the line " + parts[0] if len(parts) == 1 else "the lines " + "; ".join(parts)

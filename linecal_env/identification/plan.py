@@ -19,7 +19,7 @@ from linecal_env.identification.constraint_method import considered_parameters
 from linecal_env.identification.constraint_model import ConstraintModel
 from linecal_env.identification.dataset import BoxSpec, DataSet
 from linecal_env.identification.ideal_data import IdealDataSpec, LaserLine, generate
-from linecal_env.identification.identifiability import DEFAULT_RTOL, analyse
+from linecal_env.identification.identifiability import DEFAULT_RTOL, Identifiability, analyse
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS
 from linecal_env.identification.priors import ParameterPriors
@@ -152,9 +152,7 @@ def predict(
     alone and with the ``priors`` of what the design does not estimate (default priors)."""
     names = tuple(check_parameter_names(names))
     noise = noise or NoiseModel()
-    full = ConstraintModel(robot, data, names, noise)
-    x0 = full.initial_vector()
-    ident = analyse(*full.jacobian_blocks(x0, design=True), names, rtol, scale_direction=full.scale_direction(x0))
+    ident = _identifiability(robot, data, names, noise, rtol)
     reduced = ConstraintModel(robot, data, ident.identifiable, noise)
     cov = unscaled_covariance(*reduced.jacobian_blocks(reduced.initial_vector(), design=True))
     considered = considered_parameters(reduced, reduced.initial_vector(), priors or ParameterPriors())
@@ -175,6 +173,28 @@ def predict(
         noise_covariance=cov,
         considered=considered,
     )
+
+
+def _identifiability(robot: RobotModel, data: DataSet, names: tuple[str, ...], noise: NoiseModel,
+                     rtol: float) -> Identifiability:
+    """The identifiability analysis of ``names`` at the planned poses of ``data`` (the design Jacobian)."""
+    full = ConstraintModel(robot, data, names, noise)
+    x0 = full.initial_vector()
+    return analyse(*full.jacobian_blocks(x0, design=True), names, rtol, scale_direction=full.scale_direction(x0))
+
+
+def condition_number(
+    robot: RobotModel,
+    data: DataSet,
+    names: Sequence[str] = DEFAULT_PARAMETERS,
+    noise: NoiseModel | None = None,
+    rtol: float = DEFAULT_RTOL,
+) -> float:
+    """:attr:`PlanResult.condition_number` of :func:`predict` for the same arguments, without the
+    covariances (a third of the work): what the rolls' IK branch choice compares
+    (:meth:`~linecal_env.line_plan.LinePlan.with_planned_branches`)."""
+    return float(_identifiability(robot, data, tuple(check_parameter_names(names)), noise or NoiseModel(),
+                                  rtol).condition_number)
 
 
 def side_by_side(results: Sequence[PlanResult], labels: Sequence[str]) -> str:

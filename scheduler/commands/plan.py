@@ -10,6 +10,8 @@
                  --nominal-joints -131.6,-25.6,-31.1,-62.7,-44.3,0 --points 12 --spacing -100 \\
                  --rolls 0,90,180,270 --offsets ring:22x16:16 --offset-points all \\
                  --noise screen_mm=0.002,cross_angle_deg=0.003,joint_deg=0.0005,reading_scale_ppm=10
+    linecal plan --cell default --points 12 --rolls 0,90,180,270 --offsets ring:20x15:16 \\
+                 --noise reading_scale_ppm=10 --sets 3 --search 40 --seed 0
 
 ``--nominal-joints J1..J6``: the line as a run config walks it — from the pose the box was
 placed at (deg: a run config line's ``nominal_joints_deg``, else the cell's or the hardware's
@@ -49,6 +51,17 @@ roll, the nominal reading's spread for arms with the default priors' errors
 (:func:`linecal_env.nominal_spread.nominal_spread`) and the share of the pattern shrunk or
 dropped when the reading lands 2σ off.
 
+``--search N [--seed S]`` designs the box placement instead of taking it
+(:func:`linecal_env.placement_search.search_placements`): N random nominal poses inside the
+joint limits, each kept only if every pose the campaign will command there (on the branches it
+plans) keeps a margin inside the limits, away from singularities, with the tool and the box
+clear of the floor (a cell's ``robot.base_height_mm``; a hardware config has no floor height:
+not checked, the tool kept inside its ``safety.workspace``) and of the base; scored by the
+predicted relative distance after correction of the design (``--sets`` sets), with placements
+where a roll would drop more than half the off-line pattern at 2σ ranked last. It prints the
+best beside the config's own placement (or ``--nominal-joints``), the config line to paste, and
+then the plan at the best placement; ``--json`` adds a ``placement_search`` block.
+
 Every refusal is bad input: one line naming the option or the config's file and key, exit 2.
 """
 
@@ -71,11 +84,14 @@ from linecal_env.identification.plan import PlanResult, predict, predict_line_pl
 from linecal_env.line_plan import LinePlan, UnplannableLineError
 from linecal_env.nominal_spread import RollSpread, nominal_spread
 from linecal_env.off_line import DEFAULT_HALF_FIELD_MM, SCREEN_MARGIN_MM, OffLineError, OffLinePoses, ScreenField
+from linecal_env.placement import LineDesign, Workspace
+from linecal_env.placement_search import PlacementScore, PlacementSearch, search_placements
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import matrix_to_pose, pose_to_matrix
 from linecal_env.thesis_scenario import TABLE_4_1_LINE
 from scheduler import exit_codes
 from scheduler.commands.options import (
+    MAX_SEED,
     add_noise_argument,
     check_count,
     check_number,
@@ -94,6 +110,7 @@ MAX_POINTS = 500  # poses per roll (a run config's line has at most as many)
 MAX_SETS = 10_000  # as many as a run config may ask for (scheduler.run_config.MAX_SETS)
 MAX_LINE_LENGTH_MM = 10_000.0
 MAX_BOX_DISTANCE_MM = 20_000.0
+MAX_SEARCH = 2000  # placements drawn by --search: ms to 20 s each (the rolls' branch choice); hours at most
 DEFAULT_SCREEN_SEPARATION_MM = 150.0
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
 #: NoiseModel fields that are priors of calibration inputs, not measurement noise: N sets
@@ -125,6 +142,15 @@ is planned by
 (off_line: {offsets: P, at_points: A} adds --offsets P --offset-points A; the planned joints of
 point 0 per roll are printed as `linecal run` logs them). A value may start with a minus sign:
 --nominal-joints -131.6,-25.6,-31.1,-62.7,-44.3,0 works as --nominal-joints=-131.6,...
+
+designing the box placement (--cell, --hardware, or --robot [--nominal-joints]):
+  --search N [--seed S]
+      N random nominal poses inside the joint limits, the usable ones (every planned pose a margin
+      inside the limits, no singularity, tool and box above the floor and off the base) scored by
+      the predicted relative distance after correction; prints the best beside the config's own,
+      its line (box.nominal_joints_deg: [...], or a run config line's nominal_joints_deg), then
+      the plan at it (a refused draw costs milliseconds, a usable one 2-5 s, up to 20 s where
+      every roll has four IK branches to choose from)
 
 bad input (options, configs, an unreachable line) is one line naming it, exit 2."""
 
@@ -185,6 +211,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--ignore-limits", action="store_true", help="switch the joint limits off")
     parser.add_argument("--q-start", metavar="J1,...,J6",
                         help="--line: joint angles (deg) near which to start: picks the IK branch of the first pose")
+    parser.add_argument("--search", type=int, metavar="N",
+                        help="design the box placement: draw N random nominal poses inside the joint limits, keep the "
+                        "usable ones, print the one that predicts the best relative accuracy (beside the config's own) "
+                        "and its config line, then predict at it")
+    parser.add_argument("--seed", type=int, metavar="S", help="--search: seed of the draws (default 0)")
+    parser.add_argument("--no-progress", action="store_true", help="--search: no progress bar on stderr")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the prediction as JSON (degrees, mm)")
     parser.set_defaults(func=run)
 
@@ -199,7 +231,10 @@ class CellData:
     ``box``: screen 1's distance and the screen separation (None: not given);
     ``reading_repeatability``: one frame's sigma (x mm, z mm, gamma rad) of the worse camera;
     ``joint_repeatability_rad``; ``joint_resolution_rad`` (6,): the controller's step (zeros: none);
-    ``screen_half_mm``: the cameras' readable half field (None: not known).
+    ``screen_half_mm``: the cameras' readable half field (None: not known); ``base_height_mm``:
+    the base frame above the floor (a cell's ``robot.base_height_mm``; None: not known, as in a
+    hardware config); ``workspace``: the box the tool origin must stay in (a hardware's
+    ``safety.workspace``, base frame, mm; None: none). The last two judge a searched placement.
     """
 
     label: str
@@ -211,6 +246,8 @@ class CellData:
     joint_resolution_rad: np.ndarray
     screen_half_mm: tuple[float, float] | None = None
     nominal_key: str = "box.nominal_joints_deg"
+    base_height_mm: float | None = None
+    workspace: Workspace | None = None
 
     def branch_noise(self) -> NoiseModel:
         """The noise the campaign chooses the rolls' IK branches with: the per-frame figures."""
@@ -270,6 +307,7 @@ def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | 
         joint_resolution_rad=np.zeros(6),
         screen_half_mm=(0.5 * cameras.width * scale, 0.5 * cameras.height * scale),
         nominal_key=key,
+        base_height_mm=config.base_height_mm,
     )
 
 
@@ -311,6 +349,7 @@ def load_hardware_data(name: str, robot_text: str | None = None, tool: np.ndarra
         joint_repeatability_rad=float(np.radians(rep.joint_deg)),
         joint_resolution_rad=steps,
         nominal_key=f"box.nominal_joints_deg of {path}",
+        workspace=hw.config.safety.workspace,
     )
 
 
@@ -370,9 +409,9 @@ def _plan(args: argparse.Namespace) -> int:
         if args.robot is None:
             raise CliError("--robot: give the robot to plan for (a shipped name or a robot YAML), or --cell CELL / "
                            "--hardware HW.yaml to take it, its tool and the box from a cell's config")
-        if args.line is None and args.scenario is None and args.nominal_joints is None:
+        if args.line is None and args.scenario is None and args.nominal_joints is None and args.search is None:
             raise CliError("give the line: --nominal-joints J1,...,J6 (the box's nominal pose), --line "
-                           "X,Y,Z,W,P,R,LENGTH or --scenario thesis; or --cell/--hardware for a cell's own")
+                           "X,Y,Z,W,P,R,LENGTH, --scenario thesis or --search N; or --cell/--hardware for a cell's own")
         robot = robot_from_argument(args.robot)
         if tool is not None:
             robot = robot.with_tool(tool)
@@ -391,11 +430,12 @@ def _plan(args: argparse.Namespace) -> int:
     rolls = parse_rolls(args.rolls)
     check_count(args.points, "--points", 2, MAX_POINTS)
     check_count(args.sets, "--sets", 1, MAX_SETS)
+    _check_search(args)
     check_number(args.box_distance, "--box-distance", 0, MAX_BOX_DISTANCE_MM, low_open=True, unit="mm")
     check_number(args.screen_separation, "--screen-separation", -1000, 1000, unit="mm")
     if args.screen_separation is not None and (args.screen_separation == 0 or not math.isfinite(args.screen_separation)):
         raise CliError("--screen-separation must be a non-zero number of mm, e.g. 150")
-    if cell is not None or args.nominal_joints is not None:
+    if cell is not None or args.nominal_joints is not None or args.search is not None:
         return _run_nominal_joints(args, robot, cell, noise, names, rolls, notes)
     separation = DEFAULT_SCREEN_SEPARATION_MM if args.screen_separation is None else args.screen_separation
     if args.scenario == "thesis":
@@ -455,11 +495,12 @@ def _run_nominal_joints(args: argparse.Namespace, robot: RobotModel, cell: CellD
         raise CliError(f"--no-readings: {what} plans a run config's line, which has readings; drop --no-readings")
     if args.ignore_limits:
         robot = robot.without_limits()
+    q0: np.ndarray | None = None  # --search without a placement to compare: none
     if args.nominal_joints is not None:
         q0 = np.radians(parse_numbers(args.nominal_joints, 6, "--nominal-joints", _JOINTS_EXAMPLE))
     elif cell is not None and cell.nominal_joints is not None:
         q0 = cell.nominal_joints
-    else:
+    elif args.search is None:
         raise CliError(f"--nominal-joints: no nominal pose in {cell.nominal_key if cell else 'the config'}; give "
                        f"--nominal-joints J1,...,J6 (deg, e.g. {_JOINTS_EXAMPLE}) or add it to the config")
     points = args.points or 12
@@ -476,23 +517,142 @@ def _run_nominal_joints(args: argparse.Namespace, robot: RobotModel, cell: CellD
         DEFAULT_SCREEN_SEPARATION_MM if configured is None else configured.screen2_y)
     box = BoxSpec(distance, separation)
     off_line = _off_line(args, points, None if cell is None else cell.screen_half_mm)
+    field = None if off_line is None else ScreenField.centred(*_screen_half(args, None if cell is None
+                                                                             else cell.screen_half_mm))
     branch_noise = noise if cell is None else cell.branch_noise()
+    found: PlacementSearch | None = None
+    if args.search is not None:
+        design = LineDesign(points, args.spacing, rolls, names, off_line)
+        found = _search(args, robot, cell, q0, design, box, noise, branch_noise, field)
+        notes += _describe_search(found, args, cell)
+        assert found.best is not None  # _search refuses a search without one
+        q0 = found.best.nominal_joints
+    assert q0 is not None  # given, the config's or searched
     results = []
     spread: list[RollSpread] = []
     try:
-        on_line = LinePlan(q0, points, args.spacing, rolls).with_planned_branches(robot, box, branch_noise, names)
+        on_line = found.best.plan if found is not None and found.best is not None else LinePlan(
+            q0, points, args.spacing, rolls).with_planned_branches(robot, box, branch_noise, names)
         planned = {f"{r:g}": np.degrees(on_line.planned_joints(robot, 0, r)) for r in rolls}
-        for design in (None, off_line) if off_line is not None else (None,):
-            line_plan = LinePlan(q0, points, args.spacing, rolls, on_line.roll_joints, design)
+        for design_off in (None, off_line) if off_line is not None else (None,):
+            line_plan = LinePlan(q0, points, args.spacing, rolls, on_line.roll_joints, design_off)
             results.append(predict_line_plan(robot, line_plan, box, noise, names))
-        if off_line is not None:  # where the nominal readings land: room for the pattern
-            field = ScreenField.centred(*_screen_half(args, None if cell is None else cell.screen_half_mm))
+        if field is not None:  # where the nominal readings land: room for the pattern
             spread = nominal_spread(robot, line_plan, box.distance, box.screen2_y, field)
     except UnplannableLineError as exc:
         hint = "--cell/--hardware (the laser's tool) or --tool, " if cell is None and args.tool is None else ""
         raise CliError(f"--nominal-joints: {exc}; try {hint}another --nominal-joints, --points, --spacing or "
                        "--offsets") from None
-    return _report(robot, results, args, names, noise, planned, notes, spread)
+    extra = {} if found is None else {"placement_search": _search_json(found, args, cell)}
+    return _report(robot, results, args, names, noise, planned, notes, spread, extra)
+
+
+# -- --search: the box placement ------------------------------------------------------------------
+def _check_search(args: argparse.Namespace) -> None:
+    """``--search`` / ``--seed`` / ``--no-progress``: sizes, and the options they go with."""
+    check_count(args.search, "--search", 1, MAX_SEARCH)
+    check_count(args.seed, "--seed", 0, MAX_SEED)
+    if args.search is None:
+        for given, option in ((args.seed is not None, "--seed"), (args.no_progress, "--no-progress")):
+            if given:
+                raise CliError(f"{option}: only with --search N (the placement search); add --search N or drop {option}")
+        return
+    if args.line is not None or args.scenario is not None:
+        given = "--line" if args.line is not None else "--scenario"
+        raise CliError(f"--search: designs the box's nominal pose, which {given} does not have; drop {given} and give "
+                       "--cell, --hardware or --robot (with --nominal-joints to compare)")
+    if args.ignore_limits:
+        raise CliError("--ignore-limits: --search draws placements inside the joint limits; drop --ignore-limits")
+
+
+def _search(args: argparse.Namespace, robot: RobotModel, cell: CellData | None, reference: np.ndarray | None,
+            design: LineDesign, box: BoxSpec, noise: NoiseModel, branch_noise: NoiseModel,
+            field: ScreenField | None) -> PlacementSearch:
+    """:func:`~linecal_env.placement_search.search_placements` for ``--search N``: scored by what
+    the night of ``--sets`` sets predicts, with a progress bar on stderr."""
+    from tqdm import tqdm
+
+    from linecal_env.robot_config import ConfigError
+
+    score_noise = noise_for_sets(noise, args.sets) if args.sets > 1 else noise
+    bar = tqdm(total=args.search, desc="placements", unit="draw", disable=True if args.no_progress else None,
+               leave=False)
+    try:
+        found = search_placements(
+            robot, design, box, score_noise, args.search, 0 if args.seed is None else args.seed,
+            branch_noise=branch_noise, reference=reference, base_height_mm=None if cell is None else cell.base_height_mm,
+            workspace=None if cell is None else cell.workspace, field=field, on_trial=bar.update)
+    except ConfigError as exc:  # joint ranges too small to draw from
+        raise CliError(f"--search: {exc}") from None
+    finally:
+        bar.close()
+    if found.best is None:
+        refused = ", ".join(f"{k} {n}" for k, n in found.rejected.items())
+        raise CliError(f"--search: no usable placement among the {found.trials} drawn ({refused}); give a larger "
+                       "--search or another --seed")
+    return found
+
+
+def _floor_note(cell: CellData | None) -> str:
+    """What the search judged the floor and the workspace by."""
+    if cell is not None and cell.base_height_mm is not None:
+        return f"floor {cell.base_height_mm:g} mm below the base frame (robot.base_height_mm)"
+    what = "a hardware config has no floor height" if cell is not None else "no cell config, no floor height"
+    work = "; the tool kept inside safety.workspace" if cell is not None and cell.workspace is not None else ""
+    return f"{what}: tool and box not checked against the floor{work}"
+
+
+def _score_text(p: PlacementScore) -> str:
+    drop = f", {100 * p.dropped_fraction:.0f} % of the pattern dropped at 2σ at the worst roll" if p.plan.off_line else ""
+    return f"{p.joints_deg} deg: {p.score:.3f} mm{drop}"
+
+
+def _describe_search(found: PlacementSearch, args: argparse.Namespace, cell: CellData | None) -> list[str]:
+    """The search's lines above the plan: the best placement beside the given one, the config line."""
+    best = found.best
+    assert best is not None
+    sets = f", {args.sets} sets" if args.sets > 1 else ""
+    refused = "; refused: " + ", ".join(f"{k} {n}" for k, n in found.rejected.items()) if found.rejected else ""
+    screened = f", draws screened with {found.screening} and the best again with the whole design" \
+        if found.screening else ""
+    lines = [f"placement search: {found.trials} nominal pose{'s' if found.trials > 1 else ''} drawn (seed "
+             f"{args.seed or 0}), {found.valid} usable{refused}; {_floor_note(cell)}",
+             f"  scored by the predicted relative distance after correction (mm RMS{sets}){screened}:",
+             f"  best: {_score_text(best)}"]
+    given = "--nominal-joints" if args.nominal_joints is not None else "the config's placement"
+    if found.reference is not None:
+        broken = f" (breaks {found.reference.problem})" if found.reference.problem else ""
+        lines.append(f"  {given}: {_score_text(found.reference)}{broken}")
+    elif found.reference_problem:
+        lines.append(f"  {given}: {found.reference_problem}")
+    if not found.improves:
+        lines.append(f"  no placement drawn predicts better than {given}: keep it; the plan below is at it")
+        return lines
+    joints = best.joints_deg
+    if cell is not None:
+        where = "box.placement: nominal_joints, and the box" if args.cell is not None else "the box"
+        lines.append(f"  {cell.label}: box.nominal_joints_deg: {joints}   ({where} set up where the beam lands there)")
+    lines.append(f"  a run config's line: nominal_joints_deg: {joints}")
+    lines.append("  the plan below is at the best placement")
+    return lines
+
+
+def _search_json(found: PlacementSearch, args: argparse.Namespace, cell: CellData | None) -> dict[str, Any]:
+    """The ``placement_search`` block of ``--json`` (degrees, mm)."""
+    best, ref = found.best, found.reference
+    assert best is not None
+    return {
+        "trials": found.trials, "seed": args.seed or 0, "valid": found.valid, "rejected": found.rejected,
+        "score": "predicted relative distance RMS after correction, mm (1 sigma)" + (
+            f", {args.sets} sets fitted jointly" if args.sets > 1 else ""),
+        "screening": found.screening or "the design itself", "floor": _floor_note(cell),
+        "best_joints_deg": best.joints_deg, "best_score_mm": best.score, "best_dropped_fraction": best.dropped_fraction,
+        "best_is_config": not found.improves,
+        "config_joints_deg": None if ref is None else ref.joints_deg,
+        "config_score_mm": None if ref is None else ref.score,
+        "config_dropped_fraction": None if ref is None else ref.dropped_fraction,
+        "config_problem": found.reference_problem,
+    }
 
 
 def _screen_half(args: argparse.Namespace, cell_half: tuple[float, float] | None) -> tuple[float, float]:
@@ -538,10 +698,11 @@ def predict_sets(robot: RobotModel, one: PlanResult, names: tuple[str, ...], noi
 
 def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespace, names: tuple[str, ...],
             noise: NoiseModel, planned: dict[str, np.ndarray], notes: list[str],
-            spread: list[RollSpread] | None = None) -> int:
+            spread: list[RollSpread] | None = None, extra: dict[str, Any] | None = None) -> int:
     """Print ``notes``, the design (beside the on-line one when it has off-line poses, and
     beside N sets with --sets N), the planned joints of point 0 per roll, where each roll's
-    nominal reading may land (``spread``) and how much of the pattern that leaves; write the JSON."""
+    nominal reading may land (``spread``) and how much of the pattern that leaves; write the JSON
+    (with the blocks of ``extra``)."""
     final = results[-1]
     sets = args.sets
     joint = [predict_sets(robot, r, names, noise, sets) for r in results] if sets > 1 else []
@@ -561,9 +722,10 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         print(side_by_side([results[0], joint[0], final, joint[1]],
                            ("on the line, 1 set", f"on the line, {sets} sets", "with off-line, 1 set",
                             f"with off-line, {sets} sets")))
+    accuracy = planned_accuracy(robot, final) if final.names else None  # printed and in the JSON
     for label, r in (("", final), (f", {sets} sets", joint[-1] if joint else None)):
         if r is not None and r.names:
-            acc = planned_accuracy(robot, r)
+            acc = accuracy if r is final and accuracy is not None else planned_accuracy(robot, r)
             print(f"predicted relative accuracy after correction{label}: distance {acc.distance_mm:.3f} mm RMS, rotation "
                   f"{acc.rotation_deg:.4f} deg (1 sigma; the noise alone {acc.distance_noise_mm:.3f} mm; largest unseen: "
                   + ", ".join(f"{n} {v:.3f} mm" for n, v in list(acc.held_cost_mm.items())[:3]) + ")")
@@ -574,8 +736,8 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         for roll in spread:
             print("  " + roll.describe())
     payload = final.to_json()
-    if final.names:
-        payload["predicted_accuracy"] = planned_accuracy(robot, final).to_json()
+    if accuracy is not None:
+        payload["predicted_accuracy"] = accuracy.to_json()
     if joint:
         payload["joint_fit"] = {"sets": sets, **joint[-1].to_json()}
     if len(results) > 1:
@@ -586,6 +748,7 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         payload["planned_joints_deg"] = {r: q.tolist() for r, q in planned.items()}
     if spread:
         payload["nominal_reading"] = [roll.to_json() for roll in spread]
+    payload.update(extra or {})
     if args.json is not None:
         write_text_atomically(args.json, json.dumps(payload, indent=2, allow_nan=False) + "\n")
         print(f"wrote {args.json}")
