@@ -18,8 +18,10 @@ write_files_atomically`: a reader sees the old three or the new three, never a p
   ``campaign`` (which sets went in, :class:`~linecal_env.calibration.result_file.CampaignInfo`),
   ``identify`` (the command line that reproduces the fit from the two other files),
   ``across_sets`` (the across-set analysis of the per-set fits, :func:`scheduler.factories.across_sets`),
-  ``predicted_accuracy`` (:mod:`linecal_env.calibration.predicted_accuracy`) and ``lost`` (the
-  points of those sets the night rejected, with their reasons).
+  ``predicted_accuracy`` (:mod:`linecal_env.calibration.predicted_accuracy`), ``lost`` (the
+  points of those sets the night rejected, with their reasons) and ``outcome`` (the rest of the
+  night's :class:`~linecal_env.calibration.night_outcome.NightOutcome`, which writes all of these
+  but ``identify``: built once here, rendered by the terminal summary and the report).
 
 The fit is run on the data, robot and noise *as read back from the written text*, the very
 inputs `linecal identify poses.csv --robot robot.yaml --noise ... --params ...` parses, so the
@@ -41,7 +43,7 @@ import yaml
 
 from linecal_env.atomic_files import write_files_atomically
 from linecal_env.backend import Backend
-from linecal_env.calibration.predicted_accuracy import predicted_accuracy
+from linecal_env.calibration.night_outcome import NightOutcome, fit_source
 from linecal_env.calibration.result_file import (
     POSES_FILE,
     RESULT_FILE,
@@ -57,6 +59,7 @@ from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import matrix_to_wpr
 from linecal_env.yaml_io import parse_yaml
 from scheduler import factories
+from scheduler.night_facts import night_records
 from scheduler.run_config import RunConfig
 from scheduler.store import CampaignStore
 
@@ -116,44 +119,34 @@ def write_night_result(
     payload: dict[str, Any] | None = None
     error = ""
     try:
-        payload = night_calibration(config, csv_text, robot_text, noise_arg, str(poses_path))
+        fit, robot, identified = night_calibration(config, csv_text, robot_text, noise_arg, str(poses_path))
+        # the night's outcome, built once: its corrections and predicted accuracy are every reader's
+        outcome = NightOutcome.build(fit, fit_source(used, across), robot, f"{ROBOT_FILE}: the model the campaign ran with",
+                                     across, night_records(store), info, identified, strict=True)
+        payload = {**fit, **outcome.to_json()}
     except (ValueError, np.linalg.LinAlgError) as exc:
         error = str(exc)
     if payload is not None:
-        payload["campaign"] = info.to_json()
         payload["identify"] = {
             "command": identify_command(config, noise_arg),
             "noise": noise_arg,
             "note": f"run in {folder}: reproduces the estimates from {POSES_FILE} and {ROBOT_FILE}",
         }
-        payload["across_sets"] = across
-        payload["lost"] = lost_points(store, used)
         payload = json.loads(json.dumps(payload, allow_nan=False, default=_json_default))
         files[result_path] = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     write_files_atomically(files)
     return NightResult(folder, info, payload, error)
 
 
-def night_calibration(config: RunConfig, csv_text: str, robot_text: str, noise_arg: str, source: str) -> dict[str, Any]:
-    """The joint fit of the written poses, robot and noise, as result JSON with its predicted accuracy."""
+def night_calibration(config: RunConfig, csv_text: str, robot_text: str, noise_arg: str, source: str,
+                      ) -> tuple[dict[str, Any], RobotModel, IdentifiedParameters]:
+    """The joint fit of the written poses, robot and noise: its result JSON, the robot as read back
+    and the estimates as export reads them (raises on what export would refuse)."""
     data = parse_csv(csv_text, source)
     robot = RobotConfig.model_validate(parse_yaml(robot_text, ROBOT_FILE)).to_model()
     noise = NoiseModel.from_text(noise_arg)
     result = factories.fit(config, robot, data, noise)
-    payload = result.to_json()
-    identified = IdentifiedParameters.from_result(result, source)  # raises on what export would refuse
-    payload["predicted_accuracy"] = predicted_accuracy(robot, identified).to_json()
-    return payload
-
-
-def lost_points(store: CampaignStore, sets: tuple[int, ...]) -> dict[str, Any]:
-    """The points of ``sets`` the night rejected: each with its reason, and the count per reason."""
-    points = [{"set": int(p["set_id"]), "line": int(p["line"]), "roll": float(p["roll"]), "point": int(p["point"]),
-               "reason": str(p["reason"])} for p in store.rejected_points() if int(p["set_id"]) in sets]
-    reasons: dict[str, int] = {}
-    for p in points:
-        reasons[str(p["reason"])] = reasons.get(str(p["reason"]), 0) + 1
-    return {"points": points, "by_reason": dict(sorted(reasons.items(), key=lambda kv: -kv[1]))}
+    return result.to_json(), robot, IdentifiedParameters.from_result(result, source)
 
 
 def poses_csv_text(data: DataSet, info: CampaignInfo) -> str:

@@ -1,7 +1,11 @@
 """What a person acts on after a night: the text that ends `linecal run` and `linecal status`.
 
-Built from the campaign's output folder (:mod:`scheduler.night_result`: ``result.json`` and
-``robot.yaml``), so both commands print the same thing:
+Rendered from the campaign's output folder (:mod:`scheduler.night_result`): the night's
+:class:`~linecal_env.calibration.night_outcome.NightOutcome` as ``result.json`` holds it (the
+figures the report shows too; nothing is recomputed), with pulses from ``robot.yaml``'s
+``pulses_per_degree`` (which a person may add after the night). A ``result.json`` written before
+it had an ``outcome`` block gets its joint-zero corrections computed here from ``robot.yaml``, once.
+Both commands print the same thing:
 
 - which sets went in (and what is missing of an unfinished night);
 - joint-zero corrections per controller axis with their std (degrees, and encoder pulses where
@@ -25,7 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from linecal_env.calibration.corrected_model import correct_robot
-from linecal_env.calibration.joint_zero import joint_zero_corrections
+from linecal_env.calibration.joint_zero import JointZeroCorrections, joint_zero_corrections
+from linecal_env.calibration.night_outcome import NightOutcome, correction_uncertainty, largest_unseen, tcp_note
 from linecal_env.calibration.predicted_accuracy import worth_applying
 from linecal_env.calibration.result_file import (
     RESULT_FILE,
@@ -38,7 +43,6 @@ from linecal_env.calibration.result_file import (
 from linecal_env.identification.result import display_value
 from linecal_env.kinematic_errors import DH_GROUPS, LASER_NAMES, parameter_unit
 from linecal_env.robot_config import ConfigError, load_robot
-from scheduler.night_facts import correction_uncertainty, largest_unseen, tcp_note
 
 LENGTH_PREFIXES = ("da", "dd")
 MAX_LOST_LINES = 10  # rejected points listed one by one; the report has them all
@@ -75,7 +79,7 @@ def summary_text(identified: IdentifiedParameters, doc: dict[str, Any], folder: 
     rms = doc.get("rms_residual")
     if isinstance(rms, (int, float)):
         lines[-1] += f"; rms residual {rms:.3g} noise sigmas"
-    lines.extend(_joint_zero_lines(identified, folder))
+    lines.extend(_joint_zero_lines(identified, doc, folder))
     if identified.held:
         lines.append("held at their values before the night (the data cannot see them; export leaves them unchanged):")
         width = max(len(n) for n in identified.held)
@@ -107,11 +111,27 @@ def not_identified(identified: IdentifiedParameters) -> list[str]:
     return out
 
 
-def _joint_zero_lines(identified: IdentifiedParameters, folder: Path) -> list[str]:
-    robot_path = folder / ROBOT_FILE
+def joint_zeros(identified: IdentifiedParameters, doc: dict[str, Any], folder: Path) -> JointZeroCorrections:
+    """The outcome's joint-zero corrections, in pulses where ``robot.yaml`` has ``pulses_per_degree``;
+    for a result.json without an outcome, computed from ``robot.yaml`` (raises when it cannot be read)."""
     try:
-        robot = load_robot(robot_path)
-        zeros = joint_zero_corrections(correct_robot(robot, identified))
+        written = NightOutcome.from_json(doc).joint_zero
+    except ResultFileError:  # written before the outcome block
+        written = None
+    try:
+        robot = load_robot(folder / ROBOT_FILE)
+    except (ConfigError, ValueError, OSError):
+        if written is None:
+            raise
+        return written
+    if written is None:
+        return joint_zero_corrections(correct_robot(robot, identified))
+    return written.in_pulses(robot.pulses_per_degree)
+
+
+def _joint_zero_lines(identified: IdentifiedParameters, doc: dict[str, Any], folder: Path) -> list[str]:
+    try:
+        zeros = joint_zeros(identified, doc, folder)
     except (ConfigError, ValueError, OSError) as exc:
         return [f"joint-zero corrections: not available ({exc})"]
     lines = ["joint-zero corrections (add to the angle the controller reports):"]

@@ -1,9 +1,12 @@
 """Campaign report: one self-contained HTML page (a decision document) and a JSON file.
 
-Everything comes from the campaign's SQLite store and the night's across-set result. The page
-opens with the headline of :func:`scheduler.night_facts.night_facts` — what to enter into the
-controller (joint-zero corrections per axis with their std, degrees and pulses), the predicted
-tool accuracy after correction, and whether the night can be trusted and why — and then shows
+Everything comes from the campaign's SQLite store and the night's outcome
+(:class:`~linecal_env.calibration.night_outcome.NightOutcome`, read back from the folder's
+``result.json`` by :func:`scheduler.night_facts.read_night_outcome`: the report neither refits
+nor recomputes a figure, and the across-set analysis is the one written at the night's end). The
+page opens with its headline — what to enter into the controller (joint-zero corrections per
+axis with their std, degrees and pulses), the predicted tool accuracy after correction (relative
+and absolute), and whether the night can be trusted and why — and then shows
 the evidence: each set's consistency test, the parameters (angles and lengths on separate
 plots, every set with its own error bars beside the combined value), the residual readings per
 roll and over the night, every rejected point and set (one list, :func:`~scheduler.night_facts.rejections`),
@@ -46,8 +49,7 @@ from scheduler.night_facts import (  # noqa: E402
     TRUST,
     WARN,
     describe_rejection,
-    night_facts,
-    night_result,
+    read_night_outcome,
     rejection_where,
 )
 from scheduler.store import CampaignStore  # noqa: E402
@@ -67,21 +69,25 @@ LEVEL_MARK = {OK: "✔", WARN: "⚠", BAD: "✖"}
 def campaign_summary(store: CampaignStore, across_sets: Callable[[dict], dict] | None = None) -> dict:
     """JSON-ready summary of a campaign (degrees and mm, as in identification results).
 
-    ``headline`` holds the decision facts (:func:`~scheduler.night_facts.night_facts`),
-    ``across_sets`` the night's across-set result, ``per_set`` the sets' own results,
-    ``residuals`` the residual readings per roll and per set (µm, degrees), ``rejections`` every
-    rejected point and set (also in the headline).
+    ``headline`` holds the decision facts (:meth:`~linecal_env.calibration.night_outcome.NightOutcome.headline`
+    of :func:`~scheduler.night_facts.read_night_outcome`; ``across_sets`` is only called when the
+    folder has no written outcome), ``outcome_source`` where they come from, ``estimates`` the
+    night's estimates, ``across_sets`` the night's across-set result, ``per_set`` the sets' own
+    results, ``residuals`` the residual readings per roll and per set (µm, degrees),
+    ``rejections`` every rejected point and set (also in the headline).
     """
     poses = store.poses()
     events = store.events()
     results = store.results()
     moves = [p["moves"] for p in poses if p["point"] > 0]
     fusion = [f for p in poses for f in json.loads(p["fusion"] or "[]")]  # one entry per camera
-    across = across_sets(results) if (across_sets is not None and results) else None
-    facts = night_facts(store, across)
+    outcome, origin = read_night_outcome(store, across_sets)
+    facts = outcome.headline()
     summary: dict[str, Any] = {
         "config": store.config(),
         "headline": facts,
+        "outcome_source": origin,
+        "estimates": outcome.estimates,
         "sets": store.sets(),
         "poses": len(poses),
         "rejected_points": store.rejected_points(),
@@ -97,8 +103,8 @@ def campaign_summary(store: CampaignStore, across_sets: Callable[[dict], dict] |
         "events": Counter(e["kind"] for e in events),
         "per_set": results,
     }
-    if across is not None:
-        summary["across_sets"] = across
+    if outcome.across:
+        summary["across_sets"] = outcome.across
     return summary
 
 
@@ -134,8 +140,7 @@ def parameter_rows(summary: dict) -> list[dict[str, Any]]:
     sets' stored results.
     """
     across = summary.get("across_sets") or {}
-    result, _ = night_result(summary["per_set"], across)
-    night = (result or {}).get("estimates", {})
+    night = summary.get("estimates") or {}
     per_set: dict[int, dict[str, tuple[float | None, float | None]]] = {}
     if across.get("per_set"):
         for s in across["per_set"]:
@@ -483,7 +488,8 @@ def _headline(summary: dict) -> str:
             f'repeatability and deflection come on top. The correction itself changes pair distances by '
             f'{_n(acc["correction_distance_mm_rms"], 2)} mm RMS.</p>'
         )
-    parts.append(f'<p class="info">Result: {_e(facts["result"]["source"])}; robot model: {_e(facts["robot"]["source"])}.</p>')
+    parts.append(f'<p class="info">Result: {_e(facts["result"]["source"])}; robot model: {_e(facts["robot"]["source"])}; '
+                 f'figures: {_e(summary["outcome_source"])}.</p>')
     return "".join(parts)
 
 

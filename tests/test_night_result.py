@@ -337,3 +337,55 @@ def test_the_campaign_block_round_trips_rejected_sets():
         CampaignInfo.from_json({**info.to_json(), "rejected_reasons": {"5": "x"}}, "r.json")
     with pytest.raises(ResultFileError, match="rejected"):
         CampaignInfo.from_json({**info.to_json(), "rejected": ["2"]}, "r.json")
+
+
+def test_one_outcome_the_summary_and_the_report_show_result_jsons_figures(tmp_path, monkeypatch, capsys):
+    """`linecal run` with its report: the across-set analysis runs once per finished set and not again
+    at the night's end; the summary, report.json and the page show result.json's outcome. A result.json
+    without the outcome block (an older night) is recomputed once, and says so."""
+    from linecal_env.calibration.night_outcome import NightOutcome
+    from scheduler import factories
+
+    calls: list[list[int]] = []
+    real = factories.across_sets
+
+    def counted(results: dict, store: CampaignStore | None = None) -> dict:  # the real analysis, counted
+        calls.append(sorted(results))
+        return real(results, store=store)
+
+    monkeypatch.setattr(factories, "across_sets", counted)
+    assert main(["run", str(write_config(tmp_path)), "--no-progress"]) == 0
+    summary = capsys.readouterr().out
+    assert calls == [[1], [1, 2]]  # after set 1, after set 2; the report reads the second
+    folder = tmp_path / "out"
+    doc = json.loads((folder / "result.json").read_text())
+    report = json.loads((folder / "report.json").read_text())
+    page = (folder / "report.html").read_text()
+    outcome = NightOutcome.from_json(doc)
+    assert json.loads(json.dumps(outcome.to_json())) == {k: doc[k] for k in outcome.to_json()}  # round trip
+    acc = doc["predicted_accuracy"]
+    assert report["headline"]["accuracy"] == acc and outcome.accuracy is not None
+    assert report["outcome_source"].startswith("written with the night's result")
+    relative, absolute = f"{acc['relative_distance_mm_rms']:.3f} mm RMS", f"{acc['absolute_position_mm_rms']:.2f} mm RMS"
+    assert f"predicted relative accuracy after correction: distance {relative}" in summary
+    assert relative in page and f"absolute {absolute}" in page
+    assert report["headline"]["joint_zero"] == doc["outcome"]["joint_zero"]
+    assert report["headline"]["trust"] == doc["outcome"]["trust"] and report["headline"]["sets"] == doc["outcome"]["sets"]
+    assert outcome.joint_zero is not None
+    for a in outcome.joint_zero.axes:
+        if a.status == "identified":
+            assert f"  J{a.axis}  {a.degrees:+.5f} ± {a.std_deg:.5f} deg" in summary
+    # an older result.json: the summary computes its joint zeros from robot.yaml, the report recomputes once
+    del doc["outcome"]
+    (folder / "result.json").write_text(json.dumps(doc))
+    assert night_summary(folder) == night_summary_before(summary)
+    assert main(["report", str(folder / "campaign.sqlite")]) == 0
+    again = json.loads((folder / "report.json").read_text())
+    assert len(calls) == 3 and again["outcome_source"].startswith("recomputed from the database: ")
+    for key in ("relative_distance_mm_rms", "absolute_position_mm_rms"):
+        assert again["headline"]["accuracy"][key] == pytest.approx(acc[key], rel=1e-6)
+
+
+def night_summary_before(run_output: str) -> str:
+    """The night summary ``linecal run`` printed (after its report and counts lines)."""
+    return run_output[run_output.index("night result ("):].rstrip("\n")

@@ -23,6 +23,7 @@ import yaml
 
 from linecal_env import load_robot
 from linecal_env.calibration.accuracy import choose_pairs
+from linecal_env.calibration.predicted_accuracy import predicted_accuracy as core_predicted_accuracy
 from linecal_env.calibration.result_file import IdentifiedParameters
 from linecal_env.calibration.validation import WorkspaceSampling, sample_workspace
 from linecal_env.kinematic_errors import KinematicErrors
@@ -33,7 +34,6 @@ from scheduler.night_facts import (
     CAUTION,
     describe_rejection,
     night_facts,
-    predicted_accuracy,
     rejections,
 )
 from scheduler.report import write_report
@@ -119,10 +119,15 @@ def test_headline_joint_zeros_match_json_and_the_fit(good, night):
     assert any(r["level"] == "warn" and r["text"].startswith("not worth applying") for r in head["trust"]["reasons"])
     axes = {a["axis"]: a for a in head["joint_zero"]["axes"]}
     assert set(axes) == {f"J{k}" for k in range(1, 7)}
-    joint = doc["across_sets"]["joint"]["estimates"]
+    # the night's fit is result.json's (the joint fit of the poses.csv it wrote), which the across-set
+    # analysis's joint fit of the same sets matches to the round trip of the written text
+    joint = json.loads((night.parent / "result.json").read_text())["estimates"]
+    across = doc["across_sets"]["joint"]["estimates"]
     text = _text(page)
     for k in range(1, 7):
         a = axes[f"J{k}"]
+        if f"dtheta{k}" in joint:
+            assert joint[f"dtheta{k}"]["value"] == pytest.approx(across[f"dtheta{k}"]["value"], abs=1e-6)
         if a["status"] == "identified":  # uncoupled MH180: the correction is the fitted dtheta
             assert a["degrees"] == pytest.approx(joint[f"dtheta{k}"]["value"], abs=1e-12)
             assert a["std_deg"] == pytest.approx(joint[f"dtheta{k}"]["std"], rel=1e-9)
@@ -230,7 +235,11 @@ def test_predicted_accuracy_adds_what_the_night_could_not_see():
     """An estimate's std and a considered parameter's prior, each checked with plain FK; dd6,
     which a TCP taught on the arm takes in, only in what it costs a TCP from a drawing."""
     robot = load_robot("motoman_mh180")
-    std, prior = math.radians(0.01), 0.2  # dtheta2 estimated to 0.01 deg; dd5 or dd6 unseen, 0.2 mm
+    std, prior = math.radians(0.01), 0.2
+
+    def predicted_accuracy(start, identified: IdentifiedParameters) -> dict:  # the figures result.json holds
+        return core_predicted_accuracy(start, identified).to_json()
+  # dtheta2 estimated to 0.01 deg; dd5 or dd6 unseen, 0.2 mm
 
     def one(sigma: float, considered: str | None) -> IdentifiedParameters:
         extra = dict(considered=(considered,), prior_std=np.array([prior]), sensitivity=np.zeros((1, 1))) \

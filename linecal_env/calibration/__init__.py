@@ -10,6 +10,9 @@
 - :mod:`.accuracy` — absolute, registered and relative accuracy figures
 - :mod:`.validation` — :func:`validate_accuracy` on random workspace poses, before/after
 - :mod:`.accuracy_plot` — histogram PNG of a validation
+- :mod:`.predicted_accuracy` — the predicted errors after correction (relative and absolute)
+- :mod:`.night_outcome` — :class:`NightOutcome`: a night's corrections, predicted accuracy and
+  verdict, built once into result.json and rendered by the summary and the report
 - (output files are written with :func:`linecal_env.atomic_files.write_files_atomically`)
 """
 

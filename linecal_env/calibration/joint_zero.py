@@ -23,7 +23,8 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -66,6 +67,57 @@ class JointZeroCorrections:
 
     def degrees(self) -> np.ndarray:
         return np.array([a.degrees for a in self.axes])
+
+    def in_pulses(self, pulses_per_degree: Any) -> JointZeroCorrections:
+        """The same corrections with pulses from ``pulses_per_degree`` (per axis; None: degrees only)."""
+        ppd = None if pulses_per_degree is None else np.asarray(pulses_per_degree, dtype=float)
+        axes = tuple(
+            replace(a, pulses=None if ppd is None else float(a.degrees * ppd[k]),
+                    std_pulses=None if ppd is None else float(a.std_deg * abs(ppd[k])))
+            for k, a in enumerate(self.axes)
+        )
+        return replace(self, axes=axes, pulses_note="" if ppd is not None else PULSES_MISSING)
+
+    def to_json(self) -> dict[str, Any]:
+        """The per-axis corrections as JSON (degrees, pulses; None where not identified)."""
+        return {
+            "robot": self.robot,
+            "meaning": "add to the angle the controller reports (pulses: add to the reported count; "
+                       "a stored zero-position count decreases by it)",
+            "pulses_note": self.pulses_note,
+            "axes": [
+                {
+                    "axis": f"J{a.axis}",
+                    "degrees": _num(a.degrees),
+                    "std_deg": _num(a.std_deg),
+                    "pulses": _num(a.pulses),
+                    "std_pulses": _num(a.std_pulses),
+                    "status": a.status,
+                    "parameters": list(a.parameters),
+                    "note": a.note,
+                }
+                for a in self.axes
+            ],
+        }
+
+    @classmethod
+    def from_json(cls, doc: dict[str, Any]) -> JointZeroCorrections:
+        """Inverse of :meth:`to_json` (a None std is NaN: not identified)."""
+        axes = tuple(
+            AxisCorrection(
+                axis=int(str(a["axis"]).removeprefix("J")),
+                degrees=float(a["degrees"]),
+                std_deg=math.nan if a.get("std_deg") is None else float(a["std_deg"]),
+                pulses=None if a.get("pulses") is None else float(a["pulses"]),
+                std_pulses=None if a.get("pulses") is None else
+                math.nan if a.get("std_pulses") is None else float(a["std_pulses"]),
+                status=str(a["status"]),
+                parameters=tuple(a.get("parameters", ())),
+                note=str(a.get("note", "")),
+            )
+            for a in doc["axes"]
+        )
+        return cls(str(doc["robot"]), axes, str(doc.get("pulses_note", "")))
 
     def table(self) -> str:
         lines = [
@@ -119,7 +171,6 @@ def joint_zero_corrections(corrected: CorrectedRobot) -> JointZeroCorrections:
         cov_theta = np.degrees(np.degrees(ident.covariance(estimated)))  # rad² → deg²
         A = C_inv[:, cols]
         cov_q = A @ cov_theta @ A.T
-    ppd = None if model.pulses_per_degree is None else np.asarray(model.pulses_per_degree, dtype=float)
     axes = []
     for k in range(6):
         involved = tuple(DTHETA[j] for j in range(6) if abs(C_inv[k, j]) > 1e-12)
@@ -150,11 +201,19 @@ def joint_zero_corrections(corrected: CorrectedRobot) -> JointZeroCorrections:
                 axis=k + 1,
                 degrees=float(delta[k]),
                 std_deg=std,
-                pulses=None if ppd is None else float(delta[k] * ppd[k]),
-                std_pulses=None if ppd is None else float(std * abs(ppd[k])),
+                pulses=None,
+                std_pulses=None,
                 status=status,
                 parameters=involved,
                 note="; ".join(n for n in notes if n),
             )
         )
-    return JointZeroCorrections(model.name, tuple(axes), "" if ppd is not None else PULSES_MISSING)
+    return JointZeroCorrections(model.name, tuple(axes)).in_pulses(model.pulses_per_degree)
+
+
+def _num(value: float | None) -> float | None:
+    """A JSON number: None for None and non-finite values."""
+    if value is None:
+        return None
+    v = float(value)
+    return v if math.isfinite(v) else None
