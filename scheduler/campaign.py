@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import json
 import logging
 import signal
 import threading
@@ -160,6 +161,7 @@ class Campaign:
         self._stop = threading.Event()
         self.backend: Backend | None = None
         self.clock: Clock = clock if clock is not None else self._default_clock()
+        self._plans: dict[int, LinePlan] = {}  # line id -> its plan, planned once (_line_plan)
 
     # -- clock ----------------------------------------------------------------------------
     def _default_clock(self) -> Clock:
@@ -207,6 +209,7 @@ class Campaign:
         window = cfg.time_window
         self.backend = self.backend_factory()
         self.event("start" if not self.store.sets() else "resume", f"campaign {cfg.name}")
+        self._catch_up_night_result()
         reason = "done"
         ran_in_window = False
         aborted_in_a_row = 0
@@ -297,7 +300,7 @@ class Campaign:
     def _line_plan(self, line_id: int, q0: np.ndarray) -> LinePlan:
         """Line ``line_id``'s plan with every roll's IK branch chosen for identifiability
         (:meth:`LinePlan.with_planned_branches`): the same in every set and after a restart."""
-        cached = getattr(self, "_plans", {}).get(line_id)
+        cached = self._plans.get(line_id)
         if cached is not None:
             return cached
         spec = self.config.lines[line_id]
@@ -321,7 +324,7 @@ class Campaign:
         branches = {f"{r:g}": np.round(np.degrees(plan.planned_joints(backend.robot, 0, r)), 3).tolist()
                     for r in plan.rolls_deg}
         log.info("line %d: planned joints of point 0 per roll (deg): %s", line_id, branches)
-        self._plans = {**getattr(self, "_plans", {}), line_id: plan}
+        self._plans[line_id] = plan
         return plan
 
     def _run_set(self, set_id: int, bar) -> str:
@@ -627,6 +630,27 @@ class Campaign:
                     detail = str(again)
             raise CampaignStopped(f"connection could not be restored: {detail}")
 
+    def _catch_up_night_result(self) -> None:
+        """On resume, rewrite the night's result files when they miss a finished set: a stop
+        between marking a set done and rewriting them (a kill -9 a second after "identified")
+        must not leave the old result for good."""
+        if self.identify is None:
+            return
+        done = {int(s["id"]) for s in self.store.sets() if s["status"] == "done"}
+        if not done:
+            return
+        from linecal_env.calibration.result_file import RESULT_FILE, CampaignInfo
+
+        path = self.store.path.parent / RESULT_FILE
+        try:
+            covered = set(CampaignInfo.from_json(json.loads(path.read_text())["campaign"], str(path)).finished)
+        except (OSError, ValueError, KeyError, TypeError):
+            covered = set()  # missing or unreadable: written anew
+        if covered != done:
+            missing = ", ".join(str(k) for k in sorted(done - covered)) or "none"
+            self.event("catch_up", f"the result files miss finished set(s) {missing}: rewriting them")
+            self._write_night_result(max(done))
+
     def _finish_set(self, set_id: int) -> None:
         """Identify the finished set, mark it done, then rewrite the night's result files.
 
@@ -644,12 +668,16 @@ class Campaign:
                 self.event("identify_failed", f"set {set_id}: {exc}", set_id)
         self.store.finish_set(set_id, "done", self._stamp())
         if self.identify is not None:
-            from scheduler.night_result import write_night_result
+            self._write_night_result(set_id)
 
-            try:
-                written = write_night_result(self.config, self.store, self._open_backend(), self.store.path.parent)
-            except (ValueError, OSError, RuntimeError) as exc:  # the night goes on; its data are stored
-                self.event("night_result_failed", f"after set {set_id}: {exc}", set_id)
-            else:
-                kind = "night_result" if written.result is not None else "night_result_failed"
-                self.event(kind, written.describe(), set_id)
+    def _write_night_result(self, set_id: int) -> None:
+        """Rewrite the night's result files of every set finished so far (events say what was written)."""
+        from scheduler.night_result import write_night_result
+
+        try:
+            written = write_night_result(self.config, self.store, self._open_backend(), self.store.path.parent)
+        except (ValueError, OSError, RuntimeError) as exc:  # the night goes on; its data are stored
+            self.event("night_result_failed", f"after set {set_id}: {exc}", set_id)
+        else:
+            kind = "night_result" if written.result is not None else "night_result_failed"
+            self.event(kind, written.describe(), set_id)

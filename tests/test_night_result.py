@@ -389,3 +389,23 @@ def test_one_outcome_the_summary_and_the_report_show_result_jsons_figures(tmp_pa
 def night_summary_before(run_output: str) -> str:
     """The night summary ``linecal run`` printed (after its report and counts lines)."""
     return run_output[run_output.index("night result ("):].rstrip("\n")
+
+
+def test_a_kill_between_the_last_set_and_its_result_files_is_caught_up_on_resume(tmp_path):
+    """Issue 30: killed after the last set is marked done and before the files are rewritten, the
+    resumed night finds every set done; it must still rewrite result.json, not keep the old one."""
+    path = write_config(tmp_path)
+    out = run_campaign(path, stop_after_sets=1)
+    stale = {name: (out / name).read_bytes() for name in ("poses.csv", "result.json")}
+    run_campaign(path)
+    for name, data in stale.items():  # what a kill -9 in that window leaves
+        (out / name).write_bytes(data)
+    assert json.loads((out / "result.json").read_text())["campaign"]["sets"] == [1]
+    run_campaign(path)
+    assert json.loads((out / "result.json").read_text())["campaign"]["sets"] == [1, 2]
+    with CampaignStore(out / "campaign.sqlite") as store:
+        caught = [e["message"] for e in store.events() if e["kind"] == "catch_up"]
+    assert caught == ["the result files miss finished set(s) 2: rewriting them"]
+    run_campaign(path)  # up to date: nothing to catch up
+    with CampaignStore(out / "campaign.sqlite") as store:
+        assert sum(e["kind"] == "catch_up" for e in store.events()) == 1
