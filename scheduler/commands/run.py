@@ -16,6 +16,7 @@ from contextlib import ExitStack
 from functools import partial
 from pathlib import Path
 
+from linecal_env.backend import BackendError
 from linecal_env.robot_config import ConfigError
 from scheduler import exit_codes
 from scheduler.errors import CliError
@@ -111,6 +112,11 @@ def run(args: argparse.Namespace) -> int:
                 print(f"report: {html_path}")
         except (StoreError, ConfigError) as exc:
             raise CliError(str(exc), code=exit_codes.BAD_INPUT) from None
+        except BackendError as exc:  # e.g. no controller listening when the night starts
+            where = config.backend.hardware or config.backend.cell or "the backend"
+            raise CliError(f"{where}: cannot start the night: {exc}; fix the link (is the controller on and its "
+                           "server enabled? `linecal doctor` checks it), then run the same command again",
+                           code=exit_codes.OPERATOR) from None
         except sqlite3.DatabaseError as exc:
             raise CliError(f"{db}: the campaign database failed during the night ({exc}); check it with "
                            f"'linecal status {db}' and restore it from a backup if it is damaged",

@@ -1,0 +1,40 @@
+"""A night started with no controller listening (the commonest operator error) ends with one
+line naming the hardware file and what to check, exit 4 (fix, then resume), no traceback."""
+
+from __future__ import annotations
+
+import re
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # HSES is UDP
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_no_controller_listening_is_exit_4_with_one_line(tmp_path):
+    hardware = (ROOT / "configs" / "hardware" / "emulated_motoman.yaml").read_text()
+    hardware = re.sub(r"(?m)^  port: \d+", f"  port: {free_port()}", hardware)
+    hardware = re.sub(r"model: (\S+\.yaml)", lambda m: f"model: {ROOT / 'configs' / 'hardware' / m.group(1)}", hardware)
+    hw = tmp_path / "hw.yaml"
+    hw.write_text(hardware)
+    run = yaml.safe_load((ROOT / "configs" / "runs" / "emulated-motoman.yaml").read_text())
+    run["backend"]["hardware"] = str(hw)
+    run["output"] = str(tmp_path / "out")
+    config = tmp_path / "run.yaml"
+    config.write_text(yaml.safe_dump(run))
+    done = subprocess.run([sys.executable, "-m", "scheduler.cli", "run", str(config), "--no-progress"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 4, done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    errors = [ln for ln in done.stderr.splitlines() if ln.startswith("linecal run: error:")]
+    assert len(errors) == 1 and str(hw) in errors[0] and "cannot start the night" in errors[0]
+    assert "run the same command again" in errors[0]
