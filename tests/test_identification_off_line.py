@@ -172,3 +172,9 @@ def test_lines_that_meet_the_box_obliquely_bias_no_length():
     assert not set(LENGTHS) & set(result.fixed)
     for name in LENGTHS:
         assert result.value(name) == pytest.approx(ERRORS.get(name), abs=1e-4), name
+    # J2 ∥ J3: dd2's estimate is dd2 + dd3, read as dd2 alone it carries dd3's 0.3 mm prior; the
+    # combination is what it measures (and what correcting dd2 with it fixes), so it is not weak.
+    assert result.absorbed("dd2") == {"dd3": pytest.approx(1.0)}
+    assert result.std_of("dd2") > 0.25 > 2 * result.combination_std("dd2")
+    crb = float(result.crb_std[result.names.index("dd2")])
+    assert result.status("dd2") == ("weak" if max(result.combination_std("dd2"), crb) > 0.1 else "ok")

@@ -112,7 +112,8 @@ class ConsideredParameters:
             "names": list(self.names),
             "prior_std": {n: json_number(display_value(n, float(v))) for n, v in zip(self.names, self.prior_std)},
             "backlash_std": {} if self.backlash_std is None else
-                            {n: json_number(display_value(n, float(v))) for n, v in zip(estimated, self.backlash_std) if v},
+                            {n: json_number(display_value(n, float(v))) for n, v in zip(estimated, self.backlash_std)
+                             if v},
             "sensitivity": {
                 "rows": list(estimated),
                 "columns": list(self.names),
@@ -199,10 +200,25 @@ class IdentificationResult:
         if name in self.fixed:
             return STATUS_HELD
         unit = parameter_unit(name)
-        std = display_value(name, self.std_of(name))
+        std = display_value(name, self.combination_std(name))
         crb = display_value(name, float(self.crb_std[self._index(name)]))
-        worst = max(v for v in (std, crb) if math.isfinite(v)) if any(math.isfinite(v) for v in (std, crb)) else math.inf
+        worst = (max(v for v in (std, crb) if math.isfinite(v)) if any(math.isfinite(v) for v in (std, crb))
+                 else math.inf)
         return STATUS_WEAK if worst > WEAK_STD[unit] else STATUS_OK
+
+    def combination_std(self, name: str) -> float:
+        """The std of what the estimate of ``name`` measures (rad, mm): without the priors of the
+        held parameters it absorbs (dd2 absorbs dd3 with J2 ∥ J3: the estimate is dd2 + dd3, and
+        applied to dd2 it corrects the arm as the pair would), whose uncertainty it carries only
+        when read as ``name`` alone."""
+        std = self.std_of(name)
+        absorbed, c = self.absorbed(name), self.considered
+        if not absorbed or c is None:
+            return std
+        row = self._index(name)
+        carried = sum((float(c.sensitivity[row, k]) * float(c.prior_std[k])) ** 2
+                      for k, held in enumerate(c.names) if held in absorbed)
+        return math.sqrt(max(std**2 - carried, 0.0))
 
     def absorbed(self, name: str) -> dict[str, float]:
         """Held parameters whose true value the estimate of ``name`` absorbs, with coefficients."""
@@ -270,7 +286,8 @@ class IdentificationResult:
     def table(self) -> str:
         """Terminal table: name, value, std, noise std, unit, status (degrees and mm)."""
         noise = self.noise_std is not None
-        lines = [f"{'name':<10} {'value':>11} {'std':>10}" + (f" {'noise std':>10}" if noise else "") + "  unit  status"]
+        lines = [f"{'name':<10} {'value':>11} {'std':>10}" + (f" {'noise std':>10}" if noise else "")
+                 + "  unit  status"]
         for k, name in enumerate(self.names):
             status = self.status(name)
             absorbed = self.absorbed(name)
@@ -278,7 +295,8 @@ class IdentificationResult:
                 status += "  (absorbs " + ", ".join(f"{c:+.3g}·{h}" for h, c in absorbed.items()) + ")"
             if name in self.notes:
                 status += f"  ({self.notes[name]})"
-            noise_text = f" {display_value(name, float(self.noise_std[k])):>10.5f}" if self.noise_std is not None else ""
+            noise_text = (f" {display_value(name, float(self.noise_std[k])):>10.5f}" if self.noise_std is not None
+                          else "")
             lines.append(
                 f"{name:<10} {display_value(name, float(self.values[k])):>11.5f} "
                 f"{display_value(name, float(self.std[k])):>10.5f}{noise_text}  {parameter_unit(name):<4}  {status}"
@@ -290,7 +308,8 @@ class IdentificationResult:
         if self.reading_scale:
             rs = self.reading_scale
             values = ", ".join(f"{v:+.3g} ± {e:.3g}" for v, e in zip(rs["estimate_ppm"], rs["std_ppm"]))
-            lines.append(f"readings' scale error (ppm, {rs['scales']}): {values}; prior {rs['prior_ppm']['target']:g} ppm "
+            lines.append(f"readings' scale error (ppm, {rs['scales']}): {values}; prior "
+                         f"{rs['prior_ppm']['target']:g} ppm "
                          f"(target) + {rs['prior_ppm']['camera']:g} ppm (each camera); {rs['off_line_poses']} poses "
                          "off the line")
         if self.considered is not None and self.considered.names:
