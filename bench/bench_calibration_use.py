@@ -135,7 +135,8 @@ def designs() -> list[Design]:
     linecal_robot = fanuc().with_tool(LASER_ON_J6)
     thesis_robot = fanuc().without_limits()
     return [
-        Design("LineCal: 1.5 m line x 4 rolls, readings, `constraint`", linecal_robot, linecal_data, constraint_fit(True)),
+        Design("LineCal: 1.5 m line x 4 rolls, readings, `constraint`", linecal_robot, linecal_data,
+               constraint_fit(True)),
         Design("thesis: Table 4.1 line, 1 roll, ±3 px, `thesis` ψ method", thesis_robot, thesis_data, thesis_fit),
         Design("thesis design, `constraint` method", thesis_robot, thesis_data, constraint_fit(False)),
     ]
@@ -151,7 +152,8 @@ def search_design(robot: RobotModel, trials: int = 300, seed: int = 1) -> tuple[
         q = rng.uniform(np.maximum(lo, -np.pi) + 0.2, np.minimum(hi, np.pi) - 0.2)
         q[5] = 0.0
         try:
-            p = plan(robot, LaserLine(robot.laser_pose(q), LINECAL_LENGTH_MM), LINECAL_POINTS, ROLLS, noise=noise, q_start=q)
+            p = plan(robot, LaserLine(robot.laser_pose(q), LINECAL_LENGTH_MM), LINECAL_POINTS, ROLLS, noise=noise,
+                     q_start=q)
         except ValueError:
             continue  # a roll or a point out of reach
         std = {n: display_value(n, p.std_of(n)) for n in p.names}
@@ -217,7 +219,8 @@ def scale_section(poses: int) -> list[str]:
         identified = IdentifiedParameters.from_result(identify(start_model, data))
         reasons.append(identified.held_reasons.get("dd4", ""))
         corrected = correct_robot(start_model, identified).model
-        rows.append((label, validate_accuracy(robot, corrected, model_reach(true_robot), poses, VALIDATION_SEED, sampling=sampling)))
+        rows.append((label, validate_accuracy(robot, corrected, model_reach(true_robot), poses, VALIDATION_SEED,
+                                              sampling=sampling)))
     out = [
         "## A line has no scale: the default cell's own arm",
         "",
@@ -230,13 +233,16 @@ def scale_section(poses: int) -> list[str]:
     ]
     for label, report in rows:
         out.append(
-            f"| {label} | {rms(report, BEFORE, 'relative_distance_mm'):.3f} → {rms(report, AFTER, 'relative_distance_mm'):.3f} | "
-            f"{100 * report.reduction('relative_distance_mm'):.1f} % | {rms(report, AFTER, 'registered_position_mm'):.3f} |"
+            f"| {label} | {rms(report, BEFORE, 'relative_distance_mm'):.3f} → "
+            f"{rms(report, AFTER, 'relative_distance_mm'):.3f} | "
+            f"{100 * report.reduction('relative_distance_mm'):.1f} % | "
+            f"{rms(report, AFTER, 'registered_position_mm'):.3f} |"
         )
     out += [
         "",
         "Scaling every length maps lines to lines, so one combination of lengths is held (the identification says of",
-        f"δd4: \"{reasons[0]}\"), and the other lengths absorb δd4 only up to that scale: the arm stays too long or too",
+        f"δd4: \"{reasons[0]}\"), and the other lengths absorb δd4 only up to that scale: the arm "
+        "stays too long or too",
         "short by δd4's share, which relative distances show. One length known beforehand (a data-sheet value checked",
         "with a tape or a ballbar, put in the robot config's `errors:`) removes it. With Table 4.2's hundredths of a",
         "mm the same effect is the noise-free LineCal remainder above.",
@@ -300,11 +306,13 @@ def main() -> None:
         "",
         "- **LineCal**: laser on the J6 axis 100 mm in front of the flange (the default cell's tool; rolls are J6",
         f"  turns), one {LINECAL_LENGTH_MM:.0f} mm line from J = {list(LINECAL_START_DEG)}° (chosen with `plan` over",
-        f"  300 random start configurations inside the limits: smallest worst predicted std of δθ2..5), {LINECAL_POINTS}",
+        "  300 random start configurations inside the limits: smallest worst predicted std of "
+        f"δθ2..5), {LINECAL_POINTS}",
         "  points × rolls 0/90/180/270°, readings with 0.01 mm (screens) / 0.01° (cross angle) noise, joint",
         "  repeatability 0.0005° on every recorded angle; `constraint` method, all 29 parameters.",
         "  Predicted std (`plan`): " + ", ".join(
-            f"{n} {display_value(n, predicted.std_of(n)):.4f}" for n in predicted.names if n.startswith(("dtheta", "dalpha"))
+            f"{n} {display_value(n, predicted.std_of(n)):.4f}" for n in predicted.names
+            if n.startswith(("dtheta", "dalpha"))
         ) + " deg; held: " + ", ".join(predicted.held) + ".",
         "- **thesis**: faceplate tool (beam along faceplate Y), Table 4.1 line (4030 mm, 70 points, one roll; joint",
         "  limits off, as the thesis's simulation), poses accepted anywhere within ±3 px (±0.06 mm across the beam,",
@@ -313,7 +321,8 @@ def main() -> None:
         "",
     ]
     dtheta_std = [display_value(n, predicted.std_of(n)) for n in predicted.names if n.startswith("dtheta")]
-    length_std = [predicted.std_of(n) for n in predicted.names if n.startswith(("da", "dd")) and not n.startswith("dalpha")]
+    length_std = [predicted.std_of(n) for n in predicted.names if n.startswith(("da", "dd"))
+                  and not n.startswith("dalpha")]
     runs: dict[str, list[Outcome]] = {}
     noise_free: dict[str, Outcome] = {}
     for d in designs():
@@ -347,18 +356,21 @@ def main() -> None:
         verdicts[d.label] = red.min()
         lines.append(
             f"- {d.label}: **{100 * red.mean():.2f} %** (worst run {100 * red.min():.2f} %); tool 150 mm off the J6 "
-            f"axis: {100 * red_off.mean():.2f} % (worst {100 * red_off.min():.2f} %); fit {np.median([o.fit_s for o in runs[d.label]]):.2f} s"
+            f"axis: {100 * red_off.mean():.2f} % (worst {100 * red_off.min():.2f} %); fit "
+            f"{np.median([o.fit_s for o in runs[d.label]]):.2f} s"
         )
     linecal = designs()[0].label
     ok = verdicts[linecal] >= TARGET_REDUCTION
-    lines += ["", f"Target (LineCal design, ≥ {100 * TARGET_REDUCTION:.0f} % in every run): **{'met' if ok else 'NOT met'}**.", ""]
+    lines += ["", f"Target (LineCal design, ≥ {100 * TARGET_REDUCTION:.0f} % in every run): "
+                  f"**{'met' if ok else 'NOT met'}**.", ""]
 
     # Off-axis tool table: dtheta6 matters there.
     off_before = rms(runs[linecal][0].off_axis, BEFORE, "relative_distance_mm")
     lines += [
         "Tool 150 mm off the J6 axis (250 mm out): relative distance RMS before "
         f"{off_before:.4g} mm, after " + "; ".join(
-            f"{d.label.split(':')[0]} {np.mean([rms(o.off_axis, AFTER, 'relative_distance_mm') for o in runs[d.label]]):.4g} mm"
+            f"{d.label.split(':')[0]} "
+            f"{np.mean([rms(o.off_axis, AFTER, 'relative_distance_mm') for o in runs[d.label]]):.4g} mm"
             f" (noise-free {rms(noise_free[d.label].off_axis, AFTER, 'relative_distance_mm'):.3g})"
             for d in designs()
         ) + ".",
@@ -373,23 +385,30 @@ def main() -> None:
         "## Where the remainder comes from",
         "",
         "- **Joint offsets carry most of the error** (thesis 2.2.2 quotes 90 % after Judd and Knasinski): knowing",
-        f"  exactly δθ1..6 and nothing else leaves {rms(joints_only, AFTER, 'relative_distance_mm'):.3g} mm RMS relative"
+        "  exactly δθ1..6 and nothing else leaves "
+        f"{rms(joints_only, AFTER, 'relative_distance_mm'):.3g} mm RMS relative"
         f" ({100 * joints_only.reduction('relative_distance_mm'):.1f} % reduction) and "
         f"{rms(joints_only, AFTER, 'absolute_position_mm'):.3g} mm absolute, for these errors.",
         f"- **LineCal, noise-free**: {rms(nf_lc.on_axis, AFTER, 'relative_distance_mm'):.3g} mm RMS relative, "
         f"{rms(nf_lc.on_axis, AFTER, 'absolute_position_mm'):.3g} mm absolute. Held: {', '.join(held)}.",
         "  The base-frame four (δθ1, δd1, δα0, δa0) move the whole robot rigidly: they stay in the absolute",
-        f"  figure (δθ1 = {np.degrees(errors.get('dtheta1')):g}° alone is {errors.get('dtheta1') * 2000:.1f} mm at 2 m) "
+        f"  figure (δθ1 = {np.degrees(errors.get('dtheta1')):g}° alone is "
+        f"{errors.get('dtheta1') * 2000:.1f} mm at 2 m) "
         "and vanish from the relative and registered ones.",
-        "  A line has no scale, so one length (δd4 here) is held and absorbed by the others only up to that scale (next",
+        "  A line has no scale, so one length (δd4 here) is held and absorbed by the others only "
+        "up to that scale (next",
         "  section). With the laser on the J6 axis a constant roll about the beam is invisible, so δθ6 is held: its",
-        f"  {np.degrees(errors.get('dtheta6')):g}° stays in every orientation figure ({rms(nf_lc.on_axis, AFTER, 'relative_rotation_deg'):.3g}° RMS"
-        f" relative rotation) and in any tool off the J6 axis ({rms(nf_lc.off_axis, AFTER, 'relative_distance_mm'):.3g} mm at"
+        f"  {np.degrees(errors.get('dtheta6')):g}° stays in every orientation figure "
+        f"({rms(nf_lc.on_axis, AFTER, 'relative_rotation_deg'):.3g}° RMS"
+        " relative rotation) and in any tool off the J6 axis "
+        f"({rms(nf_lc.off_axis, AFTER, 'relative_distance_mm'):.3g} mm at"
         " 150 mm). The thesis's faceplate mounting sees δθ6 + laser_rz instead — right here only because Table 4.2 has",
-        "  no laser_rz; on a real cell either mounting needs the laser's angle about J6 fixed mechanically (thesis 6.3.4).",
+        "  no laser_rz; on a real cell either mounting needs the laser's angle about J6 fixed "
+        "mechanically (thesis 6.3.4).",
         "  laser_x/z and δd6 shift the line rigidly. The rest is second order in the errors.",
         "- **LineCal, noise**: the difference between the noisy and the noise-free column. Predicted std of the joint",
-        f"  offsets {min(dtheta_std):.4f}–{max(dtheta_std):.4f}°, of the lengths {min(length_std):.3f}–{max(length_std):.3f} mm"
+        f"  offsets {min(dtheta_std):.4f}–{max(dtheta_std):.4f}°, of the lengths "
+        f"{min(length_std):.3f}–{max(length_std):.3f} mm"
         " (`plan` above); on a 2–3 m arm that is a few hundredths of a mm.",
         "- **thesis ψ method**: stage 1 ignores link errors (biased), stage 2 sees orientation only and cannot",
         "  separate δθ2 from δθ3 nor see δθ6 (docs/identification.md), and no link length is estimated. The",
@@ -399,7 +418,8 @@ def main() -> None:
         *scale_section(args.poses),
         "![error histograms before and after](img/calibration_accuracy.png)",
         "",
-        f"Histograms: one LineCal and one thesis noisy run, tool on the J6 axis, {first.used} poses / {first.pairs} pairs.",
+        f"Histograms: one LineCal and one thesis noisy run, tool on the J6 axis, {first.used} poses / "
+        f"{first.pairs} pairs.",
         "",
         f"Total benchmark time {time.perf_counter() - t_start:.0f} s.",
         "",

@@ -26,7 +26,8 @@ from linecal_env.shipped import shipped_config
 from scheduler.run_config import load_run_config, resolve
 
 THESIS_STD = {  # deg: Table 6.6 (FANUC S-420iF), Table 6.9 (Motoman MH-180)
-    "dtheta2": (0.07, 0.04), "dtheta3": (0.02, 0.60), "dtheta4": (0.11, 0.02), "dtheta5": (0.08, 0.32), "dtheta6": (27.68, 64.05),
+    "dtheta2": (0.07, 0.04), "dtheta3": (0.02, 0.60), "dtheta4": (0.11, 0.02), "dtheta5": (0.08, 0.32),
+    "dtheta6": (27.68, 64.05),
 }
 
 

@@ -99,7 +99,8 @@ def accuracy(poses: int = 20) -> dict[str, float]:
     try:
         before = cell.true_tool_pose()
         cell.jog_tool([1.0, 0, 0, 0, 0, 0])
-        jog_error = float(np.abs(invert_transform(before) @ cell.true_tool_pose() - jog_transform([1.0, 0, 0, 0, 0, 0])).max())
+        jog_error = float(np.abs(invert_transform(before) @ cell.true_tool_pose()
+                                 - jog_transform([1.0, 0, 0, 0, 0, 0])).max())
         rng = np.random.default_rng(0)
         T0 = cell.true_robot.laser_pose(cell.nominal_joints)
         jogs = np.column_stack([rng.uniform(-20, 20, (5000, 3)), rng.uniform(-0.02, 0.02, (5000, 3))])
@@ -114,7 +115,8 @@ def accuracy(poses: int = 20) -> dict[str, float]:
     out = {"jog_error_mm": jog_error, "ray_vs_analytic_mm": ray_error, "ray_vs_analytic_rad": ray_angle,
            "ray_poses": int(ok.sum())}
     for width, height in ((1280, 960), (2560, 1920)):
-        cell = PyBulletCell("default", {"cameras": {"width": width, "height": height}, "vibration": {"bursts_per_hour": 0}})
+        cell = PyBulletCell("default",
+                            {"cameras": {"width": width, "height": height}, "vibration": {"bursts_per_hour": 0}})
         try:
             px, deg = [], []
             for _ in range(poses):
@@ -148,7 +150,8 @@ def save_images(folder: Path) -> None:
         for k, x in ((1, 40), (2, frames[0].shape[1] + 80)):
             label = f"camera {k}" + (" (mirrored)" if k == 2 else ": side shapes around the splitter")
             cv2.putText(both, label, (x, 90), cv2.FONT_HERSHEY_SIMPLEX, 2.5, 255, 4, cv2.LINE_AA)
-        cv2.imwrite(str(folder / "camera_images.png"), cv2.resize(both, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
+        cv2.imwrite(str(folder / "camera_images.png"),
+                    cv2.resize(both, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
     finally:
         cell.close()
 
@@ -163,18 +166,22 @@ def main() -> None:
     args = parser.parse_args()
     print(f"machine: {machine('OpenCV ' + cv2.__version__)}")
     print(f"load average before: {os.getloadavg()[0]:.2f}")
-    print("| frame size | jog + 2 frames, median ms | p90 ms | CPU ms, median | jog ms | frame ms (cam 1, cam 2) | steps |")
+    print("| frame size | jog + 2 frames, median ms | p90 ms | CPU ms, median | jog ms | frame ms "
+          "(cam 1, cam 2) | steps |")
     print("|---|---|---|---|---|---|---|")
     for width, height in ((1280, 960), (2560, 1920)):
         wall, cpu = time_jog_and_frames(width, height, args.repeats)
         parts, cpu = 1e3 * wall, 1e3 * cpu
         t = parts.sum(axis=1)
         jog, cam1, cam2 = np.median(parts, axis=0)
-        print(f"| {width}x{height} | {np.median(t):.1f} | {np.percentile(t, 90):.1f} | {np.median(cpu):.1f} | {jog:.2f} | "
+        print(f"| {width}x{height} | {np.median(t):.1f} | {np.percentile(t, 90):.1f} | "
+              f"{np.median(cpu):.1f} | {jog:.2f} | "
               f"{cam1:.1f}, {cam2:.1f} | {len(t)} |")
         if width == 1280:
-            met = {name: "met" if np.median(x) <= TARGET_MS_1280 else "MISSED" for name, x in (("wall", t), ("CPU", cpu))}
-            print(f"target <= {TARGET_MS_1280:g} ms at 1280x960: {met['wall']} on the wall clock, {met['CPU']} on CPU time")
+            met = {name: "met" if np.median(x) <= TARGET_MS_1280 else "MISSED"
+                   for name, x in (("wall", t), ("CPU", cpu))}
+            print(f"target <= {TARGET_MS_1280:g} ms at 1280x960: {met['wall']} on the wall clock, "
+                  f"{met['CPU']} on CPU time")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     if args.accuracy:
         report_accuracy()
@@ -187,7 +194,8 @@ def main() -> None:
     print(
         f"\nleak check: {leak['cycles']} create/jog/capture/reset/close cycles, {leak['ms_per_cycle']:.1f} ms each; "
         f"RSS {leak['rss_before_mb']:.1f} -> {leak['rss_after_mb']:.1f} MB "
-        f"({leak['rss_after_mb'] - leak['rss_before_mb']:+.2f} MB); open fds {leak['fds_before']} -> {leak['fds_after']}"
+        f"({leak['rss_after_mb'] - leak['rss_before_mb']:+.2f} MB); open fds {leak['fds_before']} "
+        f"-> {leak['fds_after']}"
     )
 
 

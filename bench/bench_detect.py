@@ -225,7 +225,8 @@ def plot(cells: list[Condition], tallies: dict[tuple[str, str], Tally], path: Pa
     import matplotlib.pyplot as plt
 
     dn_per_e = NOMINAL.full_scale / NOMINAL.full_well_e
-    noise_cells = [Condition("noise", "nominal", {"read_noise_e": NOMINAL.read_noise_e})] + [c for c in cells if c.sweep == "noise"]
+    noise_cells = ([Condition("noise", "nominal", {"read_noise_e": NOMINAL.read_noise_e})]
+                   + [c for c in cells if c.sweep == "noise"])
     sigma_dn = [c.changes["read_noise_e"] * dn_per_e for c in noise_cells]
     fig, (ax_c, ax_a) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     for method, marker in zip(METHODS, ("o", "s")):
@@ -272,7 +273,8 @@ def main() -> None:
     print(f"  render: {np.median(timing['render']) * 1e3:.1f} ms")
     for method in METHODS:
         single = np.array(tallies[("nominal", method)].seconds) * 1e3
-        print(f"  {method}: {np.median(timing[method]) * 1e3:.1f} ms, slowest frame {timing[method].max() * 1e3:.1f} ms "
+        print(f"  {method}: {np.median(timing[method]) * 1e3:.1f} ms, slowest frame "
+              f"{timing[method].max() * 1e3:.1f} ms "
               f"({np.median(single):.1f} / {np.percentile(single, 90):.1f} ms)")
     print(stress(args.random_frames))
     print()

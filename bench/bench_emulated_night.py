@@ -1,6 +1,7 @@
 """A shipped emulated night through the wire, then its accuracy on the cell behind the emulator.
 
-    PYTHONPATH=. python bench/bench_emulated_night.py fanuc-rmi|motoman-hses [--params all|LIST] [--points N] [--out DIR]
+    PYTHONPATH=. python bench/bench_emulated_night.py fanuc-rmi|motoman-hses
+        [--params all|LIST] [--points N] [--out DIR]
 
 Starts ``linecal emulate VENDOR --port 0`` (the controller emulator and the frame server in front
 of the simulated cell, 2560x1920 frames), runs ``configs/runs/emulated-*.yaml`` against it (its
@@ -48,7 +49,8 @@ CELLS = {"fanuc-rmi": "emulated_fanuc", "motoman-hses": "default"}
 
 
 def linecal(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "scheduler.cli", *args], capture_output=True, text=True, cwd=ROOT, **kw)
+    return subprocess.run([sys.executable, "-m", "scheduler.cli", *args], capture_output=True, text=True, cwd=ROOT,
+                          **kw)
 
 
 def run_night(vendor: str, out: Path, params: str | None, points: int | None) -> float:
@@ -112,7 +114,8 @@ def quantization_effect(vendor: str, out: Path) -> list[str]:
                            joint_rad=(repeatability,) * 6).with_joint_quantization(steps)
     truth = yaml.safe_load((ROOT / "configs" / "cells" / f"{CELLS[vendor]}.yaml").read_text())["errors"]
     a, b = (factories.fit(config, robot, data, n).to_json() for n in (plain, quantized))
-    lines = [f"joint steps {np.round(np.degrees(steps), 7).tolist()} deg; joint sigma {math.degrees(repeatability):g} -> "
+    lines = [f"joint steps {np.round(np.degrees(steps), 7).tolist()} deg; joint sigma "
+             f"{math.degrees(repeatability):g} -> "
              f"{np.round(np.degrees(quantized.joint_sigmas()), 6).tolist()} deg",
              f"variance factor {a['variance_factor']:.3f} -> {b['variance_factor']:.3f}",
              "| parameter | std ratio | Cramér-Rao std ratio | z | z with quantization |", "|---|---|---|---|---|"]
@@ -122,7 +125,8 @@ def quantization_effect(vendor: str, out: Path) -> list[str]:
         za = (e["value"] - t) / max(e["std"], e["crb_std"])
         zb = (q["value"] - t) / max(q["std"], q["crb_std"])
         z.append((za, zb))
-        lines.append(f"| {name} | {q['std'] / e['std']:.3f} | {q['crb_std'] / e['crb_std']:.3f} | {za:+.2f} | {zb:+.2f} |")
+        lines.append(f"| {name} | {q['std'] / e['std']:.3f} | {q['crb_std'] / e['crb_std']:.3f} | "
+                     f"{za:+.2f} | {zb:+.2f} |")
     zs = np.array(z)
     lines.append(f"z RMS {np.sqrt(np.mean(zs[:, 0] ** 2)):.2f} -> {np.sqrt(np.mean(zs[:, 1] ** 2)):.2f}")
     return lines
@@ -131,7 +135,8 @@ def quantization_effect(vendor: str, out: Path) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("vendor", choices=list(SHORT))
-    parser.add_argument("--params", help="identification.params: 'all' (the default 29) or a list; default: the config's")
+    parser.add_argument("--params",
+                        help="identification.params: 'all' (the default 29) or a list; default: the config's")
     parser.add_argument("--points", type=int, help="points of the line (default: the config's)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/linecal-bench-emulated"))
     args = parser.parse_args()

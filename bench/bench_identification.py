@@ -88,10 +88,12 @@ def section_4_1(lines: list[str]) -> dict:
         t = truth[n]
         lines.append(
             f"| {n} | {t:g} | {THESIS_4_3[n]:.4f} | {pct(THESIS_4_3[n], t)} | {deg(n, s1.value(n)):.4f} | "
-            f"{pct(deg(n, s1.value(n)), t)} | {deg(n, constraint.value(n)):.7f} | {deg(n, constraint.value(n)) - t:+.1e}° |"
+            f"{pct(deg(n, s1.value(n)), t)} | {deg(n, constraint.value(n)):.7f} | "
+            f"{deg(n, constraint.value(n)) - t:+.1e}° |"
         )
     lines += ["", "### Link twists (thesis Table 4.4) and refined joint offsets (Table 4.5)", "",
-              "| | true (deg) | thesis Tables 4.4/4.5 | ours, `thesis` final | ours, `thesis` holding nothing | ours, `constraint` |",
+              "| | true (deg) | thesis Tables 4.4/4.5 | ours, `thesis` final | ours, `thesis` holding nothing | "
+              "ours, `constraint` |",
               "|---|---|---|---|---|---|"]
     s2 = thesis.stages[1]
     for n in list(THESIS_4_5) + list(THESIS_4_4):
@@ -109,7 +111,8 @@ def section_4_1(lines: list[str]) -> dict:
         "",
         f"`constraint`: worst error over δθ2..6, δα1..5 and laser_rx **{worst:.1e}°** (target 1e-6°; thesis up to",
         f"0.025°); condition number {constraint.condition_number:.0f}; held: {', '.join(constraint.fixed)}.",
-        f"`thesis` stage 2 holds dtheta6 (\"{s2.fixed_reasons.get('dtheta6', '')}\") and dtheta3 (\"{s2.fixed_reasons.get('dtheta3', '')}\"):",
+        f"`thesis` stage 2 holds dtheta6 (\"{s2.fixed_reasons.get('dtheta6', '')}\") and dtheta3 "
+        f"(\"{s2.fixed_reasons.get('dtheta3', '')}\"):",
         "they keep their stage-1 values and dtheta2 absorbs the J2/J3 correction, as the thesis's own stage 2 left",
         "dtheta2 at its stage-1 value. Holding nothing, exact data and exact arithmetic separate J2 from J3 through",
         "dalpha2's 0.02°, but dtheta6 still drifts (its column is rounding noise).",
@@ -139,7 +142,8 @@ def monte_carlo(lines: list[str], runs: int, thesis_runs: int) -> dict:
     sc = thesis_section_4_1()
     base = generate(sc.true_robot, IdealDataSpec(sc.line, sc.points, scatter=ACCEPTANCE), np.random.default_rng(1))
     frames = sc.true_robot.laser_pose(base.joints)
-    box = BoxGeometry.from_nominal_pose(frames[0], base.box.distance, base.box.screen2_y, half_width=np.inf, half_height=np.inf)
+    box = BoxGeometry.from_nominal_pose(frames[0], base.box.distance, base.box.screen2_y, half_width=np.inf,
+                                        half_height=np.inf)
     rng = np.random.default_rng(2)
     results, times = [], []
     for _ in range(runs):
@@ -154,7 +158,8 @@ def monte_carlo(lines: list[str], runs: int, thesis_runs: int) -> dict:
     rep = np.mean([r.std for r in results], axis=0)
     crb = np.mean([r.crb_std for r in results], axis=0)
     # What each estimate measures: its parameter plus the held parameters it absorbs (aliases).
-    expected = np.array([sc.errors.get(n) + sum(c * sc.errors.get(h) for h, c in results[0].absorbed(n).items()) for n in names])
+    expected = np.array([sc.errors.get(n) + sum(c * sc.errors.get(h) for h, c in results[0].absorbed(n).items())
+                         for n in names])
     bias = (est.mean(axis=0) - expected) / emp
     lines += [
         f"## 2. Monte-Carlo, {runs} runs",
@@ -175,7 +180,8 @@ def monte_carlo(lines: list[str], runs: int, thesis_runs: int) -> dict:
         ok_all &= ok
         lines.append(
             f"| {n} | {deg(n, sc.errors.get(n)):g} {u} | {deg(n, emp[k]):.2e} {u} | {deg(n, rep[k]):.2e} | "
-            f"{deg(n, crb[k]):.2e} | {bias[k]:+.3f} | {emp[k] / rep[k]:.3f} | {emp[k] / crb[k]:.3f} | {'yes' if ok else 'NO'} |"
+            f"{deg(n, crb[k]):.2e} | {bias[k]:+.3f} | {emp[k] / rep[k]:.3f} | {emp[k] / crb[k]:.3f} | "
+            f"{'yes' if ok else 'NO'} |"
         )
     lines += [
         "",
@@ -206,7 +212,8 @@ def monte_carlo(lines: list[str], runs: int, thesis_runs: int) -> dict:
         c = names.index(n)
         note = " (stage 1)" if n in thesis_est[0].notes else ""
         lines.append(
-            f"| {n} | {deg(n, sc.errors.get(n)):g} | {deg(n, tv[:, k].mean()):.4f}{note} | {deg(n, tv[:, k].std(ddof=1)):.4f} | "
+            f"| {n} | {deg(n, sc.errors.get(n)):g} | {deg(n, tv[:, k].mean()):.4f}{note} | "
+            f"{deg(n, tv[:, k].std(ddof=1)):.4f} | "
             f"{deg(n, cv[:, c].mean()):.5f} | {deg(n, cv[:, c].std(ddof=1)):.5f} |"
         )
     lines.append("")
@@ -219,7 +226,8 @@ def timing(lines: list[str]) -> dict:
     data = generate(sc.true_robot, IdealDataSpec(sc.line, 70, scatter=ACCEPTANCE, reading_noise=NOISE.reading_sigmas()),
                     np.random.default_rng(3))
     out = {}
-    for label, names in (("10 parameters (thesis set)", THESIS_PARAMETERS), ("all 29 parameters (default)", PARAMETER_NAMES)):
+    for label, names in (("10 parameters (thesis set)", THESIS_PARAMETERS),
+                         ("all 29 parameters (default)", PARAMETER_NAMES)):
         best = math.inf
         for _ in range(5):
             t0 = time.perf_counter()
@@ -259,15 +267,18 @@ def planning(lines: list[str], png: Path, link: str) -> dict:
         "|---|" + "---|" * len(results),
     ]
     for k, n in enumerate(THESIS_PARAMETERS):
-        lines.append(f"| {n} | " + " | ".join(f"{math.degrees(r.predicted_std[k]):.4f}" for r in results.values()) + " |")
+        lines.append(f"| {n} | " + " | ".join(f"{math.degrees(r.predicted_std[k]):.4f}" for r in results.values())
+                     + " |")
     lines.append("| condition number | " + " | ".join(f"{r.condition_number:.0f}" for r in results.values()) + " |")
     one, four = results["one roll, readings"], results["four rolls, readings"]
     ratio = one.predicted_std / four.predicted_std
     lines += [
         "",
-        f"Four rolls: std {np.degrees(four.predicted_std).min():.4f}–{np.degrees(four.predicted_std).max():.3f}° against "
+        f"Four rolls: std {np.degrees(four.predicted_std).min():.4f}–{np.degrees(four.predicted_std).max():.3f}° "
+        "against "
         f"{np.degrees(one.predicted_std).min():.2f}–{np.degrees(one.predicted_std).max():.2f}° at one roll "
-        f"(median ratio {np.median(ratio):.0f}×; 4× the poses alone would give 2×). DESIGN's estimate was ~1° vs ~0.01°.",
+        f"(median ratio {np.median(ratio):.0f}×; 4× the poses alone would give 2×). DESIGN's "
+        "estimate was ~1° vs ~0.01°.",
         "",
         f"With all 29 parameters, one roll holds {len(full_one.held)} ({', '.join(full_one.held)}); four rolls hold "
         f"{len(full_four.held)} ({', '.join(full_four.held)}).",

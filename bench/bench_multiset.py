@@ -112,7 +112,8 @@ def run_night(cell, design, noise, fitter, seed: int, bump: Bump | None, alpha: 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--nights", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=1000, help="first seed (healthy night k: seed+k, bumped: seed+10000+k)")
+    parser.add_argument("--seed", type=int, default=1000,
+                        help="first seed (healthy night k: seed+k, bumped: seed+10000+k)")
     parser.add_argument("--false-rejection", type=float, default=DEFAULT_FALSE_REJECTION)
     parser.add_argument("--config", type=Path, default=DEMO)
     parser.add_argument("--out", type=Path, default=None, help="also write the Markdown fragment here")
@@ -169,7 +170,8 @@ def report(args, tally: Tally, truth, wall: float) -> str:
         "(a) Joint fit's z-score against the truth of what each estimate measures, RMS over the healthy nights "
         "(target 0.8–1.25):",
         "",
-        "| parameter | true | joint std (median) | sample std of the 3 sets (median) | set's own std (median) | RMS z | mean z | in target |",
+        "| parameter | true | joint std (median) | sample std of the 3 sets (median) | set's own std (median) | RMS z "
+        "| mean z | in target |",
         "|---|---|---|---|---|---|---|---|",
     ]
     missed = []
@@ -183,7 +185,8 @@ def report(args, tally: Tally, truth, wall: float) -> str:
         spread = tally.spread.get(name)
         set_std = tally.set_std.get(name)
         lines.append(
-            f"| {name} | {display_value(name, truth.get(name)):.4g} {u} | {display_value(name, np.median(tally.joint_std[name])):.2g} | "
+            f"| {name} | {display_value(name, truth.get(name)):.4g} {u} | "
+            f"{display_value(name, np.median(tally.joint_std[name])):.2g} | "
             f"{'–' if not spread else f'{display_value(name, np.median(spread)):.2g}'} | "
             f"{'–' if not set_std else f'{display_value(name, np.median(set_std)):.2g}'} | "
             f"{rms:.2f} | {z.mean():+.2f} | {'yes' if ok else 'no'} |"
@@ -196,13 +199,16 @@ def report(args, tally: Tally, truth, wall: float) -> str:
         f"{', '.join(k for k, v in sorted(tally.held.items()) if v == n) or 'none'}. "
         f"RMS z outside the target: {', '.join(missed) or 'none'}.",
         "",
-        f"(b) Healthy sets rejected: **{tally.healthy_rejected} of {tally.healthy_sets}** ({100 * frac:.1f} %; target ≤ 1 %, "
+        f"(b) Healthy sets rejected: **{tally.healthy_rejected} of {tally.healthy_sets}** "
+        f"({100 * frac:.1f} %; target ≤ 1 %, "
         f"false-rejection probability {args.false_rejection:g} per set and round). First-round p-values of the "
-        f"{p.size} healthy sets: {100 * np.mean(p < 0.05):.1f} % below 0.05, {100 * np.mean(p < 0.01):.1f} % below 0.01 "
+        f"{p.size} healthy sets: {100 * np.mean(p < 0.05):.1f} % below 0.05, "
+        f"{100 * np.mean(p < 0.01):.1f} % below 0.01 "
         f"(a calibrated test: 5 % and 1 %); median p {np.median(p):.2f}. Nights left unresolved: {tally.unresolved}.",
         "",
         f"(c) Box bumped 0.5 mm / 0.05° after pose {BUMP_AFTER_POSE} of a random set: that set rejected in "
-        f"**{tally.bumped_rejected} of {tally.bumped_nights}** nights ({100 * tally.bumped_rejected / max(1, tally.bumped_nights):.0f} %; "
+        f"**{tally.bumped_rejected} of {tally.bumped_nights}** nights "
+        f"({100 * tally.bumped_rejected / max(1, tally.bumped_nights):.0f} %; "
         f"target ≥ 95 %); other sets rejected in those nights: {tally.bumped_others_rejected}; the bumped set's "
         f"first-round χ²/dof median {np.median(tally.bumped_chi2):.1f} (min {np.min(tally.bumped_chi2):.1f}).",
     ]
@@ -211,7 +217,8 @@ def report(args, tally: Tally, truth, wall: float) -> str:
             for name, t in THESIS_STD.items() if name in tally.spread]
     if rows:
         lines += ["", "Beside the thesis (deg):", "",
-                  "| joint | across-set std here (sample std of 3 sets, median) | joint fit's std | thesis across-set std FANUC / Motoman (Tables 6.6 / 6.9) |",
+                  "| joint | across-set std here (sample std of 3 sets, median) | joint fit's std | thesis across-set "
+                  "std FANUC / Motoman (Tables 6.6 / 6.9) |",
                   "|---|---|---|---|", *rows]
     return "\n".join(lines)
 

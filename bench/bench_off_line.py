@@ -9,9 +9,10 @@
    (the nominal pose a run config's line starts from) searched over random placements inside
    the joint limits (:func:`linecal_env.placement_search.search_placements`, the search of
    ``linecal plan --search``: usable placements only, on the campaign's branches), scored by the
-   worst predicted std of the identifiable non-base lengths with a small off-line design; then, at the cell's own placement and at the best one, the
-   on-line design beside off-line designs of growing size, for one set and for a night of
-   four; then what limits it (the camera scale, the offsets' size, the joints' repeatability).
+   worst predicted std of the identifiable non-base lengths with a small off-line design; then,
+   at the cell's own placement and at the best one, the on-line design beside off-line designs
+   of growing size, for one set and for a night of four; then what limits it (the camera scale,
+   the offsets' size, the joints' repeatability).
 2. **Accuracy** on the default cell's own arm (δa1 0.3, δa2 −0.4, δd4 0.25 mm, ...): simulated
    nights (:mod:`linecal_env.identification.simulated_night`, the cell's box with its finite
    screens, fused reading noise, joint repeatability, poses accepted anywhere within 3 px) of
@@ -171,7 +172,8 @@ def search(cell: Cell, trials: int, seed: int) -> tuple[np.ndarray, float, int]:
 def length_row(label: str, p: PlanResult, sets: int) -> str:
     cells = [f"{p.std_of(n):.4f}" if n in p.names else "held" for n in LENGTHS]
     per_set = p.n_poses // sets
-    return f"| {label} | {per_set} ({p.n_off_line // sets}) | {sets} | **{worst_length(p):.4f}** | " + " | ".join(cells) + " |"
+    return (f"| {label} | {per_set} ({p.n_off_line // sets}) | {sets} | **{worst_length(p):.4f}** | "
+            + " | ".join(cells) + " |")
 
 
 def analysis(cell: Cell, trials: int, seed: int) -> tuple[list[str], np.ndarray]:
@@ -179,8 +181,10 @@ def analysis(cell: Cell, trials: int, seed: int) -> tuple[list[str], np.ndarray]
     best, score, valid = search(cell, trials, seed)
     out = [f"#### {CELLS[cell.name]} (`{cell.name}` cell)", ""]
     out.append(f"Placement search: {valid} of {trials} random placements usable (every pose the campaign plans a "
-               f"margin inside the limits, away from singularities, tool and box clear of the floor and the base); best {np.round(np.degrees(best), 1).tolist()} deg, worst length std "
-               f"{score:.4f} mm with {SEARCH_DESIGN[0]} at {SEARCH_DESIGN[1]} points ({time.perf_counter() - t0:.0f} s).")
+               "margin inside the limits, away from singularities, tool and box clear of the floor and the base); "
+               f"best {np.round(np.degrees(best), 1).tolist()} deg, worst length std "
+               f"{score:.4f} mm with {SEARCH_DESIGN[0]} at {SEARCH_DESIGN[1]} points "
+               f"({time.perf_counter() - t0:.0f} s).")
     out.append("")
     header = "| design | poses per set (off the line) | sets | worst length std (mm) | " + " | ".join(LENGTHS) + " |"
     held_reasons: dict[str, str] = {}
@@ -236,7 +240,8 @@ def accuracy(cell: Cell, searched: np.ndarray, nights: int, seed: int) -> list[s
     known = cell.robot.with_errors(KinematicErrors.from_dict({"dd4": cell.errors.get("dd4")}))
     today = planned(cell, cell.nominal_joints)
     designs = (
-        ("(a) today's design: the cell's placement, 12 points x 4 rolls, 3 sets", cell.robot, today, NIGHT_SETS["today"]),
+        ("(a) today's design: the cell's placement, 12 points x 4 rolls, 3 sets", cell.robot, today,
+         NIGHT_SETS["today"]),
         ("(a) the same, the shipped demo's parameters (joints, twists, laser)", cell.robot, today, NIGHT_SETS["today"]),
         ("(b) the same, dd4 known beforehand", known, today, NIGHT_SETS["today"]),
         ("(c) off the line (ring:20x15:16 at every point), the cell's placement, 4 sets", cell.robot,
@@ -245,7 +250,8 @@ def accuracy(cell: Cell, searched: np.ndarray, nights: int, seed: int) -> list[s
          planned(cell, searched, off_line(*OFF_LINE)), NIGHT_SETS["off"]),
     )
     out = ["| design | poses per night | relative distance RMS before (mm) | after, noise-free | after, the cell's "
-           f"noise: mean ± std over {nights} nights (worst) | the fit's predicted 1σ | held |", "|---|---|---|---|---|---|---|"]
+           f"noise: mean ± std over {nights} nights (worst) | the fit's predicted 1σ | held |",
+           "|---|---|---|---|---|---|---|"]
     for label, start, plan, sets in designs:
         names = DEMO_PARAMETERS if "demo's" in label else DEFAULT_PARAMETERS
         design = NightDesign(plan.nominal_joints, sets, POINTS, SPACING, ROLLS, plan.roll_joints, plan.off_line)
@@ -259,7 +265,8 @@ def accuracy(cell: Cell, searched: np.ndarray, nights: int, seed: int) -> list[s
             _, after, predicted, _ = validate(cell, start, data, cell.noise, names)
             noisy.append(after)
             sigma.append(predicted)
-        out.append(f"| {label} | {data.n_poses} | {before:.3f} | {exact:.4f} | {np.mean(noisy):.4f} ± {np.std(noisy):.4f} "
+        out.append(f"| {label} | {data.n_poses} | {before:.3f} | {exact:.4f} | {np.mean(noisy):.4f} ± "
+                   f"{np.std(noisy):.4f} "
                    f"({np.max(noisy):.4f}) | {np.mean(sigma):.4f} | "
                    f"{', '.join(n for n in held if n in LENGTHS + ('dtheta6', 'laser_x', 'laser_z'))} |")
     out.append("")
@@ -301,7 +308,8 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=80, help="random box placements searched per robot")
     parser.add_argument("--nights", type=int, default=10, help="noisy nights per design (accuracy)")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent / "docs" / "bench_off_line.md")
+    parser.add_argument("--out", type=Path,
+                        default=Path(__file__).resolve().parent.parent / "docs" / "bench_off_line.md")
     args = parser.parse_args()
     if args.trials < 1 or args.nights < 1:
         parser.error("--trials and --nights must be at least 1")
@@ -318,7 +326,8 @@ def main() -> None:
         print("\n".join(part), flush=True)
     default = cells["default"]
     lines += ["### 2. Accuracy on the default cell's own arm", "",
-              "Relative distance RMS of 200 held-out pose pairs' distances (19,900 pairs), true model's FK, before → after "
+              "Relative distance RMS of 200 held-out pose pairs' distances (19,900 pairs), true "
+              "model's FK, before → after "
               "correction; every parameter requested, one joint fit of the night's sets; camera scale stated as 10 ppm "
               "(and exact in the data).", ""]
     part = accuracy(default, searched["default"], args.nights, args.seed)

@@ -156,7 +156,8 @@ def run_cell(job: CellJob) -> CellOutcome:
         t0 = time.perf_counter()
         report_file = job.folder / "validate.json"
         _linecal(["validate", "--cell", str(cell_path), "--result", str(night), "--poses", str(job.poses),
-                  "--seed", str(job.validate_seed), "--json", str(report_file)], job.folder / "validate.log", job.timeout_s)
+                  "--seed", str(job.validate_seed), "--json", str(report_file)], job.folder / "validate.log",
+                 job.timeout_s)
         out.seconds["validate"] = time.perf_counter() - t0
         stage = "metrics"
         out.validated = validated_figures(json.loads(report_file.read_text()))
@@ -177,7 +178,8 @@ def plan_placement(job: CellJob, cell_path: Path) -> dict[str, Any]:
             "--search", str(job.search), "--seed", str(job.seed)]
     if line.off_line is not None:
         at = line.off_line.at_points
-        args += ["--offsets", line.off_line.offsets, "--offset-points", ",".join(map(str, at)) if isinstance(at, list) else str(at)]
+        args += ["--offsets", line.off_line.offsets, "--offset-points",
+                 ",".join(map(str, at)) if isinstance(at, list) else str(at)]
     if config.identification.params is not None:
         args += ["--params", ",".join(config.identification.params)]
     if config.identification.reading_scale_ppm is not None:
@@ -188,12 +190,15 @@ def plan_placement(job: CellJob, cell_path: Path) -> dict[str, Any]:
 
 
 def write_run_config(base: Path, cell: Path, output: Path, readings: str, path: Path) -> Path:
-    """The run config ``base`` with ``backend.cell`` = ``cell``, ``readings`` and ``output`` replaced; written to ``path``."""
+    """The run config ``base`` with ``backend.cell`` = ``cell``, ``readings`` and ``output``
+    replaced; written to ``path``."""
     data = read_yaml(base)
     folder = base.resolve().parent
     if data.get("backend", {}).get("kind") != "sim":
         raise ValueError(f"{base}: backend.kind must be sim for a random cell")
     data["backend"]["cell"] = str(cell.resolve())
+    box = data["backend"].get("cell_overrides", {}).get("box", {})
+    box.pop("nominal_joints_deg", None)  # the random cell's own placement (or the one planned for it) decides
     data["readings"] = readings
     data["output"] = str(output.resolve())
     for key in PATH_KEYS:  # other file names stay pointing where they pointed
@@ -253,7 +258,8 @@ def night_truth(cell_path: Path, robot_file: Path) -> tuple[KinematicErrors, flo
 
 def _table_difference(night: RobotModel, nominal: RobotModel) -> float:
     """Largest difference of MDH entries (deg for angles, mm) and tool entries between two models."""
-    angles = [np.degrees(np.abs(np.angle(np.exp(1j * (getattr(night, k) - getattr(nominal, k)))))) for k in ("alpha", "theta")]
+    angles = [np.degrees(np.abs(np.angle(np.exp(1j * (getattr(night, k) - getattr(nominal, k))))))
+              for k in ("alpha", "theta")]
     lengths = [np.abs(getattr(night, k) - getattr(nominal, k)) for k in ("a", "d")]
     tool = np.abs(night.tool - nominal.tool)
     return float(max(np.max(np.concatenate(angles + lengths)), np.max(tool)))
@@ -275,7 +281,8 @@ def estimate_scores(result: dict[str, Any], truth: KinematicErrors) -> dict[str,
             continue
         absorbs = entry.get("absorbs")
         if not isinstance(absorbs, dict):
-            absorbs = {held: coefs[name] for held, coefs in aliases.items() if isinstance(coefs, dict) and name in coefs}
+            absorbs = {held: coefs[name] for held, coefs in aliases.items() if isinstance(coefs, dict)
+                       and name in coefs}
         absorbs = {h: float(c) for h, c in absorbs.items() if c is not None and h in PARAMETER_NAMES}
         value, std = _number(entry.get("value")), _number(entry.get("std"))
         true = _display(name, truth.get(name))
@@ -315,7 +322,8 @@ def accuracy_ratios(predicted: dict[str, Any], validated: dict[str, dict[str, fl
         perfect = validated.get("perfect", {}).get(key, math.nan)
         good = math.isfinite(pred) and pred > 0
         out[key] = after / pred if good and math.isfinite(after) else None
-        kinematic = math.sqrt(max(after**2 - perfect**2, 0.0)) if math.isfinite(after) and math.isfinite(perfect) else math.nan
+        kinematic = (math.sqrt(max(after**2 - perfect**2, 0.0)) if math.isfinite(after) and math.isfinite(perfect)
+                     else math.nan)
         out[f"{key}_kinematic"] = kinematic / pred if good and math.isfinite(kinematic) else None
     return out
 
@@ -335,10 +343,12 @@ def summary_markdown(outcomes: list[CellOutcome], header: str) -> str:
         ok = [o for o in group if o.ok]
         night_ok = [o for o in group if o.estimates]
         lines += [f"### {title}: {len(ok)} of {len(group)} cells complete"
-                  + (f" ({len(night_ok) - len(ok)} with a night but no validation)" if len(night_ok) > len(ok) else ""), ""]
+                  + (f" ({len(night_ok) - len(ok)} with a night but no validation)" if len(night_ok) > len(ok) else ""),
+                  ""]
         names = [n for n in PARAMETER_NAMES if any(n in o.estimates for o in night_ok)]
         if names:
-            lines += ["| parameter | cells | RMS z (plain) | RMS z (combination) | mean z (combination) | median std | RMS (value − true) |",
+            lines += ["| parameter | cells | RMS z (plain) | RMS z (combination) | mean z (combination) | median std | "
+                      "RMS (value − true) |",
                       "|---|---|---|---|---|---|---|"]
             every_plain: list[float] = []
             every_comb: list[float] = []
@@ -352,9 +362,11 @@ def summary_markdown(outcomes: list[CellOutcome], header: str) -> str:
                 miss = [e["value"] - e["true_combination"] for e in entries]
                 unit = entries[0]["unit"] or ""
                 lines.append(f"| {name} | {len(entries)} | {_rms(plain):.2f} | {_rms(comb):.2f} | "
-                             f"{np.mean(comb) if comb else math.nan:+.2f} | {np.median(stds) if stds else math.nan:.3g} {unit} | "
+                             f"{np.mean(comb) if comb else math.nan:+.2f} | "
+                             f"{np.median(stds) if stds else math.nan:.3g} {unit} | "
                              f"{_rms(miss):.3g} {unit} |")
-            lines.append(f"| **all parameters** | {len(night_ok)} | **{_rms(every_plain):.2f}** | **{_rms(every_comb):.2f}** | "
+            lines.append(f"| **all parameters** | {len(night_ok)} | **{_rms(every_plain):.2f}** | "
+                         f"**{_rms(every_comb):.2f}** | "
                          f"{np.mean(every_comb) if every_comb else math.nan:+.2f} | | |")
             held = {n: sum(n in o.held for o in night_ok) for n in PARAMETER_NAMES}
             lines += ["", "held (cells): " + (", ".join(f"{n} ({k})" for n, k in held.items() if k) or "none")]
@@ -375,7 +387,8 @@ def summary_markdown(outcomes: list[CellOutcome], header: str) -> str:
             lines += ["", "predicted_accuracy fields seen: " + ", ".join(seen)]
             others = {k: [o.predicted[k] for o in ok if isinstance(o.predicted.get(k), (int, float))]
                       for k in seen if k not in {p for _, p in FIGURES.values()}}
-            extra = [f"{k} median {np.median(v):.4g}" for k, v in others.items() if v and k not in ("poses", "pairs", "seed")]
+            extra = [f"{k} median {np.median(v):.4g}" for k, v in others.items() if v
+                     and k not in ("poses", "pairs", "seed")]
             if extra:
                 lines.append("other predicted figures: " + "; ".join(extra))
         failed = [o for o in group if not o.ok]
@@ -401,14 +414,16 @@ def line_designs(run_config: Path) -> tuple[LineDesign, ...]:
                              params=params, off_line=ln.off_line_poses())
                   for ln in config.lines if ln.nominal_joints_deg is None)
     if not lines:
-        raise SystemExit(f"{run_config}: every line has its own nominal_joints_deg; a random box placement changes none")
+        raise SystemExit(f"{run_config}: every line has its own nominal_joints_deg; a random box "
+                         "placement changes none")
     return lines
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", type=int, default=15, help="random cells per robot (default 15)")
-    parser.add_argument("--robots", default=",".join(BASE_CELLS), help=f"comma-separated (default {','.join(BASE_CELLS)})")
+    parser.add_argument("--robots", default=",".join(BASE_CELLS),
+                        help=f"comma-separated (default {','.join(BASE_CELLS)})")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first cell; cell k has seed + k (default 0)")
     parser.add_argument("--out", type=Path, default=Path("/tmp/linecal-bench-random-cells"))
     parser.add_argument("--design", choices=sorted(DESIGNS), default="demo",
@@ -463,7 +478,8 @@ def main() -> None:
     header = (f"`python bench/bench_random_cells.py --cells {args.cells} --robots {','.join(robots)} --seed {args.seed}"
               f"{f' --run-config {args.run_config}' if args.run_config else f' --design {args.design}'}"
               f"{f' --search-placement {args.search_placement}' if args.search_placement else ''}` "
-              f"({run_config.name}, readings {args.readings}, validation {args.poses} poses seed {args.validate_seed}) on "
+              f"({run_config.name}, readings {args.readings}, validation {args.poses} poses seed "
+              f"{args.validate_seed}) on "
               f"{machine()}; {wall:.0f} s wall with {args.workers} workers"
               + (f", night median {np.median(nights):.0f} s" if nights else "") + ".")
     text = summary_markdown(outcomes, header)

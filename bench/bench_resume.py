@@ -107,9 +107,11 @@ def main() -> None:
     shared = sorted(set(ref["poses"]) & set(killed["poses"]))
     identical = sum(np.array_equal(ref["poses"][k], killed["poses"][k]) for k in shared)
     flipped = sum(abs(ref["poses"][k][3] - killed["poses"][k][3]) > np.radians(90) for k in shared)
-    print(f"reference: wall {wall:.0f} s; {len(ref['poses'])} poses, {ref['done']} sets done, {ref['aborted']} aborted; "
+    print(f"reference: wall {wall:.0f} s; {len(ref['poses'])} poses, {ref['done']} sets done, "
+          f"{ref['aborted']} aborted; "
           f"condition numbers {json.dumps(ref['condition'])}")
-    print(f"killed {args.kills}x, each after {args.at:.0%} more of the night: last run {resumed_wall:.0f} s; {len(killed['poses'])} poses, "
+    print(f"killed {args.kills}x, each after {args.at:.0%} more of the night: last run {resumed_wall:.0f} s; "
+          f"{len(killed['poses'])} poses, "
           f"{killed['done']} sets done, {killed['aborted']} aborted {killed['reasons']}; "
           f"nominal_disturbed events {killed['disturbed']}; condition numbers {json.dumps(killed['condition'])}")
     print(f"keys in common {len(shared)}, bit-identical joints {identical}, on another wrist branch {flipped}")

@@ -221,12 +221,14 @@ def estimator_table(shares: list[float], speckle: float, frames: int = 3) -> str
             errors["centroid"].append(_windowed_centroid(values, first, truth.v, 3.0 * 1.1 * _SIGMA_EFF_CENTRE,
                                                          background) - truth.v)
             errors["midpoint"].append(_half_level_midpoint(values, first, background) - truth.v)
-            errors["flank"].append(_flank_gaussian(values, first, background, spec.full_scale, max(noise, 1.0)) - truth.v)
+            errors["flank"].append(_flank_gaussian(values, first, background, spec.full_scale, max(noise, 1.0))
+                                   - truth.v)
         cells = []
         for key in ("centroid", "midpoint", "flank"):
             e = np.concatenate(errors[key])
             ok = np.isfinite(e)
-            cells.append(f"{math.sqrt(np.mean(e[ok] ** 2)):.3f}" + ("" if ok.all() else f" ({np.mean(~ok):.0%} failed)"))
+            cells.append(f"{math.sqrt(np.mean(e[ok] ** 2)):.3f}"
+                         + ("" if ok.all() else f" ({np.mean(~ok):.0%} failed)"))
         rows.append(f"| {np.mean(measured):.0%} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 

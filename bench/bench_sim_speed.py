@@ -84,7 +84,8 @@ def main() -> None:
     print(f"| single, analytic | {cpu:,.0f} | {wall:,.0f} | {args.steps} steps, {resets} resets |")
     if gym.spec("LineCal-Sim-v0").vector_entry_point is not None:
         cpu, wall = vector("vector_entry_point", args.num_envs, args.vector_steps)
-        print(f"| vector_entry_point, N = {args.num_envs} | {cpu:,.0f} | {wall:,.0f} | {args.vector_steps} batched steps |")
+        print(f"| vector_entry_point, N = {args.num_envs} | {cpu:,.0f} | {wall:,.0f} | "
+              f"{args.vector_steps} batched steps |")
     else:
         print(f"| vector_entry_point, N = {args.num_envs} | – | – | not in this code |")
     cpu, wall = vector("sync", 2, max(5, args.steps // 20))

@@ -65,7 +65,8 @@ def main() -> None:
     args = parser.parse_args()
     rolls = tuple(float(r) for r in args.rolls.split(","))
     r = run(args.points, args.width, rolls, args.policy, args.readings)
-    print(f"rolls {rolls}, policy {r['policy']}, {args.readings} {args.width}px: {r['accepted']}/{r['points']} points accepted, "
+    print(f"rolls {rolls}, policy {r['policy']}, {args.readings} {args.width}px: "
+          f"{r['accepted']}/{r['points']} points accepted, "
           f"median {r['moves_median']:.0f} moves per point, {r['sim_time_per_point_s']:.0f} s simulated per point, "
           f"wall {r['wall_s']:.0f} s")
     print("| | input (deg) | thesis Table 4.6 | error | ours, psi stage 1 | error | ours, constraint ± std | error |")

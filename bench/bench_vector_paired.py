@@ -64,8 +64,10 @@ def main() -> None:
     procs = {}
     for name, root in (("this", HERE), ("other", Path(args.other).resolve())):
         env = dict(os.environ, PYTHONPATH=str(root))
-        p = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--serve", "--num-envs", str(args.num_envs)],
-                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+        p = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--serve", "--num-envs",
+                              str(args.num_envs)],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                             env=env)
         assert p.stdin is not None and p.stdout is not None
         ready = p.stdout.readline().split()
         print(f"{name}: {ready[1] if len(ready) > 1 else '?'}")
@@ -91,7 +93,8 @@ def main() -> None:
     for name in procs:
         c, w = np.array(cpu[name]), np.array(wall[name])
         print(f"{name:5s}: CPU median {steps / np.median(c):,.0f} env-steps/s ({steps / c.max():,.0f}–"
-              f"{steps / c.min():,.0f}), all chunks {steps * len(c) / c.sum():,.0f}; wall median {steps / np.median(w):,.0f}")
+              f"{steps / c.min():,.0f}), all chunks {steps * len(c) / c.sum():,.0f}; wall median "
+              f"{steps / np.median(w):,.0f}")
     ratio = np.array(cpu["other"]) / np.array(cpu["this"])
     print(f"other / this CPU per chunk: median {np.median(ratio):.2f} ({ratio.min():.2f}–{ratio.max():.2f}), "
           f"all chunks {np.sum(cpu['other']) / np.sum(cpu['this']):.2f}")

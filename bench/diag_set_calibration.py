@@ -52,7 +52,8 @@ def main() -> None:
     per_joint = tuple(np.radians(cell.config.motion.repeatability_deg))
     exact = NoiseModel(screen_mm=max(noise.reading_mm), cross_angle_rad=noise.gamma_rad, joint_rad=per_joint)
     weightings = {
-        "old: per-frame readings, RMS joints": NoiseModel(screen_mm=max(sx, sz), cross_angle_rad=sg, joint_rad=rms_joint),
+        "old: per-frame readings, RMS joints": NoiseModel(screen_mm=max(sx, sz), cross_angle_rad=sg,
+                                                          joint_rad=rms_joint),
         "campaign: fused readings, RMS joints": fitter.noise,
         "fused readings, per-joint": replace(fitter.noise, joint_rad=per_joint),
         "generator's noise (worse camera), per-joint": exact,

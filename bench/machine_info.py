@@ -16,5 +16,6 @@ def machine(*extras: str) -> str:
         model = next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
     except (OSError, subprocess.CalledProcessError, StopIteration):
         model = platform.processor() or platform.machine()
-    parts = [model, f"{os.cpu_count()} cores", f"Python {platform.python_version()}", f"numpy {np.__version__}", *extras]
+    parts = [model, f"{os.cpu_count()} cores", f"Python {platform.python_version()}", f"numpy {np.__version__}",
+             *extras]
     return ", ".join(parts)

@@ -350,7 +350,8 @@ class GenICamCamera(Camera):
             node.value = float(microseconds)
             self.exposure_us = float(node.value)
         except Exception as exc:  # GenApi raises its own types (e.g. AccessException)
-            raise ExposureUnsupported(f"camera {self.camera}: cannot set ExposureTime = {microseconds:g} us: {exc}") from None
+            raise ExposureUnsupported(f"camera {self.camera}: cannot set ExposureTime = "
+                                      f"{microseconds:g} us: {exc}") from None
         return self.exposure_s()
 
     def grab(self) -> CameraFrame:
@@ -477,7 +478,8 @@ class HttpPngCamera(Camera):
             reply = conn.getresponse()
             body = reply.read()
         except TimeoutError:
-            raise CameraTimeoutError(f"camera {self.camera}: no frame from {self.url} in {self.timeout_s:g} s") from None
+            raise CameraTimeoutError(f"camera {self.camera}: no frame from {self.url} in "
+                                     f"{self.timeout_s:g} s") from None
         except (OSError, http.client.HTTPException) as exc:
             raise CameraLinkError(f"camera {self.camera}: cannot get a frame from {self.url} ({exc})") from None
         finally:

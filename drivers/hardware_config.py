@@ -1,68 +1,16 @@
 """The hardware YAML (configs/hardware/*.yaml): which controller, which cameras, which limits.
 
-Schema (degrees and mm, like every config)::
+Sections: ``robot`` (driver ``fanuc_rmi`` or ``motoman_hses``, host, robot model),
+``cameras`` (exactly two: slot 1 sees its screen directly, slot 2 via the splitter,
+mirrored), ``box`` (screen distances along the beam from the tool origin, the taught
+``nominal_joints_deg``), optional ``repeatability`` and ``safety`` (motion is off unless
+``allow_motion`` is true; ``workspace`` bounds the tool origin in the base frame). Degrees and
+mm, like every config. Errors are :class:`~linecal_env.robot_config.ConfigError` naming the
+file and the key. The cell's own data (``box``, the camera calibrations) may be missing while a
+cell is set up (``linecal doctor`` lists it), but :func:`open_backend` refuses to start
+without it.
 
-    robot:
-      driver: fanuc_rmi            # or motoman_hses
-      host: 192.168.1.10
-      port: 16001                  # optional: 16001 (RMI connect port) / 10040 (HSES)
-      model: fanuc_s420if          # a name in configs/robots, or a YAML path (relative to this file)
-      timeout_s: 5                 # optional, per request
-      # fanuc_rmi only: uframe, utool, keepalive_s, linear_speed_mm_s, joint_speed_percent
-      # motoman_hses only: retries, tool_number, linear_speed_mm_s, angular_speed_deg_s, joint_speed_percent
-    cameras:                       # exactly two: slot 1 (direct screen) then slot 2 (mirrored)
-      - kind: genicam
-        cti: /opt/ids-peak/lib/ids_u3vgentl.cti
-        serial_number: "4104000001"
-        exposure_us: 20000
-        gain_db: 0
-        pixel_format: Mono12
-        calibration:               # pixel -> screen mm; written by `linecal cameras calibrate`
-          homography: [[0.0195, 0, -24.95], [0, -0.0195, 18.71], [0, 0, 1]]
-          residual_mm: 0.0004      # RMS fit residual on the target's corners
-          residual_px: 0.02
-          # or the linear form: {mm_per_px: 0.0195, centre_px: [1279.5, 959.5], mirror: false}
-      - {kind: opencv, device: 0, exposure_units: v4l2}  # units: what CAP_PROP_EXPOSURE means (v4l2 | dshow)
-        # other kinds: replay (folder, pattern, loop), http (url, timeout_s); neither can set its exposure
-      - {kind: replay, folder: night_2024_05_01/cam2}
-      - {kind: http, url: "http://127.0.0.1:16080/camera/2.png"}   # linecal emulate's frame server
-    box:                           # the camera box as placed for the night (mm along the beam)
-      screen1_distance_mm: 500     # tool origin -> screen 1 (straight through the splitter)
-      screen2_distance_mm: 650     # tool origin -> screen 2 via the splitter (unfolded)
-      splitter_distance_mm: 380    # optional: tool origin -> centre of the beam splitter
-      nominal_joints_deg: [10, 25, -5, 20, -35, 0]   # the pose the box was placed for (taught)
-    repeatability:                 # optional (defaults: 0.005 mm, 0.005 deg, joints 0)
-      reading_mm: 0.004            # 1-sigma of one frame's cross position on a screen
-      reading_gamma_deg: 0.006     # 1-sigma of one frame's cross angle
-      joint_deg: 0.0005            # 1-sigma scatter of where the arm stops (per joint)
-    safety:                        # optional; motion is off unless allow_motion is true
-      allow_motion: false
-      max_jog_mm: 5
-      max_jog_deg: 2
-      max_jog_joint_step_deg: 10     # no joint may turn more for one jog (singularity guard)
-      max_move_joint_step_deg: [30, 60, 75, 200, 100, 200]   # optional: largest turn of one
-                                     # repositioning leg, one number or six (J1..J6)
-      joint_margin_deg: 2
-      max_backlash_approach_deg: 0.5 # largest backlash back-off of a two-leg approach (thesis 5.1.3)
-      max_jog_drift_mm: 100          # optional: farthest a run of jogs may take the tool from
-                                     # the last reposition
-      workspace: [[-500, -2500, -450], [3000, 2500, 2000]]   # tool origin box, base frame, mm
-      max_speed_override_percent: 50
-      latch_on_camera_failure: false   # true: a failed frame also blocks motion until cleared
-
-Errors are :class:`~linecal_env.robot_config.ConfigError` naming the file and the key.
-
-The cell's own data (``box``, each camera's ``calibration``) may be left out while a cell is
-being set up (``linecal doctor`` lists what is missing, all at once), but
-:func:`open_backend` refuses to start without them: a night needs the screen distances for
-the identification and the calibrations to turn pixels into millimetres.
-
-Teaching the nominal pose (``box.nominal_joints_deg``) on the pendant: jog the laser (tool
-frame, slow) until both crosses sit near the centres of their screens with the cross
-upright, then copy the joint angles (FANUC: POSN → JNT; Yaskawa: current position, joint)
-into the list, degrees J1..J6 as the controller shows them; ``linecal doctor`` prints the
-current joints as such a line. Further lines of a campaign give their own
-``nominal_joints_deg`` in the run config (taught the same way).
+Every key with an example, and how to teach the nominal pose: docs/hardware_config.md.
 """
 
 from __future__ import annotations
@@ -239,7 +187,8 @@ class BoxSection(StrictModel):
             raise ValueError("screen1_distance_mm and screen2_distance_mm must differ (the two screens give the line)")
         if self.splitter_distance_mm is not None and self.splitter_distance_mm >= min(
                 self.screen1_distance_mm, self.screen2_distance_mm):
-            raise ValueError("splitter_distance_mm must be shorter than both screen distances (the splitter is in front)")
+            raise ValueError("splitter_distance_mm must be shorter than both screen distances (the "
+                             "splitter is in front)")
         return self
 
 
@@ -363,7 +312,8 @@ def inspect_hardware_config(path: str | Path) -> tuple[LoadedHardware, list[str]
     parts: dict = {}
     for key, model in _SECTIONS.items():
         try:
-            parts[key] = None if data.get(key) is None and key != "safety" else model.model_validate(data.get(key) or {})
+            parts[key] = (None if data.get(key) is None and key != "safety"
+                          else model.model_validate(data.get(key) or {}))
         except ValidationError:
             parts[key] = None if key != "safety" else SafetySection()
     listed = data.get("cameras")

@@ -174,7 +174,8 @@ class SafetyEnvelope:
                 box = np.empty(0)
             if box.shape != (2, 3):
                 raise ValueError(
-                    f"safety envelope: workspace must be ((xmin, ymin, zmin), (xmax, ymax, zmax)) mm, got {self.workspace!r}"
+                    "safety envelope: workspace must be ((xmin, ymin, zmin), (xmax, ymax, zmax)) mm, "
+                    f"got {self.workspace!r}"
                 )
             for j, axis in enumerate("xyz"):
                 lo, hi = box[0, j], box[1, j]
@@ -228,7 +229,8 @@ class SafeBackend(Backend):
             j = int(narrow[0])
             raise ValueError(
                 f"safety envelope: joint_margin_deg = {envelope.joint_margin_deg:g} leaves no room on joint {j + 1} "
-                f"(limits [{lo[j]:.1f}, {hi[j]:.1f}] deg of {getattr(self.robot, 'name', 'the robot')}); make it smaller"
+                f"(limits [{lo[j]:.1f}, {hi[j]:.1f}] deg of "
+                f"{getattr(self.robot, 'name', 'the robot')}); make it smaller"
             )
         self.refusals: list[Refusal] = []
         self._latch = _Latch()
@@ -352,7 +354,8 @@ class SafeBackend(Backend):
             self._refuse(
                 command,
                 f"backlash back-off {np.degrees(back):.4f} deg exceeds max_backlash_approach_deg = "
-                f"{self.envelope.max_backlash_approach_deg:g} (lower the env's backlash_approach_deg or raise the limit)",
+                f"{self.envelope.max_backlash_approach_deg:g} (lower the env's "
+                "backlash_approach_deg or raise the limit)",
             )
         return back
 

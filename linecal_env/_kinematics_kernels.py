@@ -18,7 +18,8 @@ from linecal_env.kinematics import NEAR_WRIST_SINGULAR, TWO_PI
 from linecal_env.robot_model import DUPLICATE_TOL, IK_MAX_NEWTON, IK_POSITION_TOL, IK_ROTATION_TOL
 
 # Layout of the ``geometry`` scalars (kinematics_jit.pack).
-GEO_S1, GEO_C2, GEO_S4, GEO_S5, GEO_VX, GEO_VY, GEO_LATERAL, GEO_ALPHA4, GEO_D0, GEO_D5, GEO_A1, GEO_A2, GEO_REACH = range(13)
+(GEO_S1, GEO_C2, GEO_S4, GEO_S5, GEO_VX, GEO_VY, GEO_LATERAL, GEO_ALPHA4, GEO_D0, GEO_D5, GEO_A1, GEO_A2,
+ GEO_REACH) = range(13)
 NEWTON_DAMPING = 1e-12  # robot_model._solve_damped's default
 WRAP_TIE = 1e-9  # turns: a joint this close to half a turn from its reference wraps by the last bit
 

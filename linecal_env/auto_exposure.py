@@ -49,12 +49,14 @@ class AutoExposureSettings:
     def __post_init__(self) -> None:
         low, high = self.target
         if not 0.0 < low < high < 0.98:
-            raise ValueError(f"target must be [low, high] with 0 < low < high < 0.98 (of full scale), got {list(self.target)}")
+            raise ValueError("target must be [low, high] with 0 < low < high < 0.98 (of full scale), "
+                             f"got {list(self.target)}")
         if not self.max_step > 1.0 or not math.isfinite(self.max_step):
             raise ValueError(f"max_step must be a finite ratio above 1, got {self.max_step}")
         shortest, longest = self.range_s
         if not 0.0 < shortest < longest or not math.isfinite(longest):
-            raise ValueError(f"range_s must be [shortest, longest] s with 0 < shortest < longest, got {list(self.range_s)}")
+            raise ValueError("range_s must be [shortest, longest] s with 0 < shortest < longest, got "
+                             f"{list(self.range_s)}")
         if self.max_frames < 1:
             raise ValueError(f"max_frames must be at least 1, got {self.max_frames}")
 
@@ -93,10 +95,12 @@ class ExposureAdjustment:
                     f"{100 * self.reading.saturated_fraction:.0f} % of cross-sections clipped")
         if self.why == "at-limit":
             return f"camera {self.camera}: exposure stays at {1e3 * self.before_s:.4g} ms, its limit ({seen})"
-        return f"camera {self.camera}: exposure {1e3 * self.before_s:.4g} -> {1e3 * self.after_s:.4g} ms ({self.why}: {seen})"
+        return (f"camera {self.camera}: exposure {1e3 * self.before_s:.4g} -> {1e3 * self.after_s:.4g} ms "
+                f"({self.why}: {seen})")
 
 
-def next_exposure(current_s: float, reading: ExposureReading, settings: AutoExposureSettings) -> tuple[float, str] | None:
+def next_exposure(current_s: float, reading: ExposureReading,
+                  settings: AutoExposureSettings) -> tuple[float, str] | None:
     """The exposure (s) the next frames should get, and why; None when ``reading`` is in the band."""
     low, high = settings.target
     if reading.clipped:
@@ -142,7 +146,8 @@ class AutoExposure:
             done += self._adjust(backend, control, camera, current)
         return done
 
-    def _adjust(self, backend: Backend, control: ExposureControl, camera: int, current: float) -> list[ExposureAdjustment]:
+    def _adjust(self, backend: Backend, control: ExposureControl, camera: int,
+                current: float) -> list[ExposureAdjustment]:
         done: list[ExposureAdjustment] = []
         for _ in range(self.settings.max_frames):
             frame = backend.capture(camera)

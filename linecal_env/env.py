@@ -3,8 +3,9 @@
 The env wraps a :class:`linecal_env.backend.Backend` (the PyBullet cell or a real robot with two
 cameras). An episode brings one data point onto the constraint: ``reset`` moves the robot
 to the k-th estimated pose of the line (nominal model, backlash-aware approach of thesis
-5.1.3, on the IK branch the line plan gives the point, :meth:`LinePlan.planned_joints`), then every ``step`` is one tool-frame jog followed by a reading of both cameras,
-until both read what they read at the line's nominal pose.
+5.1.3, on the IK branch the line plan gives the point, :meth:`LinePlan.planned_joints`), then
+every ``step`` is one tool-frame jog followed by a reading of both cameras, until both read what
+they read at the line's nominal pose.
 
 Action: ``Box(-1, 1, (6,))`` scaled to a tool-frame jog (dx, dy, dz) mm and (rx, ry, rz)
 deg by ``max_jog_mm`` / ``max_jog_deg``, then clipped *by norm*: the translation is at most
@@ -358,7 +359,8 @@ class LineCalEnv(gym.Env):
             return None
         target = np.asarray(stated, dtype=float).reshape(-1)
         if target.shape != (4,) or not np.all(np.isfinite(target)) or np.any(np.abs(target) > OBS_LIMIT_MM):
-            raise ValueError(f"target must be 4 finite readings x1, z1, x2, z2 within ±{OBS_LIMIT_MM:g} mm, got {stated!r}")
+            raise ValueError("target must be 4 finite readings x1, z1, x2, z2 within "
+                             f"±{OBS_LIMIT_MM:g} mm, got {stated!r}")
         return BoxReading.from_target(target)
 
     def _observe(self, reading: BoxReading) -> tuple[np.ndarray, bool]:

@@ -100,7 +100,8 @@ class RollSpread:
             worst = self.worst
             text += (f"; {SPREAD_SIGMAS:g}σ off: {100 * self.shrunk_fraction:.0f} % of the offsets shrunk, "
                      f"{100 * self.dropped_fraction:.0f} % dropped (worst direction: "
-                     f"{sum(f.shrunk and not f.dropped for f in worst)} shrunk, {sum(f.dropped for f in worst)} dropped "
+                     f"{sum(f.shrunk and not f.dropped for f in worst)} shrunk, "
+                     f"{sum(f.dropped for f in worst)} dropped "
                      f"of {len(worst)})")
         return text
 

@@ -299,7 +299,8 @@ class OffsetFit:
         if self.dropped:
             return (f"offset ({x:g}, {z:g}) mm would fit the screens around the nominal reading only at "
                     f"{100 * self.scale:.0f} % of its size, below {100 * self.min_scale:.0f} %: dropped")
-        return f"offset ({x:g}, {z:g}) mm fits the screens around the nominal reading at {100 * self.scale:.0f} % of its size"
+        return (f"offset ({x:g}, {z:g}) mm fits the screens around the nominal reading at "
+                f"{100 * self.scale:.0f} % of its size")
 
 
 def fit_offset(offset: npt.ArrayLike, nominal: npt.ArrayLike, field: ScreenField,

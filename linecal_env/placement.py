@@ -104,7 +104,8 @@ def pose_problem(robot: RobotModel, q: np.ndarray, base_height_mm: float | None,
     outside = (q < lo) | (q > hi)
     if outside.any():
         k, j = np.argwhere(outside)[0]
-        return f"joint limits: J{j + 1} {math.degrees(q[k, j]):.1f} deg within {limits.joint_margin_deg:g} deg of a limit"
+        return (f"joint limits: J{j + 1} {math.degrees(q[k, j]):.1f} deg within "
+                f"{limits.joint_margin_deg:g} deg of a limit")
     if np.any(np.abs(np.sin(q[:, 4])) < math.sin(math.radians(limits.min_wrist_bend_deg))):
         return f"wrist: J5 within {limits.min_wrist_bend_deg:g} deg of straight"
     J = robot.jacobian(q)

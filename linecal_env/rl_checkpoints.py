@@ -16,8 +16,8 @@ Resuming loads all three and replays the episodes under way from their seeded st
 checkpoints of SAC and TD3 on one arm are taken between episodes, where that replay is exactly the
 episode the run was about to play: the resumed run then goes on as the uninterrupted one
 would have (a test compares the two models). A Ctrl-C checkpoint, PPO's, or one of many arms
-(they are never all between episodes) is taken mid-episode: those episodes start again. Only the newest :data:`KEEP` checkpoints of a folder
-are kept.
+(they are never all between episodes) is taken mid-episode: those episodes start again. Only the
+newest :data:`KEEP` checkpoints of a folder are kept.
 """
 
 from __future__ import annotations

@@ -93,7 +93,8 @@ class TrainConfig:
         if self.max_steps < 1:
             raise ValueError("max_steps must be at least 1")
         if self.learning_rate_schedule not in ("linear", "constant"):
-            raise ValueError(f"learning_rate_schedule must be 'linear' or 'constant', got {self.learning_rate_schedule!r}")
+            raise ValueError("learning_rate_schedule must be 'linear' or 'constant', got "
+                             f"{self.learning_rate_schedule!r}")
         if not self.cells:
             raise ValueError("give at least one training cell")
         copies = len(self.cells) * max(self.cell_draws, 1)

@@ -276,7 +276,8 @@ def _wrap_into_limits(q: np.ndarray, limits: np.ndarray, ref: np.ndarray) -> np.
 
 
 # Branches that differ in one index bit (wrist 1, elbow 2, shoulder 4): (upper, lower).
-_BIT_PAIRS = [(np.array([i for i in range(8) if i & b]), np.array([i ^ b for i in range(8) if i & b])) for b in (1, 2, 4)]
+_BIT_PAIRS = [(np.array([i for i in range(8) if i & b]), np.array([i ^ b for i in range(8) if i & b]))
+              for b in (1, 2, 4)]
 
 
 def _duplicates(q: np.ndarray, candidate: np.ndarray, tol: float = DUPLICATE_TOL) -> np.ndarray:

@@ -157,7 +157,8 @@ def jog_transforms(deltas: np.ndarray) -> np.ndarray:
     d = np.asarray(deltas, dtype=float)
     if d.ndim != 2 or d.shape[1] != 6 or not np.all(np.isfinite(d)):
         raise ValueError(f"jogs must be finite (N, 6) arrays (dx, dy, dz, rx, ry, rz), got shape {d.shape}")
-    cw, sw, cp, sp, cr, sr = np.cos(d[:, 3]), np.sin(d[:, 3]), np.cos(d[:, 4]), np.sin(d[:, 4]), np.cos(d[:, 5]), np.sin(d[:, 5])
+    cw, sw, cp, sp, cr, sr = (np.cos(d[:, 3]), np.sin(d[:, 3]), np.cos(d[:, 4]), np.sin(d[:, 4]), np.cos(d[:, 5]),
+                              np.sin(d[:, 5]))
     T = np.zeros((len(d), 4, 4))
     T[:, 0, 0], T[:, 0, 1], T[:, 0, 2] = cr * cp, cr * sp * sw - sr * cw, cr * sp * cw + sr * sw
     T[:, 1, 0], T[:, 1, 1], T[:, 1, 2] = sr * cp, sr * sp * sw + cr * cw, sr * sp * cw - cr * sw

@@ -90,7 +90,8 @@ def urdf_string(robot: RobotModel) -> str:
     for i in range(6):
         parts.append(f'<link name="{LINK_NAMES[i + 1]}">{inertial}{_segment_visual(children[i])}</link>')
         lo, hi = robot.joint_limits[i]
-        limit = "" if not np.isfinite(lo) else f'<limit lower="{lo:.12g}" upper="{hi:.12g}" effort="0" velocity="{robot.joint_speeds[i]:.6g}"/>'
+        limit = ("" if not np.isfinite(lo)
+                 else f'<limit lower="{lo:.12g}" upper="{hi:.12g}" effort="0" velocity="{robot.joint_speeds[i]:.6g}"/>')
         # The URDF variable is C q, which may exceed the controller limits under coupling.
         kind = "continuous" if (not np.isfinite(lo) or robot.coupling != "none") else "revolute"
         if kind == "continuous":

@@ -350,7 +350,8 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
                 ok[j] = False
                 self._fail(a, getattr(exc, "reason", Failure.UNREACHABLE), str(exc))
                 continue
-            targets[j] = session.predicted_pose(point, roll) if predicted else session.plan.target_pose(robot, point, roll)
+            targets[j] = (session.predicted_pose(point, roll) if predicted
+                          else session.plan.target_pose(robot, point, roll))
         return targets, planned, ok
 
     def _read(self, arms: np.ndarray, fuser: ReadingFuser) -> None:

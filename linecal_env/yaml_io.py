@@ -158,7 +158,8 @@ def load_yaml_file(path: str | Path) -> Any:
     try:
         size = path.stat().st_size
         if size > MAX_YAML_BYTES:
-            raise YamlError(f"{path}: {size} bytes is more than the {MAX_YAML_BYTES} a config file may have; is it a config?")
+            raise YamlError(f"{path}: {size} bytes is more than the {MAX_YAML_BYTES} a config file may "
+                            "have; is it a config?")
         data = path.read_bytes()
     except OSError as exc:
         raise YamlError(f"{path}: cannot read file ({exc.strerror or exc})") from None

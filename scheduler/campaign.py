@@ -375,7 +375,8 @@ class Campaign:
                     else:
                         self.store.record_rejected_point(set_id, line_id, float(roll), point,
                                                          outcome.reason or "?", outcome.moves, self._stamp())
-                        self.event("rejected", f"line {line_id} roll {roll:g} point {point}: {outcome.describe()}", set_id, point)
+                        self.event("rejected", f"line {line_id} roll {roll:g} point {point}: {outcome.describe()}",
+                                   set_id, point)
                         bar.update(1)
         self._finish_set(set_id)
         return "done"
@@ -492,7 +493,8 @@ class Campaign:
         self._end_stage(key, policy)
         if reading is None:
             return False
-        fusion = [{"used": q.frames_used, "rejected": q.frames_rejected, "std": q.std.tolist()} for q in env.nominal_quality]
+        fusion = [{"used": q.frames_used, "rejected": q.frames_rejected, "std": q.std.tolist()}
+                  for q in env.nominal_quality]
         self.store.record_nominal(set_id, line_id, float(roll), reading.as_array(), fusion, self._stamp())
         self._save_clock()
         self._log_off_line_fit(env, set_id, line_id, roll)
@@ -558,7 +560,8 @@ class Campaign:
                 continue
             self._log_exposure(env, set_id, None)
             return reading
-        self.event("abort", f"no usable nominal reading at roll {roll:g} after {cfg.retries.nominal + 1} attempts", set_id)
+        self.event("abort", f"no usable nominal reading at roll {roll:g} after {cfg.retries.nominal + 1} attempts",
+                   set_id)
         self.store.finish_set(set_id, "aborted", self._stamp(), f"nominal reading failed at roll {roll:g}")
         return None
 
@@ -663,7 +666,8 @@ class Campaign:
             try:
                 result = self.identify(self.store, set_id, self._open_backend())
                 self.store.record_result(set_id, result)
-                self.event("identified", f"set {set_id}: rms residual {result.get('rms_residual', float('nan')):.3g}", set_id)
+                rms = result.get("rms_residual", float("nan"))
+                self.event("identified", f"set {set_id}: rms residual {rms:.3g}", set_id)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 self.event("identify_failed", f"set {set_id}: {exc}", set_id)
         self.store.finish_set(set_id, "done", self._stamp())

@@ -122,7 +122,8 @@ def identify_set(config: RunConfig, base: Path) -> Callable[[CampaignStore, int,
         out = fit(config, backend.robot, data, noise).to_json()
         out["set"] = set_id
         if config.identification.method == "constraint":
-            fitter = ConstraintFitter(backend.robot, names, noise, FitOptions(priors=config.identification.parameter_priors()))
+            fitter = ConstraintFitter(backend.robot, names, noise,
+                                      FitOptions(priors=config.identification.parameter_priors()))
             out["fit_inputs"] = fit_inputs_json(fitter, data.box)  # for the joint fit of the night (across_sets)
         return out
 

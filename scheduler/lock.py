@@ -10,9 +10,10 @@ message names the holder in one line.
 - The controller lock is ``controller-<host>-<port>.lock`` in a per-user runtime folder
   (``$XDG_RUNTIME_DIR/linecal``, else ``/tmp/linecal-<uid>``; :func:`controller_lock_path`),
   so two campaigns with different output folders cannot share one robot either. The host is
-  compared as a normalised IP address where it is one and lower-cased otherwise; a host name and an IP address of the same controller do not match
-  (no DNS lookup at start-up), and other users' or other machines' runs are not seen — the
-  controller's own single-client rule remains the last guard.
+  compared as a normalised IP address where it is one and lower-cased otherwise; a host name and
+  an IP address of the same controller do not match (no DNS lookup at start-up), and other
+  users' or other machines' runs are not seen — the controller's own single-client rule remains
+  the last guard.
 
 Stale locks need no clean-up: the kernel drops a flock when the holding process dies, however
 it dies (``kill -9``, a crash, a reboot), so the next run simply takes it and overwrites the
@@ -148,11 +149,13 @@ def acquire(path: str | Path, what: str) -> RunLock:
         holder = _wait_for_holder_line(path)
         who = holder.describe() if holder else "a process that is still starting (its details are not written yet)"
         raise LockBusy(f"{what} is in use by another linecal run: {who}; wait for it to end or stop it "
-                       f"(kill -INT {holder.pid if holder and holder.pid else '<PID>'}) — lock file {path}", holder) from None
+                       f"(kill -INT {holder.pid if holder and holder.pid else '<PID>'}) — lock file {path}",
+                       holder) from None
     except BaseException:
         os.close(fd)
         raise
-    holder = Holder(os.getpid(), socket.gethostname(), dt.datetime.now().astimezone().isoformat(timespec="seconds"), what)
+    holder = Holder(os.getpid(), socket.gethostname(), dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+                    what)
     try:
         line = json.dumps({"pid": holder.pid, "host": holder.host, "started": holder.started, "what": what}) + "\n"
         os.ftruncate(fd, 0)

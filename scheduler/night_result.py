@@ -121,7 +121,8 @@ def write_night_result(
     try:
         fit, robot, identified = night_calibration(config, csv_text, robot_text, noise_arg, str(poses_path))
         # the night's outcome, built once: its corrections and predicted accuracy are every reader's
-        outcome = NightOutcome.build(fit, fit_source(used, across), robot, f"{ROBOT_FILE}: the model the campaign ran with",
+        outcome = NightOutcome.build(fit, fit_source(used, across), robot,
+                                     f"{ROBOT_FILE}: the model the campaign ran with",
                                      across, night_records(store), info, identified, strict=True)
         payload = {**fit, **outcome.to_json()}
     except (ValueError, np.linalg.LinAlgError) as exc:
@@ -208,7 +209,8 @@ class _FlowRows(yaml.SafeDumper):
 _FlowRows.add_representer(list, lambda d, v: d.represent_sequence(
     "tag:yaml.org,2002:seq", v, flow_style=all(not isinstance(x, (list, dict)) for x in v)))
 _FlowRows.add_representer(dict, lambda d, v: d.represent_mapping(
-    "tag:yaml.org,2002:map", v.items(), flow_style=len(v) <= 4 and all(not isinstance(x, (list, dict)) for x in v.values())))
+    "tag:yaml.org,2002:map", v.items(),
+    flow_style=len(v) <= 4 and all(not isinstance(x, (list, dict)) for x in v.values())))
 
 
 def noise_text(noise: NoiseModel) -> str:

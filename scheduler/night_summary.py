@@ -13,8 +13,8 @@ Both commands print the same thing:
 - every held parameter and why, one line each;
 - the predicted relative accuracy after correction (1σ, the covariance propagated over random
   poses inside the joint limits; :mod:`linecal_env.calibration.predicted_accuracy`);
-- quality flags: are the sets consistent (the per-set χ² test; a rejected set is not in the fit), which estimates are weak, did the fit converge,
-  is a length held (a line has no scale);
+- quality flags: are the sets consistent (the per-set χ² test; a rejected set is not in the
+  fit), which estimates are weak, did the fit converge, is a length held (a line has no scale);
 - the next command.
 
 Units: degrees and mm.

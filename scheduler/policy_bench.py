@@ -115,10 +115,12 @@ class BenchConfig:
             raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
         object.__setattr__(self, "rolls_deg", tuple(float(r) for r in self.rolls_deg))
         jog = EnvSettings()
-        largest_mm, largest_deg = self.offset.clip_sigma * self.offset.sigma_mm, self.offset.clip_sigma * self.offset.sigma_deg
+        largest_mm, largest_deg = (self.offset.clip_sigma * self.offset.sigma_mm,
+                                   self.offset.clip_sigma * self.offset.sigma_deg)
         if largest_mm > jog.max_jog_mm or largest_deg > jog.max_jog_deg:
             raise ValueError(
-                f"start offsets up to {largest_mm:g} mm / {largest_deg:g} deg ({self.offset.clip_sigma:g} sigma) do not "
+                f"start offsets up to {largest_mm:g} mm / {largest_deg:g} deg "
+                f"({self.offset.clip_sigma:g} sigma) do not "
                 f"fit one jog ({jog.max_jog_mm:g} mm, {jog.max_jog_deg:g} deg): give smaller offset sigmas"
             )
 
@@ -247,7 +249,8 @@ def _centre_error_px(env: LineCalEnv, obs: np.ndarray) -> float:
     return float(max(np.hypot(obs[0], obs[1]) / mm_per_px[0], np.hypot(obs[3], obs[4]) / mm_per_px[1]))
 
 
-def run_episode(env: LineCalEnv, policy: AdjustmentPolicy, start: StartState, policy_name: str | None = None) -> EpisodeResult:
+def run_episode(env: LineCalEnv, policy: AdjustmentPolicy, start: StartState,
+                policy_name: str | None = None) -> EpisodeResult:
     """Run ``policy`` from ``start`` until accepted, failed or out of steps."""
     begun = begin_episode(env, start)
     info0 = begun.info
@@ -303,7 +306,8 @@ def run_episode(env: LineCalEnv, policy: AdjustmentPolicy, start: StartState, po
 Task = tuple[str, StartState]  # (policy spec, start state)
 Job = tuple[BenchConfig, list[Task]]  # tasks of one config, run in one worker call
 _WORKER_ENVS: OrderedDict[str, LineCalEnv] = OrderedDict()  # the envs of the last configs in this process
-_WORKER_ENVS_KEPT = 2  # a suite sends a worker many configs; an env is cheap to rebuild (the seeded reset redoes the nominal)
+# A suite sends a worker many configs; an env is cheap to rebuild (the seeded reset redoes the nominal).
+_WORKER_ENVS_KEPT = 2
 
 
 def _worker_env(config: BenchConfig) -> LineCalEnv:

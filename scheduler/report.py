@@ -328,7 +328,8 @@ def plot_timeline(store: CampaignStore, summary: dict) -> str | None:
             start, end = _time(s["started_at"]), _time(s["finished_at"])
             if start is not None:
                 end = end or max([_time(p["accepted_at"]) or start for p in poses if p["set_id"] == s["id"]] + [start])
-                color = REJECTED_COLOR if s["id"] in rejected_sets else ("tab:green" if s["status"] == "done" else "tab:orange")
+                color = (REJECTED_COLOR if s["id"] in rejected_sets
+                         else ("tab:green" if s["status"] == "done" else "tab:orange"))
                 ax.barh(y, mdates.date2num(end) - mdates.date2num(start), left=mdates.date2num(start),
                         height=0.6, color=color, alpha=0.35)
             times = [_time(p["accepted_at"]) for p in poses if p["set_id"] == s["id"]]
@@ -344,7 +345,8 @@ def plot_timeline(store: CampaignStore, summary: dict) -> str | None:
         ax.invert_yaxis()
         ax.xaxis.set_major_formatter(mdates.DateFormatter("%H:%M"))
         ax.set_xlabel("campaign clock (HH:MM)")
-        ax.set_title("timeline: sets (bar: green done, red rejected, orange unfinished; | pose, × rejected point) and events")
+        ax.set_title("timeline: sets (bar: green done, red rejected, orange unfinished; | pose, × "
+                     "rejected point) and events")
         ax.grid(axis="x", color="0.9")
         fig.tight_layout()
         return _png(fig)
@@ -432,7 +434,8 @@ def _headline(summary: dict) -> str:
     facts = summary["headline"]
     trust = facts["trust"]
     color = VERDICT_COLORS[trust["verdict"]]
-    parts = [f'<div class="verdict" style="background:{color}">{_e(trust["verdict"].upper())}: {_e(trust["summary"])}</div>']
+    parts = [f'<div class="verdict" style="background:{color}">{_e(trust["verdict"].upper())}: '
+             f'{_e(trust["summary"])}</div>']
     reasons = "".join(
         f'<li class="{_e(r["level"])}">{LEVEL_MARK.get(r["level"], "•")} {_e(r["text"])}</li>' for r in trust["reasons"]
     )
@@ -444,11 +447,13 @@ def _headline(summary: dict) -> str:
         points = sum(1 for r in facts["rejections"] if r["kind"] == "point")
         kpis.append(f'<div class="card"><div>sets consistent with each other</div>'
                     f'<div class="big">{good} of {len(facts["sets"])}</div>'
-                    f'<div class="info">{len(facts["sets"]) - good} set(s) left out; {points} point(s) rejected</div></div>')
+                    f'<div class="info">{len(facts["sets"]) - good} set(s) left out; {points} point(s) '
+                    'rejected</div></div>')
     if acc and acc.get("relative_distance_mm_rms") is not None:
         kpis.append(
             f'<div class="card"><div>predicted relative distance error, corrected model applied (linecal export)</div>'
-            f'<div class="big">{_n(acc["relative_distance_mm_rms"], 3)} mm RMS</div><div class="info">between pose pairs, '
+            f'<div class="big">{_n(acc["relative_distance_mm_rms"], 3)} mm RMS</div><div '
+            'class="info">between pose pairs, '
             f'what linecal validate measures; rotation {_n(acc["relative_rotation_deg_rms"], 3)}° RMS; absolute '
             f'{_n(acc["absolute_position_mm_rms"], 2)} mm RMS</div></div>'
         )
@@ -461,7 +466,8 @@ def _headline(summary: dict) -> str:
     parts.append(f'<div class="kpis">{"".join(kpis)}</div>')
     if jz:
         pulses = any(a["pulses"] is not None for a in jz["axes"])
-        head = ["axis", "correction (deg)", "± std (deg)"] + (["pulses", "± std (pulses)"] if pulses else []) + ["status", "note"]
+        head = (["axis", "correction (deg)", "± std (deg)"] + (["pulses", "± std (pulses)"] if pulses else [])
+                + ["status", "note"])
         rows = []
         for a in jz["axes"]:
             cls = "held" if a["std_deg"] is None else ""
@@ -481,14 +487,17 @@ def _headline(summary: dict) -> str:
     parts.append(f"<h3>Can the night be trusted?</h3><ul class=\"reasons\">{reasons}</ul>")
     if acc and acc.get("relative_distance_mm_rms") is not None:
         parts.append(
-            f'<p class="info">Predicted accuracy: 1σ after correction over {acc["pairs"]} pairs of {acc["poses"]} random '
+            f'<p class="info">Predicted accuracy: 1σ after correction over {acc["pairs"]} pairs of '
+            f'{acc["poses"]} random '
             f'poses inside the joint limits (seed {acc["seed"]}): the estimates\' noise '
-            f'({_n(acc["relative_distance_mm_rms_noise_only"], 3)} mm alone) and what every parameter not estimated can '
+            f'({_n(acc["relative_distance_mm_rms_noise_only"], 3)} mm alone) and what every '
+            'parameter not estimated can '
             f'do, with its prior std; absolute: the tool in the base frame, whose errors no line sees. Backlash, '
             f'repeatability and deflection come on top. The correction itself changes pair distances by '
             f'{_n(acc["correction_distance_mm_rms"], 2)} mm RMS.</p>'
         )
-    parts.append(f'<p class="info">Result: {_e(facts["result"]["source"])}; robot model: {_e(facts["robot"]["source"])}; '
+    parts.append(f'<p class="info">Result: {_e(facts["result"]["source"])}; robot model: '
+                 f'{_e(facts["robot"]["source"])}; '
                  f'figures: {_e(summary["outcome_source"])}.</p>')
     return "".join(parts)
 
@@ -498,7 +507,8 @@ def _sets_table(summary: dict) -> str:
     for t in summary["headline"]["sets"]:
         cls = "bad" if t["verdict"] == "rejected" or t["status"] != "done" else ""
         rows.append(
-            f'<tr class="{cls}"><td class="l">set {t["set"]}</td><td class="l">{_e(t["status"])}</td><td>{t["poses"]}</td>'
+            f'<tr class="{cls}"><td class="l">set {t["set"]}</td><td '
+            f'class="l">{_e(t["status"])}</td><td>{t["poses"]}</td>'
             f"<td>{_n(t['chi2'], 1)}</td><td>{_e(t['dof'] if t['dof'] is not None else '–')}</td>"
             f"<td>{_p(t['p_value'])}</td>"
             f'<td class="l">{_e(", ".join(map(str, t["compared_with"])) or "–")}</td>'
@@ -522,7 +532,8 @@ def _parameters_table(rows: Sequence[dict]) -> str:
     for r in rows:
         cls = "weak" if r["status"] == "weak" else ""
         cells = [f'<td class="l">{_e(r["name"])}</td><td class="l">{_e(r["unit"])}</td>',
-                 f"<td><b>{_n(r['value'], 4, True)}</b></td><td>{_n(r['std'], 4)}</td><td class=\"l\">{_e(r['status'])}</td>"]
+                 f"<td><b>{_n(r['value'], 4, True)}</b></td><td>{_n(r['std'], 4)}</td><td "
+                 f"class=\"l\">{_e(r['status'])}</td>"]
         for k in set_ids:
             s = r["sets"].get(k)
             if s is None:
@@ -538,7 +549,8 @@ def _held_table(summary: dict) -> str:
     held = summary["headline"].get("held") or {}
     if not held:
         return ""
-    rows = [f'<tr><td class="l">{_e(n)}</td><td class="wrap">{_e(why or "the data cannot see it")}</td></tr>' for n, why in held.items()]
+    rows = [f'<tr><td class="l">{_e(n)}</td><td class="wrap">{_e(why or "the data cannot see it")}</td></tr>'
+            for n, why in held.items()]
     return "<h3>Held (not identified, left unchanged)</h3>" + _table(["parameter", "why"], rows)
 
 
@@ -576,7 +588,8 @@ def _events_table(store: CampaignStore) -> str:
     events = store.events()
     counts = Counter(e["kind"] for e in events)
     rows = [
-        f'<tr><td class="l">{_e(e["at"])}</td><td class="l">{_e(e["kind"])}</td><td class="wrap">{_e(e["message"])}</td></tr>'
+        f'<tr><td class="l">{_e(e["at"])}</td><td class="l">{_e(e["kind"])}</td><td '
+        f'class="wrap">{_e(e["message"])}</td></tr>'
         for e in events
     ]
     summary_line = ", ".join(f"{k} × {v}" for k, v in sorted(counts.items()))
@@ -640,7 +653,8 @@ def render_html(store: CampaignStore, summary: dict) -> str:
     )
 
 
-def write_report(store: CampaignStore, out_dir: Path, across_sets: Callable[[dict], dict] | None = None) -> tuple[Path, Path]:
+def write_report(store: CampaignStore, out_dir: Path,
+                 across_sets: Callable[[dict], dict] | None = None) -> tuple[Path, Path]:
     """Write ``report.html`` and ``report.json`` into ``out_dir``; returns their paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -153,7 +153,8 @@ class LineSpec(StrictModel):
     def _plausible_rolls(cls, v: list[float]) -> list[float]:
         for k, roll in enumerate(v):
             if abs(roll) > MAX_ROLL_DEG:
-                raise ValueError(f"roll {k} is {roll:g} deg; rolls are degrees in [-{MAX_ROLL_DEG:g}, {MAX_ROLL_DEG:g}]")
+                raise ValueError(f"roll {k} is {roll:g} deg; rolls are degrees in "
+                                 f"[-{MAX_ROLL_DEG:g}, {MAX_ROLL_DEG:g}]")
         if len(set(v)) != len(v):
             raise ValueError(f"rolls {v} repeat a roll; list each once")
         return v
@@ -369,7 +370,8 @@ def load_run_config(path: str | Path) -> tuple[RunConfig, Path]:
     if not path.suffix:
         runs = shipped_configs("runs")
         if str(path) not in runs:
-            raise ConfigError(f"unknown run config {str(path)!r}; shipped: {', '.join(runs)} (or give the path of a YAML file)")
+            raise ConfigError(f"unknown run config {str(path)!r}; shipped: {', '.join(runs)} (or give the "
+                              "path of a YAML file)")
         path = runs[str(path)]
     data = read_yaml(path)
     try:

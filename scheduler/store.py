@@ -197,7 +197,8 @@ class CampaignStore:
             with open(self.path, "rb") as f:
                 head = f.read(len(_SQLITE_MAGIC))
         except OSError as exc:
-            raise StoreError(f"{self.path}: cannot read the campaign database ({exc.strerror}); check its permissions") from None
+            raise StoreError(f"{self.path}: cannot read the campaign database ({exc.strerror}); "
+                             "check its permissions") from None
         if not head:
             raise StoreError(f"{self.path}: empty file (0 bytes), not a campaign database; {_FIX_OTHER}")
         if head != _SQLITE_MAGIC:
@@ -374,7 +375,8 @@ class CampaignStore:
     def poses(self, set_id: int | None = None) -> list[dict]:
         """Accepted poses in (set, line, roll, point) order; ``target`` is the (4,) list of a
         pose off the line, None for a pose on it."""
-        sql = "SELECT * FROM poses" + (" WHERE set_id=?" if set_id is not None else "") + " ORDER BY set_id, line, roll, point"
+        sql = ("SELECT * FROM poses" + (" WHERE set_id=?" if set_id is not None else "")
+               + " ORDER BY set_id, line, roll, point")
         cur = self._db.execute(sql, () if set_id is None else (set_id,))
         names = [d[0] for d in cur.description]
         rows = [dict(zip(names, row)) for row in cur]
@@ -385,21 +387,25 @@ class CampaignStore:
 
     def _targets(self, set_id: int | None) -> dict[tuple, list[float]]:
         """(set, line, roll, point) → target of the off-line poses ({} for a file without the table)."""
-        if self._db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='pose_targets'").fetchone() is None:
+        if self._db.execute("SELECT 1 FROM sqlite_master WHERE type='table' "
+                            "AND name='pose_targets'").fetchone() is None:
             return {}
         sql = "SELECT * FROM pose_targets" + (" WHERE set_id=?" if set_id is not None else "")
         return {tuple(r[:4]): list(r[4:]) for r in self._db.execute(sql, () if set_id is None else (set_id,))}
 
-    def record_rejected_point(self, set_id: int, line: int, roll: float, point: int, reason: str, moves: int, at: str) -> None:
+    def record_rejected_point(self, set_id: int, line: int, roll: float, point: int, reason: str, moves: int,
+                              at: str) -> None:
         with self._tx():
             self._db.execute(
-                "INSERT INTO rejected_points (set_id, line, roll, point, reason, moves, at) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO rejected_points (set_id, line, roll, point, reason, moves, at) VALUES "
+                "(?, ?, ?, ?, ?, ?, ?)",
                 (set_id, line, roll, point, reason, moves, at),
             )
 
     def rejected_points(self, set_id: int | None = None) -> list[dict]:
         sql = "SELECT set_id, line, roll, point, reason, moves, at FROM rejected_points"
-        cur = self._db.execute(sql + (" WHERE set_id=?" if set_id is not None else ""), () if set_id is None else (set_id,))
+        cur = self._db.execute(sql + (" WHERE set_id=?" if set_id is not None else ""),
+                               () if set_id is None else (set_id,))
         return [dict(zip(("set_id", "line", "roll", "point", "reason", "moves", "at"), r)) for r in cur]
 
     # -- events and results ---------------------------------------------------------------
@@ -420,7 +426,8 @@ class CampaignStore:
             self._db.execute("INSERT OR REPLACE INTO results VALUES (?, ?)", (set_id, json.dumps(result)))
 
     def results(self) -> dict[int, dict]:
-        return {int(s): json.loads(r) for s, r in self._db.execute("SELECT set_id, result FROM results ORDER BY set_id")}
+        return {int(s): json.loads(r)
+                for s, r in self._db.execute("SELECT set_id, result FROM results ORDER BY set_id")}
 
     # -- helpers --------------------------------------------------------------------------
     def _tx(self):

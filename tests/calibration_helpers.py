@@ -29,7 +29,8 @@ def write_result(
         "robot": robot,
         "data": "test data: 3 lines x 4 rolls",
         "estimates": {
-            n: {"value": v, "std": s, "unit": parameter_unit(n), "crb_std": s, "status": "ok"} for n, (v, s) in estimates.items()
+            n: {"value": v, "std": s, "unit": parameter_unit(n), "crb_std": s, "status": "ok"}
+            for n, (v, s) in estimates.items()
         },
         "fixed": list(fixed or {}),
         "fixed_reasons": dict(fixed or {}),

@@ -499,7 +499,8 @@ PARSERS = {
     "yaml": (parse_yaml, YamlError, "fuzz.yaml",
              st.text(alphabet=st.sampled_from(list("ab:&*[]{}-,\n '\"!|>%@12")), max_size=200)),
     "result": (load_result_json_text, ResultFileError, "fuzz.json",
-               st.dictionaries(st.sampled_from(["method", "robot", "estimates", "fixed", "fixed_reasons", "correlation"]),
+               st.dictionaries(st.sampled_from(["method", "robot", "estimates", "fixed", "fixed_reasons",
+                                                "correlation"]),
                                JSON_VALUES, max_size=6).map(json.dumps)),
 }
 

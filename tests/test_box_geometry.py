@@ -57,7 +57,8 @@ def test_outside_window_or_backwards_is_unreadable(setup):
 
 
 def test_fold_range():
-    np.testing.assert_allclose(np.degrees(fold_cross_angle(np.radians([44, 45, 46, -45, 90, 100]))), [44, 45, -44, 45, 0, 10], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(fold_cross_angle(np.radians([44, 45, 46, -45, 90, 100]))),
+                               [44, 45, -44, 45, 0, 10], atol=1e-9)
 
 
 def test_the_box_in_a_line_frame_comes_from_where_the_line_crosses_the_screens():

@@ -45,7 +45,8 @@ def test_export_then_compensate(tmp_path, capsys):
     files = sorted(p.name for p in (tmp_path / "cal").iterdir())
     assert files == ["motoman_mh180_calibrated.urdf", "motoman_mh180_calibrated.yaml", "motoman_mh180_joint_zero.csv"]
     assert "held" in out and "joint-zero corrections" in out and "pulses_per_degree" in out
-    zeros = list(csv.DictReader(line for line in (tmp_path / "cal" / "motoman_mh180_joint_zero.csv").open() if not line.startswith("#")))
+    zeros = list(csv.DictReader(line for line in (tmp_path / "cal" / "motoman_mh180_joint_zero.csv").open()
+                                if not line.startswith("#")))
     assert zeros[1]["axis"] == "J2" and float(zeros[1]["correction_deg"]) == pytest.approx(0.35)
     assert zeros[0]["status"] == "held"
 
@@ -60,7 +61,8 @@ def test_export_then_compensate(tmp_path, capsys):
     lines.insert(2, "too_far,9000,0,0,0,0,0")
     poses.write_text("\n".join(lines) + "\n")
     out_csv = tmp_path / "commands.csv"
-    code, out, err = run(capsys, "compensate", str(poses), "--model", str(model), "--robot", "motoman_mh180", "--out", str(out_csv))
+    code, out, err = run(capsys, "compensate", str(poses), "--model", str(model), "--robot", "motoman_mh180", "--out",
+                         str(out_csv))
     assert code == 3, err  # written, but one row unreachable
     assert "1 of 3 poses unreachable" in out and "too_far" in out
     rows = list(csv.DictReader(out_csv.open()))
@@ -123,13 +125,20 @@ def test_bad_input_gives_one_line_and_no_files(tmp_path, capsys, cell_result):
     good_csv.write_text("X,Y,Z,W,P,R\n1800,0,400,180,0,0\n")
     out_csv = tmp_path / "c.csv"
     cases = [
-        ("compensate", [str(bad_csv), "--model", str(model), "--robot", "motoman_mh180", "--out", str(out_csv)], "row 2, column 'Z'"),
-        ("compensate", [str(good_csv), "--model", str(model), "--robot", "fanuc_s420if", "--out", str(out_csv)], "not built on"),
-        ("compensate", [str(good_csv), "--model", str(tmp_path / "nope.yaml"), "--robot", "motoman_mh180", "--out", str(out_csv)], "--model"),
-        ("compensate", [str(good_csv), "--model", str(model), "--robot", "motoman_mh180", "--tool", "1,2", "--out", str(out_csv)], "--tool"),
+        ("compensate", [str(bad_csv), "--model", str(model), "--robot", "motoman_mh180", "--out", str(out_csv)],
+         "row 2, column 'Z'"),
+        ("compensate", [str(good_csv), "--model", str(model), "--robot", "fanuc_s420if", "--out", str(out_csv)],
+         "not built on"),
+        ("compensate",
+         [str(good_csv), "--model", str(tmp_path / "nope.yaml"), "--robot", "motoman_mh180", "--out", str(out_csv)],
+         "--model"),
+        ("compensate",
+         [str(good_csv), "--model", str(model), "--robot", "motoman_mh180", "--tool", "1,2", "--out", str(out_csv)],
+         "--tool"),
         ("validate", ["--result", str(cell_result), "--poses", "1", "--json", str(out_csv)], "--poses"),
         ("validate", ["--cell", "no_such_cell", "--result", str(cell_result), "--json", str(out_csv)], "--cell"),
-        ("validate", ["--cell", "thesis_fanuc", "--result", str(cell_result), "--poses", "5", "--json", str(out_csv)], "not 'fanuc_s420if'"),
+        ("validate", ["--cell", "thesis_fanuc", "--result", str(cell_result), "--poses", "5", "--json", str(out_csv)],
+         "not 'fanuc_s420if'"),
         ("validate", ["--result", str(bad_csv), "--poses", "5", "--json", str(out_csv)], "not valid JSON"),
     ]
     for command, argv, message in cases:

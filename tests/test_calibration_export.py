@@ -66,7 +66,8 @@ def test_held_parameters_keep_their_prior_values(tmp_path):
     data["errors"] = {"dtheta1": 0.05, "dd4": 0.1, "dtheta2": 0.1}
     start = tmp_path / "prior.yaml"
     start.write_text(yaml.safe_dump(data))
-    result = write_result(tmp_path / "r.json", "motoman_mh180", {"dtheta2": (0.2, 0.01)}, {"dtheta1": "base", "dd4": "scale"})
+    result = write_result(tmp_path / "r.json", "motoman_mh180", {"dtheta2": (0.2, 0.01)},
+                          {"dtheta1": "base", "dd4": "scale"})
     bundle = export_to(tmp_path, start, result)
     errors = load_robot(bundle.robot_yaml).errors.to_config()
     assert errors["dtheta1"] == pytest.approx(0.05) and errors["dd4"] == pytest.approx(0.1)
@@ -148,7 +149,8 @@ def test_pulses_come_from_pulses_per_degree_or_the_output_says_how_to_add_them(t
         ('{"estimates": {"dtheta9": {"value": 1, "std": 0, "unit": "deg"}}}', "estimates.dtheta9: unknown parameter"),
         ('{"estimates": {"dtheta2": {"value": 1, "std": 0, "unit": "mm"}}}', "estimates.dtheta2.unit"),
         ('{"estimates": {"dtheta2": {"value": null, "std": 0, "unit": "deg"}}}', "estimates.dtheta2.value"),
-        ('{"estimates": {"dtheta2": {"value": 1, "std": 0, "unit": "deg"}}, "fixed": ["dtheta2"]}', "both estimated and fixed"),
+        ('{"estimates": {"dtheta2": {"value": 1, "std": 0, "unit": "deg"}}, "fixed": ["dtheta2"]}',
+         "both estimated and fixed"),
     ],
 )
 def test_bad_result_files_name_the_file_and_key(tmp_path, text, message):

@@ -64,7 +64,8 @@ def test_the_true_map_of_the_simulated_cameras_is_recovered(camera):
 
 
 def test_a_tilted_camera_and_a_turned_target_are_a_homography():
-    truth = CameraCalibration.from_homography(np.array([[0.078, 0.004, -25.0], [0.003, -0.077, 18.5], [2e-6, -3e-6, 1.0]]))
+    truth = CameraCalibration.from_homography(np.array([[0.078, 0.004, -25.0], [0.003, -0.077, 18.5],
+                                                        [2e-6, -3e-6, 1.0]]))
     frame = render_target(truth, 640, 480, TARGET, offset_mm=(0.5, -0.3), angle_deg=1.0, rng=3)
     got = fit_screen_calibration([frame], TARGET, 1).calibration
     # the map found is truth followed by the target's placement (turned 1 deg, shifted)

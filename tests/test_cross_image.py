@@ -110,7 +110,8 @@ def test_mirror_flips_the_image_and_the_truth():
     assert mirrored_truth.angle_deg == pytest.approx(-12.0)
 
 
-@pytest.mark.parametrize("given_deg, wrapped", [(0.0, 0.0), (45.0, 45.0), (-45.0, 45.0), (100.0, 10.0), (-50.0, 40.0), (179.0, -1.0)])
+@pytest.mark.parametrize("given_deg, wrapped",
+                         [(0.0, 0.0), (45.0, 45.0), (-45.0, 45.0), (100.0, 10.0), (-50.0, 40.0), (179.0, -1.0)])
 def test_truth_angle_is_wrapped_into_minus45_45(given_deg, wrapped):
     _, truth = render_cross(dataclasses.replace(SMALL, angle_deg=given_deg), 0)
     assert truth.angle_deg == pytest.approx(wrapped)
@@ -148,7 +149,8 @@ def test_dust_spots_add_light_or_shadow_near_the_arms():
 
 def test_noise_level_matches_the_sensor_model():
     """Read noise only, ambient zero: background rms = read noise in DN."""
-    spec = dataclasses.replace(SMALL, bit_depth=16, read_noise_e=20.0, ambient_fraction=0.0, ambient_gradient_fraction=0.0,
+    spec = dataclasses.replace(SMALL, bit_depth=16, read_noise_e=20.0, ambient_fraction=0.0,
+                               ambient_gradient_fraction=0.0,
                                black_level_fraction=0.1)
     image, _ = render_cross(spec, 5)
     corner = image[:40, :40].astype(float)
@@ -161,7 +163,8 @@ def test_noise_level_matches_the_sensor_model():
 def test_pixel_mean_and_variance_follow_the_photon_transfer_curve(light_fraction):
     """Flat light of e electrons: DN mean = offset + g e and variance = g^2 (e + read^2) + 1/12
     (rounding), g the DN per electron; neighbours, tiles of rows and frames are uncorrelated."""
-    flat = CrossImageSpec(width=1280, height=256, peak_fraction=0.0, speckle_contrast=0.0, ambient_fraction=light_fraction,
+    flat = CrossImageSpec(width=1280, height=256, peak_fraction=0.0, speckle_contrast=0.0,
+                          ambient_fraction=light_fraction,
                           ambient_gradient_fraction=0.0, read_noise_e=12.0, bit_depth=16, black_level_fraction=0.05)
     image, truth = render_cross(flat, 11)
     other, _ = render_cross(flat, 12)
@@ -170,7 +173,8 @@ def test_pixel_mean_and_variance_follow_the_photon_transfer_curve(light_fraction
     e = light_fraction * flat.full_well_e
     variance = g * g * (e + flat.read_noise_e**2) + 1.0 / 12.0
     # to 4 standard errors of the mean and 3 % of the variance (its standard error is 0.25 %)
-    assert dn.mean() == pytest.approx(flat.black_level_fraction * flat.full_scale + g * e, abs=4 * math.sqrt(variance / dn.size))
+    assert dn.mean() == pytest.approx(flat.black_level_fraction * flat.full_scale + g * e,
+                                      abs=4 * math.sqrt(variance / dn.size))
     assert dn.var() == pytest.approx(variance, rel=0.03)
     z = (dn - dn.mean()).ravel()
     assert abs(np.corrcoef(z[:-1], z[1:])[0, 1]) < 0.02  # along a row
@@ -183,8 +187,10 @@ def test_pixel_mean_and_variance_follow_the_photon_transfer_curve(light_fraction
 
 def test_shot_noise_follows_the_light_across_a_frame_with_the_cross():
     """On the line the variance grows with the signal; the read noise is everywhere."""
-    spec = dataclasses.replace(SMALL, bit_depth=16, speckle_contrast=0.0, read_noise_e=10.0, ambient_gradient_fraction=0.0)
-    expected, _ = render_cross(dataclasses.replace(spec, shot_noise=False, read_noise_e=0.0), 0)  # the mean image (+-0.5 DN)
+    spec = dataclasses.replace(SMALL, bit_depth=16, speckle_contrast=0.0, read_noise_e=10.0,
+                               ambient_gradient_fraction=0.0)
+    # the mean image (+-0.5 DN)
+    expected, _ = render_cross(dataclasses.replace(spec, shot_noise=False, read_noise_e=0.0), 0)
     g = spec.full_scale / spec.full_well_e
     offset = spec.black_level_fraction * spec.full_scale
     signal_e = (expected.astype(float) - offset) / g
@@ -234,8 +240,10 @@ def test_speckle_makes_the_line_lumpy_and_blur_smooths_it():
     assert defocused < 0.6 * dotty
 
 
-@pytest.mark.parametrize("change", [dict(width=4), dict(bit_depth=17), dict(line_sigma_px=0.0), dict(speckle_contrast=1.5),
-                                    dict(ambient_fraction=0.01, ambient_gradient_fraction=0.02), dict(dust_amplitude=-2.0)])
+@pytest.mark.parametrize("change", [dict(width=4), dict(bit_depth=17), dict(line_sigma_px=0.0),
+                                    dict(speckle_contrast=1.5),
+                                    dict(ambient_fraction=0.01, ambient_gradient_fraction=0.02),
+                                    dict(dust_amplitude=-2.0)])
 def test_bad_specs_are_refused(change):
     with pytest.raises(ValueError):
         dataclasses.replace(SMALL, **change)

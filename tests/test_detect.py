@@ -208,12 +208,14 @@ def clipped_errors(peak: float, seeds: range, glare: float = 0.0) -> tuple[np.nd
         spec = dataclasses.replace(centred(SMALL, rng, 1.0, 5.0), peak_fraction=peak)
         image, truth = render_cross(spec, rng)
         d = detect_cross(glare_beside_the_arms(image, spec, glare) if glare else image)
-        rows.append([d.u - truth.u, d.v - truth.v, d.angle_deg - truth.angle_deg, d.sigma_u, d.sigma_v, d.sigma_angle_deg])
+        rows.append([d.u - truth.u, d.v - truth.v, d.angle_deg - truth.angle_deg, d.sigma_u, d.sigma_v,
+                     d.sigma_angle_deg])
         shares.append(d.saturated_fraction)
     return np.array(rows), float(np.mean(shares))
 
 
-@pytest.mark.parametrize("peak, share", [(0.42, (0.0, 0.02)), (1.0, (0.1, 0.5)), (1.5, (0.6, 0.95)), (4.0, (0.95, 1.0))])
+@pytest.mark.parametrize("peak, share",
+                         [(0.42, (0.0, 0.02)), (1.0, (0.1, 0.5)), (1.5, (0.6, 0.95)), (4.0, (0.95, 1.0))])
 def test_clipped_cores_are_measured_within_their_stated_sigma(peak, share):
     """From unclipped to every cross-section clipped: the error divided by the stated sigma
     scatters with a std near 1 over many noisy frames, so the sigmas follow the real error."""
@@ -407,7 +409,8 @@ def test_an_empty_8_bit_frame_with_an_ambient_gradient_is_no_cross(size):
         detect_cross(image)
 
 
-@pytest.mark.parametrize("bad", [np.zeros(100), np.zeros((4, 4)), np.full((50, 60), np.nan), np.zeros((50, 60), bool), "image"])
+@pytest.mark.parametrize("bad", [np.zeros(100), np.zeros((4, 4)), np.full((50, 60), np.nan), np.zeros((50, 60), bool),
+                                 "image"])
 def test_unusable_arrays_are_unreadable(bad):
     with pytest.raises(UnreadableImage):
         detect_cross(bad)

@@ -121,7 +121,8 @@ def test_a_short_campaign_survives_a_disconnect_mid_move(stack, cell, tmp_path):
         stack.emulator.faults.silent_after_next_move = True
         stack.emulator.faults.silence_s = 1.0
     config = RunConfig.model_validate({
-        "name": "e2e", "backend": {"kind": "fanuc_rmi" if stack.kind == "rmi" else "motoman_hses", "hardware": "x.yaml"},
+        "name": "e2e",
+        "backend": {"kind": "fanuc_rmi" if stack.kind == "rmi" else "motoman_hses", "hardware": "x.yaml"},
         "lines": [{"points": 3, "spacing_mm": -150, "rolls": [0, 90],
                    "nominal_joints_deg": np.degrees(nominal(cell)).tolist()}],
         "sets": 1, "readings": "analytic", "clock": "wall", "output": str(tmp_path),

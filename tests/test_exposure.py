@@ -31,7 +31,8 @@ def _batches(cell, q):
     starts = exposure.frame_starts(cell.clock.now + cell.config.motion.settle_time_s, exposure.FRAME_BATCH,
                                    cam.exposure_s, cam.transfer_s)
     twist, meets = exposure.frame_shakes(starts, cam.exposure_s, cell.vibration)
-    args = (np.array([starts]), cell.true_robot.laser_pose(cell._q_true)[None], exposure.Shakes(meets[None], twist[None]),
+    args = (np.array([starts]), cell.true_robot.laser_pose(cell._q_true)[None],
+            exposure.Shakes(meets[None], twist[None]),
             cell.box_tracer, cell.cameras, cell.config.readings.edge_margin_fraction)
     fast = exposure.expose(*args)
     limit = exposure.LINEAR_MAX_RAD
@@ -192,8 +193,9 @@ def test_compiled_exposure_is_the_numpy_one_bit_for_bit(cell, monkeypatch):
             batched_meets = np.stack(meets)
             batched_meets[1] = False
             batched = exposure.Shakes(batched_meets, np.stack(twists)[[0, 2]], np.array([0, -1, 1]),
-                                      np.zeros_like(batched_meets), np.zeros((3, exposure.FRAME_BATCH,
-                                                                              exposure.EXPOSURE_SAMPLES)), np.zeros((3, 6)))
+                                      np.zeros_like(batched_meets),
+                                      np.zeros((3, exposure.FRAME_BATCH, exposure.EXPOSURE_SAMPLES)),
+                                      np.zeros((3, 6)))
             batched_args = (args[0], args[1], batched, *args[3:])
             _assert_same_batch(*_compiled_and_numpy(monkeypatch, exposure.expose, *batched_args))
             by_rows += 1

@@ -64,7 +64,8 @@ def test_specs_parse_and_bad_ones_say_what_is_wrong():
 
 def test_the_schedule_starts_each_fault_at_its_frame_and_clears_it_on_the_wall_clock(cell):
     clock = Clock()
-    schedule = FaultSchedule(cell, [FaultSpec.parse("block-laser,at=3,for=2"), FaultSpec.parse("dim-laser,at=1s,for=1")],
+    schedule = FaultSchedule(cell, [FaultSpec.parse("block-laser,at=3,for=2"),
+                                    FaultSpec.parse("dim-laser,at=1s,for=1")],
                              clock=clock)
     schedule.before_frame(1)
     assert cell.capture(1).info["visible"] and cell._transmission == 1.0
@@ -115,7 +116,8 @@ def test_each_fault_reaches_the_env_through_the_wire_as_its_own_failure(cell):
     emulator, frames, backend = real_path(cell, schedule)
     try:
         env = LineCalEnv(backend, LinePlan(cell.nominal_joints, points=2, spacing=-60.0, rolls_deg=(0.0,)),
-                         EnvSettings(readings="rendered", fusion=FusionConfig(repeatability=cell.reading_repeatability(),
+                         EnvSettings(readings="rendered",
+                                     fusion=FusionConfig(repeatability=cell.reading_repeatability(),
                                                                              max_rejection=0.5)),
                          owns_backend=False)
         env.take_nominal(0.0)

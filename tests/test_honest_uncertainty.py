@@ -46,7 +46,8 @@ def nights(tmp_path_factory):
         cell = PyBulletCell(path, overrides={"readings": {"mode": "analytic"}})
         try:
             noise = NightNoise()
-            data = simulate_night(cell.robot, cell.true_robot, cell.box, box_spec(cell), NightDesign(cell.nominal_joints),
+            data = simulate_night(cell.robot, cell.true_robot, cell.box, box_spec(cell),
+                                  NightDesign(cell.nominal_joints),
                                   noise, np.random.default_rng(seed))
             fit_noise = NoiseModel(screen_mm=max(noise.reading_mm), cross_angle_rad=noise.gamma_rad,
                                    joint_rad=float(np.sqrt(np.mean(np.square(noise.joint_rad)))))

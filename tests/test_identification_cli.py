@@ -18,7 +18,8 @@ def data_csv(tmp_path_factory):
     sc = thesis_section_4_1(points=30)
     rng = np.random.default_rng(0)
     noise = NoiseModel().reading_sigmas()
-    parts = [generate(sc.true_robot, IdealDataSpec(sc.line, sc.points, reading_noise=noise, set_id=k), rng) for k in range(2)]
+    parts = [generate(sc.true_robot, IdealDataSpec(sc.line, sc.points, reading_noise=noise, set_id=k), rng)
+             for k in range(2)]
     path = tmp_path_factory.mktemp("data") / "poses.csv"
     save_csv(DataSet.concatenate(parts), path)
     return path, sc

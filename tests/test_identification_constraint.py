@@ -63,7 +63,8 @@ def test_thesis_subset_is_biased_by_the_link_length_errors_it_leaves_out(thesis_
 def test_readings_remove_the_acceptance_tolerance_error():
     """Poses accepted anywhere within ±3 px: with the readings the fit is still exact, without not."""
     sc = short_roll_line()
-    errors = KinematicErrors.from_dict({n: sc.errors.get(n) for n in PARAMETER_NAMES if n.startswith(("dtheta", "dalpha"))})
+    errors = KinematicErrors.from_dict({n: sc.errors.get(n) for n in PARAMETER_NAMES
+                                        if n.startswith(("dtheta", "dalpha"))})
     truth = sc.robot.with_errors(errors)
     spec = IdealDataSpec(
         sc.line, sc.points, rolls_deg=(0, 90, 180, 270), q_start=sc.q_start,
@@ -81,7 +82,8 @@ def test_several_sets_lines_and_rolls_in_one_fit():
     truth = sc.true_robot
     parts = [
         generate(truth, IdealDataSpec(sc.line, sc.points, rolls_deg=(0, 90), q_start=sc.q_start, set_id=0)),
-        generate(truth, IdealDataSpec(sc.line, sc.points, rolls_deg=(180, 270), q_start=sc.q_start, set_id=1, line_id=3)),
+        generate(truth, IdealDataSpec(sc.line, sc.points, rolls_deg=(180, 270), q_start=sc.q_start, set_id=1,
+                                      line_id=3)),
     ]
     data = DataSet.concatenate(parts)
     assert data.n_groups == 4
@@ -105,7 +107,8 @@ def test_parameter_twists_match_finite_differences_of_the_laser_frame():
         v = (plus[:, :3, 3] - minus[:, :3, 3]) / (2 * h)
         np.testing.assert_allclose(twists[:, j], np.concatenate([omega, v], axis=1), atol=2e-6, err_msg=name)
     # Controller-joint twists: angular part equals the tool Jacobian's (coupling included).
-    np.testing.assert_allclose(joint_twists(model, q)[:, :, :3], np.swapaxes(model.jacobian(q)[:, 3:], 1, 2), atol=1e-12)
+    np.testing.assert_allclose(joint_twists(model, q)[:, :, :3], np.swapaxes(model.jacobian(q)[:, 3:], 1, 2),
+                               atol=1e-12)
 
 
 def test_analytic_jacobian_matches_finite_differences(thesis_data):

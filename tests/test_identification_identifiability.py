@@ -117,6 +117,7 @@ def test_observability_indices_of_known_singular_values():
 
 def test_parameter_list_keywords():
     assert parse_parameter_list("thesis") == THESIS_PARAMETERS
-    assert parse_parameter_list("dtheta2,laser_line,dtheta2") == ("dtheta2", "laser_x", "laser_z", "laser_rx", "laser_rz")
+    assert parse_parameter_list("dtheta2,laser_line,dtheta2") == ("dtheta2", "laser_x", "laser_z", "laser_rx",
+                                                                  "laser_rz")
     with pytest.raises(ValueError, match="'dtheta7'"):
         parse_parameter_list("dtheta2,dtheta7")

@@ -88,7 +88,8 @@ def _night(cell, seed: int, noise: NightNoise | None = None):
     from linecal_env.collection import box_spec
 
     design = NightDesign(cell.nominal_joints, sets=1)
-    return simulate_night(cell.robot, cell.true_robot, cell.box, box_spec(cell), design, noise or NightNoise(), np.random.default_rng(seed))
+    return simulate_night(cell.robot, cell.true_robot, cell.box, box_spec(cell), design, noise or NightNoise(),
+                          np.random.default_rng(seed))
 
 
 def test_a_poses_residual_covariance_is_the_full_joint_propagation(cell):

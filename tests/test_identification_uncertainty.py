@@ -28,7 +28,8 @@ def monte_carlo():
     scatter = Scatter(position_mm=0.06, tilt_rad=8e-4, roll_rad=np.radians(0.05))
     base = generate(truth, IdealDataSpec(sc.line, sc.points, scatter=scatter), np.random.default_rng(11))
     frames = truth.laser_pose(base.joints)
-    box = BoxGeometry.from_nominal_pose(frames[0], base.box.distance, base.box.screen2_y, half_width=np.inf, half_height=np.inf)
+    box = BoxGeometry.from_nominal_pose(frames[0], base.box.distance, base.box.screen2_y, half_width=np.inf,
+                                        half_height=np.inf)
     noise = NoiseModel(screen_mm=0.01, cross_angle_rad=np.radians(0.01))
     rng = np.random.default_rng(2024)
     results = []

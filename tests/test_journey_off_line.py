@@ -45,7 +45,8 @@ def test_a_night_off_the_line_on_the_real_path(tmp_path):
         config["output"] = str(tmp_path / "night")
         path = tmp_path / "run.yaml"
         path.write_text(yaml.safe_dump(config))
-        night = subprocess.run([sys.executable, "-m", "scheduler.cli", "run", str(path), "--no-progress", "--no-report"],
+        night = subprocess.run([sys.executable, "-m", "scheduler.cli", "run", str(path), "--no-progress",
+                                "--no-report"],
                                capture_output=True, text=True, timeout=150, cwd=ROOT)
     finally:
         assert emu.stop() == 0

@@ -182,7 +182,8 @@ def test_a_night_on_the_real_path(vendor, tmp_path):
         assert "all checks passed" in doctor.stdout and doctor.stdout.count("cross: u ") == 2
 
         night = subprocess.Popen([sys.executable, "-m", "scheduler.cli", "run", str(run_config(tmp_path, hw, driver)),
-                                  "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+                                  "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                 cwd=ROOT)
         if vendor == "fanuc-rmi":  # pull the plug in the middle of a move, then power the "controller" on again
             deadline = time.monotonic() + 60
             while emu.instructions() < 12 and time.monotonic() < deadline and night.poll() is None:
@@ -190,7 +191,8 @@ def test_a_night_on_the_real_path(vendor, tmp_path):
             assert emu.instructions() >= 12, "the night never moved"
             emu.kill()
             restarted = Emulator(vendor, small_cell(tmp_path, cell_name),
-                                 ["--port", emu.controller, "--session-port", emu.session, "--camera-port", emu.cameras])
+                                 ["--port", emu.controller, "--session-port", emu.session, "--camera-port",
+                                  emu.cameras])
         out, _ = night.communicate(timeout=120)
         assert night.returncode == 0, out
         assert "1 sets done, 0 aborted, 12 poses stored (done)" in out
@@ -283,7 +285,8 @@ def test_a_fault_pauses_the_night_through_the_wire_and_it_resumes(vendor, kinds,
         for kind in kinds:
             assert f"fault {kind} on at frame" in log and f"fault {kind} off after" in log, log[-3000:]
             token = FAULT_TOKENS[kind]
-            waits = [i for i, e in enumerate(events) if e["kind"] in ("suspend", "nominal_retry") and token in e["message"]]
+            waits = [i for i, e in enumerate(events) if e["kind"] in ("suspend", "nominal_retry")
+                     and token in e["message"]]
             assert waits, (kind, described)
             after = [e["kind"] for e in events[waits[-1] + 1:]]
             # it waited the config's pause, then went on: a point retried ("resume") or the nominal image retaken

@@ -122,7 +122,8 @@ def test_export_compensate_validate_from_the_output_folder(night):
     home, _ = night
     export = linecal(home, "export", "out", "--out", "cal")
     assert export.returncode == 0, export.stderr
-    assert export.stdout.splitlines()[0] == "result out/result.json: campaign journey: sets 1, 2 (2 of 2 planned), 96 poses"
+    assert export.stdout.splitlines()[0] == ("result out/result.json: campaign journey: sets 1, 2 (2 of "
+                                             "2 planned), 96 poses")
     corrected_yaml = home / "cal" / "motoman_mh180_calibrated.yaml"
     assert corrected_yaml.is_file() and (home / "cal" / "motoman_mh180_joint_zero.csv").is_file()
 

@@ -88,7 +88,8 @@ def test_ik_fk_round_trip_10000_poses(robot, thesis_errors, with_errors, ik_path
     err_T = reference_fk(model, sols[valid])
     pos_err = np.linalg.norm(err_T[:, :3, 3] - np.repeat(T, 8, axis=0).reshape(n, 8, 4, 4)[valid][:, :3, 3], axis=1)
     rot_err = np.linalg.norm(
-        rotation_log(err_T[:, :3, :3] @ np.swapaxes(np.repeat(T, 8, axis=0).reshape(n, 8, 4, 4)[valid][:, :3, :3], -1, -2)),
+        rotation_log(err_T[:, :3, :3]
+                     @ np.swapaxes(np.repeat(T, 8, axis=0).reshape(n, 8, 4, 4)[valid][:, :3, :3], -1, -2)),
         axis=1,
     )
     assert pos_err.max() < 1e-9 and rot_err.max() < 1e-9

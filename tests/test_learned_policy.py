@@ -275,7 +275,8 @@ def test_agent_vec_env_resets_in_the_step_that_ends_an_episode_and_passes_the_en
                 assert infos[j]["terminal_observation"].shape == (AgentInterface.n_features,)
                 assert venv.current_start[j] >= 4  # the next start state of the slot, j + 4, …
                 ended += 1
-            assert np.all(np.abs(venv._obs[~dones] - obs_before[~dones]) < 0.2)  # zero jogs: readings hold (robot scatter)
+            # zero jogs: readings hold (robot scatter)
+            assert np.all(np.abs(venv._obs[~dones] - obs_before[~dones]) < 0.2)
         assert ended >= 4 and len(venv.outcomes) == ended
     finally:
         venv.close()

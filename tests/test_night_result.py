@@ -95,7 +95,8 @@ def nights(tmp_path_factory) -> dict[str, Path]:
 
 def test_result_files_after_the_first_set_and_after_the_last(nights):
     partial = json.loads((nights["partial"] / "result.json").read_text())
-    assert partial["campaign"] == {"name": "night-result", "sets_planned": 2, "sets": [1], "aborted": [], "rejected": [],
+    assert partial["campaign"] == {"name": "night-result", "sets_planned": 2, "sets": [1], "aborted": [],
+                                   "rejected": [],
                                    "rejected_reasons": {}, "poses": 8}
     assert load_csv(nights["partial"] / "poses.csv").sets == [1]
     finished = json.loads((nights["finished"] / "result.json").read_text())
@@ -332,7 +333,8 @@ def test_the_campaign_block_round_trips_rejected_sets():
     assert again == info and again.complete and again.finished == (1, 2, 3)
     assert "set 2 rejected: χ² = 40 for 4 dof" == again.rejected_text()
     short = CampaignInfo("n", 4, (1, 3), (), 16, (2,), {2: "x"})
-    assert short.missing == 1 and short.missing_text() == "1 of 4 planned sets missing (done: sets 1, 2, 3; rejected: 2)"
+    assert short.missing == 1 and short.missing_text() == ("1 of 4 planned sets missing (done: sets "
+                                                           "1, 2, 3; rejected: 2)")
     with pytest.raises(ResultFileError, match="rejected_reasons"):
         CampaignInfo.from_json({**info.to_json(), "rejected_reasons": {"5": "x"}}, "r.json")
     with pytest.raises(ResultFileError, match="rejected"):
@@ -366,11 +368,13 @@ def test_one_outcome_the_summary_and_the_report_show_result_jsons_figures(tmp_pa
     acc = doc["predicted_accuracy"]
     assert report["headline"]["accuracy"] == acc and outcome.accuracy is not None
     assert report["outcome_source"].startswith("written with the night's result")
-    relative, absolute = f"{acc['relative_distance_mm_rms']:.3f} mm RMS", f"{acc['absolute_position_mm_rms']:.2f} mm RMS"
+    relative, absolute = (f"{acc['relative_distance_mm_rms']:.3f} mm RMS",
+                          f"{acc['absolute_position_mm_rms']:.2f} mm RMS")
     assert f"predicted relative accuracy after correction: distance {relative}" in summary
     assert relative in page and f"absolute {absolute}" in page
     assert report["headline"]["joint_zero"] == doc["outcome"]["joint_zero"]
-    assert report["headline"]["trust"] == doc["outcome"]["trust"] and report["headline"]["sets"] == doc["outcome"]["sets"]
+    assert (report["headline"]["trust"] == doc["outcome"]["trust"]
+            and report["headline"]["sets"] == doc["outcome"]["sets"])
     assert outcome.joint_zero is not None
     for a in outcome.joint_zero.axes:
         if a.status == "identified":

@@ -248,7 +248,8 @@ def test_a_refused_file_is_one_line_and_exit_2_from_a_real_process(tmp_path, kin
     db.parent.mkdir()
     damage(db, kind)
     before = db.read_bytes()
-    done = linecal(command, str(path) if command == "run" else str(db), *(["--no-progress"] if command == "run" else []))
+    done = linecal(command, str(path) if command == "run" else str(db),
+                   *(["--no-progress"] if command == "run" else []))
     assert done.returncode == exit_codes.BAD_INPUT, done.stderr
     lines = done.stderr.strip().splitlines()
     assert lines[-1].startswith(f"linecal {command}: error: {db}: ") and KINDS[kind] in lines[-1]
@@ -451,13 +452,15 @@ def test_digests_of_absolute_paths_are_unchanged_and_old_campaigns_resume(tmp_pa
     path = write_config(tmp_path)  # the cell is an absolute, resolved path
     config, base = load_run_config(path)
     assert config.digest(base) == config.digest_as_written()
-    relative = write_config(tmp_path, backend={"kind": "sim", "cell": os.path.relpath(CONFIGS / "cells" / "default.yaml", tmp_path)})
+    relative = write_config(tmp_path, backend={"kind": "sim",
+                                               "cell": os.path.relpath(CONFIGS / "cells" / "default.yaml", tmp_path)})
     config, base = load_run_config(relative)
     assert config.digest(base) != config.digest_as_written()
     with CampaignStore(tmp_path / "c.sqlite") as store:  # a campaign LineCal 0.1 started
         assert store.bind_config(config.model_dump_json(), config.digest_as_written())
     with CampaignStore(tmp_path / "c.sqlite") as store:
-        assert not store.bind_config(config.model_dump_json(), config.digest(base), also_accept=(config.digest_as_written(),))
+        assert not store.bind_config(config.model_dump_json(), config.digest(base),
+                                     also_accept=(config.digest_as_written(),))
     with CampaignStore(tmp_path / "c.sqlite") as store:  # re-bound to the new digest
         assert not store.bind_config(config.model_dump_json(), config.digest(base))
 

@@ -255,7 +255,8 @@ def test_search_designs_the_placement_and_the_line_it_prints_plans(tmp_path, cap
     assert not block["best_is_config"] and block["best_score_mm"] <= block["config_score_mm"]
     lo, hi = np.degrees(load_cell_data("default").robot.joint_limits).T
     assert np.all(np.array(best) >= lo + 5) and np.all(np.array(best) <= hi - 5)  # the placement margin
-    assert f"box.nominal_joints_deg: {best}" in printed and f"a run config's line: nominal_joints_deg: {best}" in printed
+    assert (f"box.nominal_joints_deg: {best}" in printed
+            and f"a run config's line: nominal_joints_deg: {best}" in printed)
     # the prediction printed below the search is at the best placement
     assert doc["predicted_accuracy"]["relative_distance_mm_rms"] == pytest.approx(block["best_score_mm"], rel=1e-9)
     # the line it prints plans: linecal plan from the best placement predicts the same

@@ -97,7 +97,8 @@ def test_each_scripted_policy_converges_on_a_short_line(env, name):
 
 def test_jacobian_needs_far_fewer_moves_than_the_thesis_policy(env):
     starts = sample_start_states(21, 6, SHORT.points, SHORT.rolls_deg, SHORT.offset)
-    moves = {name: [run_episode(env, make_policy(name), s, name).moves for s in starts] for name in ("thesis", "jacobian")}
+    moves = {name: [run_episode(env, make_policy(name), s, name).moves for s in starts]
+             for name in ("thesis", "jacobian")}
     assert np.median(moves["jacobian"]) <= 4
     assert np.mean(moves["thesis"]) >= 3 * np.mean(moves["jacobian"])
 
@@ -128,7 +129,8 @@ def _result(policy: str, index: int, moves: int, sim: float, success: bool = Tru
 
 def test_summary_and_comparison_statistics():
     thesis = [_result("thesis", k, m, 2.0 * m) for k, m in enumerate((20, 24, 28, 30))]
-    jac = [_result("jacobian", k, m, 2.0 * m) for k, m in enumerate((2, 2, 4))] + [_result("jacobian", 3, 80, 1.0, False)]
+    jac = [_result("jacobian", k, m, 2.0 * m)
+           for k, m in enumerate((2, 2, 4))] + [_result("jacobian", 3, 80, 1.0, False)]
     s_t, s_j = summarise(thesis), summarise(jac)
     assert s_j.success_rate == 0.75 and s_j.successes == 3 and s_j.valid_starts == 4
     assert s_j.moves_median == 2.0 and s_j.moves_mean == pytest.approx(8 / 3)  # failures left out

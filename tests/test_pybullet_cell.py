@@ -71,7 +71,8 @@ def test_with_errors_the_jog_is_off_by_what_the_errors_predict(true_errors_cell)
     before_true = cell.true_tool_pose()
     cell.jog_tool([1, 0, 0, 0, 0, 0])
     # The controller believes it moved 1 mm along its tool X ...
-    np.testing.assert_allclose(invert_transform(cell.robot.fk(q0)) @ cell.tool_pose(), jog_transform([1, 0, 0, 0, 0, 0]), atol=1e-9)
+    np.testing.assert_allclose(invert_transform(cell.robot.fk(q0)) @ cell.tool_pose(),
+                               jog_transform([1, 0, 0, 0, 0, 0]), atol=1e-9)
     # ... the arm went where the true model puts the same joint angles.
     q1 = cell.robot.ik(cell.robot.fk(q0) @ jog_transform([1, 0, 0, 0, 0, 0]), q_ref=q0)[0]
     true_model = cell.robot.nominal().with_errors(table_4_2_errors())
@@ -172,7 +173,8 @@ def test_laser_blocked_or_outside_the_window_gives_no_cross():
 
 # -- backlash, noise, determinism ----------------------------------------------------------------
 def test_backlash_makes_the_reading_depend_on_the_approach_direction():
-    cell = PyBulletCell("default", merged(SMALL, EXACT, {"motion": {"backlash_deg": [0.005, 0.006, 0.006, 0.006, 0.006, 0.006]}}))
+    cell = PyBulletCell("default",
+                        merged(SMALL, EXACT, {"motion": {"backlash_deg": [0.005, 0.006, 0.006, 0.006, 0.006, 0.006]}}))
     try:
         q, back = cell.nominal_joints, np.radians(0.25)
         results = {}

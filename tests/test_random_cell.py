@@ -71,7 +71,8 @@ def test_every_error_is_non_zero_and_within_its_size(cells, robot):
         assert set(REQUIRED) <= set(errors)
         for name, value in errors.items():
             sigma = error_sigma(name)
-            assert DRAW_RANGE[0] * sigma - 1e-6 <= abs(value) <= DRAW_RANGE[1] * sigma + 1e-6, (robot, seed, name, value)
+            assert DRAW_RANGE[0] * sigma - 1e-6 <= abs(value) <= DRAW_RANGE[1] * sigma + 1e-6, \
+                (robot, seed, name, value)
         assert len({np.sign(v) for v in errors.values()}) == 2  # both signs drawn
 
 

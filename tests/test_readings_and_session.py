@@ -64,7 +64,8 @@ def test_reward_shapes():
 
 def test_every_failure_has_exactly_one_action_and_conditions_that_pass_pause():
     assert set(FAILURE_ACTIONS) == set(Failure)
-    for failure in (Failure.NO_CROSS, Failure.LOW_CONTRAST, Failure.SATURATED, Failure.VIBRATION, Failure.CAMERA_TIMEOUT):
+    for failure in (Failure.NO_CROSS, Failure.LOW_CONTRAST, Failure.SATURATED, Failure.VIBRATION,
+                    Failure.CAMERA_TIMEOUT):
         assert FAILURE_ACTIONS[failure] is Action.PAUSE
     assert FAILURE_ACTIONS[Failure.CONNECTION_LOST] is Action.RECONNECT
     assert FAILURE_ACTIONS[Failure.ROBOT_FAULT] is Action.CLEAR_FAULT

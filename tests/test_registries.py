@@ -73,7 +73,8 @@ def test_infinity_is_refused_where_it_was():
     from scheduler.run_config import FusionSpec
 
     # each field's own bound (> 0) lets infinity through: StrictModel refuses it
-    for model, field in ((SafetySection, "max_jog_mm"), (MotionSection, "ringing_hz"), (FusionSpec, "target_std_ratio")):
+    for model, field in ((SafetySection, "max_jog_mm"), (MotionSection, "ringing_hz"),
+                         (FusionSpec, "target_std_ratio")):
         with pytest.raises(pydantic.ValidationError, match="finite number"):
             model(**{field: math.inf})
         with pytest.raises(pydantic.ValidationError):

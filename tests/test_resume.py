@@ -68,7 +68,8 @@ def contents(db: Path) -> dict:
     with CampaignStore(db, readonly=True) as store:
         fields = [f"q{i}" for i in range(1, 7)] + ["x1", "z1", "x2", "z2", "gamma", "gamma2", "sim_time"]
         return {
-            "poses": {(p["set_id"], p["line"], p["roll"], p["point"]): tuple(p[f] for f in fields) for p in store.poses()},
+            "poses": {(p["set_id"], p["line"], p["roll"], p["point"]): tuple(p[f] for f in fields)
+                      for p in store.poses()},
             "sets": [(s["id"], s["status"]) for s in store.sets()],
             # Each result names the file it came from ("data"); everything else must agree.
             "results": {k: {f: v for f, v in r.items() if f != "data"} for k, r in store.results().items()},
@@ -152,7 +153,8 @@ def test_planned_branches_make_set_1_as_good_as_any_and_do_not_depend_on_the_arm
         planned = plain.with_planned_branches(robot, box)
         # On one wrist branch the rolls are nearly degenerate; mixing branches is what helps.
         assert planned.condition_number(robot, box) < 0.1 * plain.condition_number(robot, box)
-        flips = [abs(planned.planned_joints(robot, 0, r)[3] - cell.nominal_joints[3]) > np.pi / 2 for r in plain.rolls_deg]
+        flips = [abs(planned.planned_joints(robot, 0, r)[3] - cell.nominal_joints[3]) > np.pi / 2
+                 for r in plain.rolls_deg]
         assert any(flips) and not all(flips)
         # The plan is a pure function of its inputs: the same branches again.
         again = plain.with_planned_branches(robot, box)

@@ -195,7 +195,9 @@ def test_the_second_leg_is_judged_from_where_the_first_one_stopped(robot):
 
 def test_a_reposition_is_limited_per_joint_on_both_legs(inner):
     safe = SafeBackend(inner, envelope(max_move_joint_step_deg=[20, 20, 20, 90, 90, 90]))
-    with pytest.raises(SafetyError, match=r"joint 1 would turn 24\.750 deg in one step at the back position, more than max_move_joint_step_deg = 20"):
+    with pytest.raises(SafetyError,
+                       match=r"joint 1 would turn 24\.750 deg in one step at the back position, more than "
+                             r"max_move_joint_step_deg = 20"):
         safe.approach_joints(Q0 + np.radians([25.0, 0, 0, 0, 0, 0]), BACK)
     assert inner.sent == []
     target = Q0 + np.radians([15.0, 0, 0, 80.0, 0, 0])  # J4 may turn 80 deg, J1 15

@@ -126,7 +126,8 @@ envelopes = st.fixed_dictionaries({
 })
 env_settings = st.fixed_dictionaries({
     # mostly what a user would set, sometimes the audit's 400 mm / 30 deg
-    "max_jog_mm": st.one_of(st.floats(0.1, 5.0), st.floats(0.1, 5.0), st.floats(0.1, 5.0), st.sampled_from([50.0, 400.0])),
+    "max_jog_mm": st.one_of(st.floats(0.1, 5.0), st.floats(0.1, 5.0), st.floats(0.1, 5.0),
+                            st.sampled_from([50.0, 400.0])),
     "max_jog_deg": st.one_of(st.floats(0.01, 1.0), st.floats(0.01, 1.0), st.floats(0.01, 1.0), st.just(30.0)),
     "backlash_approach_deg": st.sampled_from([0.25, 0.25, 0.1, 0.0, 0.6]),
     "approach_every_move": st.booleans(),
@@ -208,8 +209,10 @@ def _check_step(rig: Rig, limits: SafetyEnvelope, start: np.ndarray, stops: list
     rig.stats["largest_step_mm"] = max(rig.stats["largest_step_mm"], mm)
     rig.stats["largest_step_deg"] = max(rig.stats["largest_step_deg"], deg)
     rig.stats["largest_step_excess_mm"] = max(rig.stats["largest_step_excess_mm"], mm - limits.max_jog_mm)
-    assert mm <= allowed_mm, f"{rig.kind}: the true tool moved {mm:.4f} mm in one step (max_jog_mm {limits.max_jog_mm:g})"
-    assert deg <= allowed_deg, f"{rig.kind}: the true tool turned {deg:.4f} deg in one step (max_jog_deg {limits.max_jog_deg:g})"
+    assert mm <= allowed_mm, (f"{rig.kind}: the true tool moved {mm:.4f} mm in one step (max_jog_mm "
+                              f"{limits.max_jog_mm:g})")
+    assert deg <= allowed_deg, (f"{rig.kind}: the true tool turned {deg:.4f} deg in one step (max_jog_deg "
+                                f"{limits.max_jog_deg:g})")
     if len(stops) == 2:  # back stop, then the target
         back = math.radians(back_deg)
         assert back_deg <= limits.max_backlash_approach_deg + 1e-12

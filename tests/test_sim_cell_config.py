@@ -110,7 +110,8 @@ def test_explicit_and_tool_placements():
     })
     tool_pose = matrix_to_pose(tool)
     by_tool = base.with_overrides({"box": {"placement": "nominal_tool",
-                                           "nominal_tool": {"xyz": tool_pose[:3].tolist(), "wpr": np.degrees(tool_pose[3:]).tolist()}}})
+                                           "nominal_tool": {"xyz": tool_pose[:3].tolist(),
+                                                            "wpr": np.degrees(tool_pose[3:]).tolist()}}})
     for config in (explicit, by_tool):
         cell = PyBulletCell(config)
         try:

@@ -26,7 +26,8 @@ def cell(request):
 def random_laser_poses(cell: PyBulletCell, n: int, seed: int) -> np.ndarray:
     """True laser frames scattered around the nominal one: ±35 mm, ±2.5°, any roll."""
     rng = np.random.default_rng(seed)
-    jogs = np.column_stack([rng.uniform(-35, 35, (n, 3)), rng.uniform(-0.045, 0.045, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+    jogs = np.column_stack([rng.uniform(-35, 35, (n, 3)), rng.uniform(-0.045, 0.045, (n, 2)),
+                            rng.uniform(-np.pi, np.pi, n)])
     jogs = jogs[:, [0, 1, 2, 3, 5, 4]]  # roll (about the beam, Y) is the 5th jog component
     T0 = cell.true_robot.laser_pose(cell.nominal_joints)
     return np.stack([T0 @ jog_transform(j) for j in jogs])
@@ -114,7 +115,8 @@ def test_exposure_average_respects_the_cross_symmetry():
     mean = average_readings(r)
     np.testing.assert_allclose(mean[:2], [2.0, 3.0])
     assert np.degrees(mean[2]) == pytest.approx(45.0)
-    assert np.degrees(average_readings(np.array([[0, 0, np.radians(2.0)], [0, 0, np.radians(4.0)]]))[2]) == pytest.approx(3.0)
+    assert np.degrees(average_readings(np.array([[0, 0, np.radians(2.0)],
+                                                 [0, 0, np.radians(4.0)]]))[2]) == pytest.approx(3.0)
 
 
 def _scattered_poses(cell: PyBulletCell, seed: int) -> np.ndarray:

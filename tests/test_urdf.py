@@ -38,7 +38,8 @@ def test_pybullet_link_frames_match_fk(client, robot, thesis_errors, with_errors
     assert p.getNumJoints(body, physicsClientId=client) == 8
     # The joint origins themselves are stored exactly (double precision).
     for j, T in enumerate(joint_origins(model)):
-        np.testing.assert_allclose(np.array(p.getJointInfo(body, j, physicsClientId=client)[14]) * 1e3, T[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(np.array(p.getJointInfo(body, j, physicsClientId=client)[14]) * 1e3, T[:3, 3],
+                                   atol=1e-9)
     q = random_joints(robot, 1000, seed=5)
     worst_pos = worst_rot = 0.0
     for qi in q:

@@ -163,7 +163,8 @@ class RmiClient:
                     int(reply["PortNumber"]), int(reply.get("MajorVersion", 0)), int(reply.get("MinorVersion", 0))
                 )
             except (KeyError, TypeError, ValueError):
-                raise RmiProtocolError(f"RMI {self.address}: FRC_Connect reply without a valid PortNumber: {reply}") from None
+                raise RmiProtocolError(f"RMI {self.address}: FRC_Connect reply without a "
+                                       f"valid PortNumber: {reply}") from None
             self._stream = self._open(connection.port)
             self.connection = connection
             self._broken = None
@@ -207,7 +208,8 @@ class RmiClient:
 
     def _require_stream(self) -> JsonLineStream:
         if self._stream is None:
-            raise ConnectionLostError(f"RMI {self.address}: not connected" + (f" ({self._broken})" if self._broken else ""))
+            raise ConnectionLostError(f"RMI {self.address}: not connected"
+                                      + (f" ({self._broken})" if self._broken else ""))
         return self._stream
 
     def close(self) -> None:
@@ -275,7 +277,8 @@ class RmiClient:
                 seq = int(packet["SequenceID"])
             except (KeyError, TypeError, ValueError):
                 self._break("instruction reply without SequenceID")
-                raise RmiProtocolError(f"RMI {self.address}: instruction reply without a SequenceID: {packet}") from None
+                raise RmiProtocolError(f"RMI {self.address}: instruction reply without a "
+                                       f"SequenceID: {packet}") from None
             if seq in self._abandoned:
                 self._abandoned.discard(seq)
                 log.info("RMI %s: late reply to abandoned instruction %d: %s", self.address, seq, packet)
@@ -285,7 +288,8 @@ class RmiClient:
         name = packet.get("Communication")
         if name == "FRC_Terminate":
             self._break("the controller sent FRC_Terminate (idle timeout)")
-            raise ConnectionLostError(f"RMI {self.address}: the controller ended the session (FRC_Terminate, idle timeout)")
+            raise ConnectionLostError(f"RMI {self.address}: the controller ended the session "
+                                      "(FRC_Terminate, idle timeout)")
         if name == "FRC_SystemFault":
             self._system_fault = packet
             log.warning("RMI %s: FRC_SystemFault at SequenceID %s", self.address, packet.get("SequenceID"))
@@ -380,28 +384,6 @@ class RmiClient:
     def set_uframe_utool(self, uframe: int, utool: int) -> None:
         """FRC_SetUFrameUTool (2.3.6): make UFRAME ``uframe`` and UTOOL ``utool`` active."""
         self.command("FRC_SetUFrameUTool", UFrameNumber=int(uframe), UToolNumber=int(utool))
-
-    def get_uframe_utool(self) -> tuple[int, int]:
-        """FRC_GetUFrameUTool (2.3.17): the active (UFrame, UTool) numbers."""
-        reply = self.command("FRC_GetUFrameUTool")
-        try:
-            return int(reply["UFrameNumber"]), int(reply["UToolNumber"])
-        except (KeyError, TypeError, ValueError):
-            raise RmiProtocolError(f"RMI {self.address}: FRC_GetUFrameUTool reply without the numbers: {reply}") from None
-
-    def read_utool_data(self, tool: int) -> np.ndarray:
-        """FRC_ReadUToolData (2.3.10): UTOOL[``tool``] as X Y Z mm, W P R deg."""
-        return self._frame(self.command("FRC_ReadUToolData", ToolNumber=int(tool)))
-
-    def read_uframe_data(self, frame: int) -> np.ndarray:
-        """FRC_ReadUFrameData (2.3.8): UFRAME[``frame``] as X Y Z mm, W P R deg."""
-        return self._frame(self.command("FRC_ReadUFrameData", FrameNumber=int(frame)))
-
-    def _frame(self, reply: dict) -> np.ndarray:
-        try:
-            return np.array([float(reply["Frame"][k]) for k in ("X", "Y", "Z", "W", "P", "R")])
-        except (KeyError, TypeError, ValueError):
-            raise RmiProtocolError(f"RMI {self.address}: {packet_name(reply)} reply without a Frame: {reply}") from None
 
     def set_override(self, percent: int) -> None:
         if not 1 <= int(percent) <= 100:

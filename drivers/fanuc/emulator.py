@@ -1,70 +1,17 @@
 """Loopback FANUC RMI controller: a TCP server that behaves as B-84184EN describes.
 
-:class:`RmiEmulator` listens on 127.0.0.1: ``port`` stands in for 16001 (the connect port)
-and ``session_port`` for the port the ``FRC_Connect`` reply names (16002 on a controller).
-Both default to 0 (ephemeral, for tests); pass :data:`~drivers.fanuc.protocol.RMI_CONNECT_PORT`
-/ :data:`~drivers.fanuc.protocol.RMI_SESSION_PORT` to stand in for a controller at its real
-ports. A port that is taken raises :class:`EmulatorPortError` from :meth:`RmiEmulator.start`.
-The emulator executes instructions on any :class:`~linecal_env.backend.Backend` — it knows
-only the nominal model, as a real controller does: its Cartesian pose is the nominal FK of
-the backend's joint angles, with UFrame 0 = the robot base frame, UTool 0 = the faceplate,
-UTool ``utool`` = the model's tool, and ``number_uframes`` (9) user frames and
-``number_utools`` (10) user tools as ``FRC_GetStatus`` advertises them (all zero until
-written with ``FRC_WriteUFrameData`` / ``FRC_WriteUToolData``).
+:class:`RmiEmulator` listens on 127.0.0.1 (``port`` for the connect port 16001,
+``session_port`` for the one the ``FRC_Connect`` reply names; 0, the default, is ephemeral;
+a port that is taken raises :class:`EmulatorPortError`) and executes RMI commands and
+instructions on any :class:`~linecal_env.backend.Backend`. It knows only the nominal model, as
+a real controller does: poses are the nominal FK of the backend's joints in the active
+UFrame/UTool (UFrame 0 = the robot base frame, UTool 0 = the faceplate), X Y Z in mm and
+W P R in degrees, sent as float32 with ``wire_digits`` (7) significant digits. Each violation
+gets the error reply a controller would send and is recorded in
+:attr:`RmiEmulator.violations`; :class:`RmiFaults` injects faults while it runs.
 
-Packets (section numbers of B-84184EN/03). Commands: ``FRC_Initialize`` (2.3.1; a second one
-while RMI runs is refused with RMIT-015, as a real R-30iB Plus answers — the controller reply
-``{"Command": "FRC_Initialize", "ErrorID": 2556943, "GroupMask": 1}`` is recorded in
-``vertec-io/Fanuc_RMI_API`` docs/historical-fixes/FINAL_SEQUENCE_ID_FIX.md), ``FRC_Abort``,
-``FRC_Pause``/``FRC_Continue`` (2.3.3/2.3.4; Continue when not paused: RMIT-010),
-``FRC_ReadError`` (2.3.5), ``FRC_SetUFrameUTool`` (2.3.6), ``FRC_GetStatus`` (2.3.7:
-``RMIMotionStatus`` 1 running / 0 not; ``ProgramStatus`` 0 running, 1 paused, 2 aborted),
-``FRC_ReadUFrameData``/``FRC_WriteUFrameData`` (2.3.8/2.3.9), ``FRC_ReadUToolData``/
-``FRC_WriteUToolData`` (2.3.10/2.3.11), ``FRC_ReadCartesianPosition`` (2.3.14, in the active
-UFrame/UTool), ``FRC_ReadJointAngles`` (2.3.15), ``FRC_SetOverRide`` (2.3.16),
-``FRC_GetUFrameUTool`` (2.3.17), ``FRC_Reset`` (2.3.20). Frame and tool numbers out of range
-get RMIT-003 / RMIT-002, a ``Group`` other than 1 RMIT-039, a bad ``Count`` or value RMIT-021.
-Instructions: ``FRC_SetUFrame`` (2.4.2), ``FRC_SetUTool`` (2.4.3), ``FRC_WaitTime`` (2.4.4,
-seconds), ``FRC_LinearMotion`` (2.4.7, absolute), ``FRC_LinearRelative`` (2.4.8, increment of
-X..R in the user frame), ``FRC_JointMotionJRep`` (2.4.13), ``FRC_JointRelativeJRep`` (2.4.14,
-joint increments in degrees). Unknown packets: ``{"Command": "Unknown"}`` (2.4.19).
-
-Numbers go out as the controller sends them: float32 with at most ``wire_digits`` (7)
-significant digits (:func:`~drivers.fanuc.protocol.controller_float`); ``wire_digits=None``
-sends full float64 precision (only for tests that compare poses below the wire resolution).
-
-What happens to the SequenceID of a refused instruction. B-84184EN 2.4 gives the two cases
-a controller distinguishes: a SequenceID that is not the next one is refused with RMIT-029,
-RMI goes to HOLD and does not advance — ``FRC_GetStatus`` then reports the ID it still expects
-(``NextSequenceID``); and an instruction RMI can only partly interpret is answered at once
-with ``{"Instruction": "Unknown", "SequenceID": n, "ErrorID": e}`` (2.4.19). The rule here:
-
-- an instruction with the expected SequenceID that is refused for its *content* (unknown
-  instruction RMIT-020, speed type/value RMIT-030/031, term type/value RMIT-032/033, ACC
-  RMIT-035, position data RMIT-023, frame/tool numbers RMIT-002/003, wait time RMIT-021,
-  servo off RMIT-007) **consumes** its SequenceID: the next instruction must carry n + 1.
-  FANUC's own client increments its sequence counter for every instruction it sends, reply
-  or refusal (``FANUC-CORPORATION/fanuc_driver`` ``rmi.cpp``, ``getSequenceNumber``), and so do
-  the published Python clients; a controller that kept the ID would put each of them into
-  RMIT-029 and HOLD at the next instruction.
-- a refusal for the *state* (not initialised RMIT-009, HOLD RMIT-024, window full RMIT-028,
-  wrong SequenceID RMIT-029) consumes nothing.
-- offset/vision position-register modifiers (``OffsetPRNumber``, ``ToolOffsetPRNumber``,
-  ``VisionPRNumber``; the emulator has no registers) are refused at once and RMI goes to HOLD
-  until ``FRC_Reset``, as B-84184EN 2.4.7 (NOTE) describes for invalid trajectory options.
-- a motion that fails while executing (unreachable target) answers RMIT-036 with its own
-  SequenceID, posts ``MOTN-017`` to the error log and pauses the program (HOLD + paused).
-
-What it checks besides (each violation gets the error reply a controller would send, and is
-recorded in :attr:`RmiEmulator.violations`): CRLF-terminated JSON with a known first key;
-one client at a time (RMIT-026); at most 8 instructions outstanding (RMIT-028); override
-1..100 (RMIT-005). Replies to instructions are sent when they are done; in HOLD the
-instructions already accepted go on executing (2.4 NOTE), new ones are refused.
-
-Injectable faults (:class:`RmiFaults`, mutable while running): a sequence gap, error
-replies by packet name, a disconnect part-way through the next move, servo off, replies
-split into tiny TCP segments, one malformed reply, an alarm (``FRC_SystemFault``) on the
-next move, and the idle timeout (``FRC_Terminate``) made short for tests.
+Source: FANUC B-84184EN/03 (section numbers in the code). The packets emulated, the
+SequenceID rule for refused instructions and the faults: docs/protocols.md.
 """
 
 from __future__ import annotations
@@ -147,7 +94,8 @@ def _listen(host: str, port: int, what: str) -> socket.socket:
         s.close()
         if exc.errno in (errno.EADDRINUSE, errno.EACCES):
             reason = "is already in use" if exc.errno == errno.EADDRINUSE else "needs privileges"
-            raise EmulatorPortError(exc.errno, f"RMI emulator: {what} port {port} on {host} {reason} ({exc.strerror})") from None
+            raise EmulatorPortError(exc.errno,
+                                    f"RMI emulator: {what} port {port} on {host} {reason} ({exc.strerror})") from None
         raise
     s.listen(4)
     s.settimeout(_POLL_S)

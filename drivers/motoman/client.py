@@ -81,7 +81,8 @@ class HsesClient:
             for attempt in range(attempts):
                 if attempt:
                     self.retransmissions += 1
-                    log.info("HSES %s: no reply to 0x%02X, resending (%d/%d)", self.address, command, attempt, self.retries)
+                    log.info("HSES %s: no reply to 0x%02X, resending (%d/%d)", self.address, command, attempt,
+                             self.retries)
                 try:
                     self._sock.send(packet)
                 except OSError as exc:

@@ -125,7 +125,8 @@ class MotomanHsesRobot(RobotDriver):
         return self.controller_info()
 
     def controller_info(self) -> ControllerInfo:
-        return ControllerInfo("Yaskawa", "High-Speed Ethernet Server (UDP)", "HSES (no version query)", self.client.address)
+        return ControllerInfo("Yaskawa", "High-Speed Ethernet Server (UDP)", "HSES (no version query)",
+                              self.client.address)
 
     def close(self) -> None:
         self.client.close()

@@ -1,83 +1,16 @@
 """Yaskawa Motoman High-Speed Ethernet Server (HSES): the wire protocol.
 
-What is here: the 32-byte header structs, command/instance/service numbers, units,
-status and added-status messages, the error classes (:func:`hses_error`), request and
-reply pack/unpack, and the decoding of status (:class:`HsesStatus`) and position
-(:func:`decode_position`) payloads. The UDP session is :mod:`drivers.motoman.client`, the
-robot driver :mod:`drivers.motoman.driver`.
+The 32-byte header structs, command/instance/service numbers, units, status and added-status
+messages, the error classes (:func:`hses_error`), request and reply pack/unpack, and the
+decoding of status (:class:`HsesStatus`) and position (:func:`decode_position`) payloads. The
+UDP session is :mod:`drivers.motoman.client`, the robot driver :mod:`drivers.motoman.driver`.
 
-Protocol facts and their sources: Yaskawa's *High-Speed Ethernet Server Function* manuals
-(FS100: 160766-1CD; DX200: 178942-1CD; YRC1000: 180284-1CD), as transcribed in
-``masayuki-kono/moto-hses`` (``docs/specs/hses-protocol.md``, ``payload/position.rs``) and
-implemented in ``hsinkoyu/fs100`` (``fs100.py``); the two agree on every field used here.
-
-- UDP, robot-control port 10040. Little-endian. Every packet has a 32-byte header:
-
-  ====== ==== ===============================================================
-  offset size field
-  ====== ==== ===============================================================
-  0      4    identifier ``b"YERC"``
-  4      2    header size, always 0x20
-  6      2    data (payload) size, at most 479 (0x1DF) bytes
-  8      1    reserve 1, always 3
-  9      1    processing division: 1 robot control, 2 file control
-  10     1    ACK: 0 request, 1 reply
-  11     1    request ID (echoed by the reply)
-  12     4    block number: 0 in a request, 0x80000000 in a single/last reply
-  16     8    reserve 2, ``b"99999999"``
-  24     2/1  request: command (2), instance (2), attribute (1), service (1), padding (2)
-              reply: service + 0x80 (1), status (1), added-status size (1), padding (1),
-              added status (2), padding (2)
-  ====== ==== ===============================================================
-
-- Status 0 is success; 0x1F means "see the added status" (a 1- or 2-word code, written
-  like ``2100`` or ``E4A6`` in the manuals — hexadecimal digits, so sent as 0x2100);
-  other status values (0x08 undefined command, 0x09 invalid element, 0x28 no such
-  instance) carry no added status.
-- 0x72 status read (instance 1, attribute 0, service 0x01 get-all): two 32-bit words.
-  Data 1: bit 0 step, 1 one-cycle, 2 continuous, 3 running, 4 speed-limited/safeguard,
-  5 teach, 6 play, 7 command remote. Data 2: bit 1 hold by pendant, 2 hold externally,
-  3 hold by command, 4 alarm, 5 error, 6 servo on.
-- 0x75 position read (attribute 0, service 0x01): instance 1 = robot 1 in pulses,
-  101 = robot 1 Cartesian. 13 words: data type, form, tool no., user frame no., extended
-  form, then 8 axis values (pulses; or X Y Z in 0.001 mm, Rx Ry Rz in 0.0001 deg).
-- 0x83 servo/hold (attribute 1, service 0x10 set-single, one word 1 = on, 2 = off):
-  instance 1 HOLD, 2 servo power, 3 HLOCK.
-- 0x82 alarm reset (instance 1 reset alarm, 2 cancel error; attribute 1, service 0x10,
-  word 1).
-- 0x8A Cartesian move (attribute 1, service 0x02 set-all, 26 words): robot no., station
-  no., speed class (0 %, 1 V in 0.1 mm/s, 2 VR in 0.1 deg/s), speed, coordinate system
-  (16 base, 17 robot, 18 user, 19 tool), X Y Z (0.001 mm), Rx Ry Rz (0.0001 deg),
-  2 reserved, form, extended form, tool no., user frame no., 3 base-axis and 6 station
-  values. Instance 1 = joint absolute, 2 = linear absolute, 3 = linear incremental.
-- 0x8B pulse move (attribute 1, service 0x02, 22 words): robot no., station no., speed
-  class, speed (0.01 % for class 0), 8 axis pulses, tool no., 3 base, 6 station values;
-  instance 1 = joint absolute.
-- A move command is answered when it is *accepted*; the robot is moving while status
-  data 1 bit 3 ("running") is set. "Command remote" must be on (added status 2100).
-- Read commands take service 0x01 (get-all, attribute 0) or 0x0E (get-single, attribute =
-  element number, 1-based) and answer 32-bit words:
-
-  - 0x70 alarm data: instance 1..4 = the latest .. fourth-latest active alarm; elements
-    code, data (sub code), type, time (16 chars ``"2011/10/10 15:49"``), name (32 chars) —
-    60 bytes for get-all (:class:`HsesAlarm`; ``hsinkoyu/fs100`` reads ``data[0:60]``).
-    Code 0 and type 0 mean "no alarm".
-  - 0x71 alarm history: instance 1..100 major failure, 1001..1100 minor, 2001..2100 user
-    (system), 3001..3100 user (user), 4001..4100 off-line; same 60-byte record.
-  - 0x73 executing job: instance 1 master task, 2..6 sub tasks 1..5; job name (32 chars),
-    line number, step number, speed override (0.01 %) — 44 bytes.
-  - 0x74 axis configuration: instance 1..2 robot pulse (names "S" "L" "U" "R" "B" "T" "E"),
-    101..102 robot Cartesian ("X" "Y" "Z" "Rx" "Ry" "Rz"), 11.. base, 21.. station; 8 words,
-    each a NUL-padded 4-character name, 0 for an axis that does not exist.
-  - 0x75 position, elements 1 data type, 2 form, 3 tool, 4 user frame, 5 extended form,
-    6..13 axes. Form bits (:func:`form_bits`): 0 front/back, 1 upper/lower arm, 2 flip/no flip,
-    3 θR ≥ 180°, 4 θT ≥ 180°, 5 θS ≥ 180°; extended form: 0 θL, 1 θU, 2 θB ≥ 180°.
-  - 0x89 system information: instance 11..12 R1..R2, 21..23 S1..S3, 101 application;
-    system software version (24 chars), model / application (16 chars), parameter version
-    (8 chars) — 48 bytes; NULs for a control group that does not exist.
-- 0x8A instances: 1 joint ("link") absolute, 2 linear absolute, 3 linear incremental, in
-  coordinate 16 base, 17 robot, 18 user (frame = word 17; 3350 when not taught), 19 tool
-  (incremental only). Tool no. 0..63 (B00D), user no. 1..63 (B00E).
+UDP, robot-control port 10040, little-endian. On the wire, positions are pulses or X Y Z in
+0.001 mm and Rx Ry Rz in 0.0001 deg, in the coordinate system the command names (base, robot,
+user or tool frame). Source: Yaskawa's *High-Speed Ethernet Server Function* manuals (FS100:
+160766-1CD; DX200: 178942-1CD; YRC1000: 180284-1CD), as transcribed in
+``masayuki-kono/moto-hses`` and implemented in ``hsinkoyu/fs100``. The header layout and every
+command used here, field by field: docs/protocols.md.
 """
 
 from __future__ import annotations

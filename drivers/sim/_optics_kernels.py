@@ -2,12 +2,12 @@
 :meth:`drivers.sim.exposure.Shakes.sizes` (importing this module needs numba).
 
 The numpy code (``StandardPath._trace_numpy``, ``Shakes._twist_sizes_numpy``) stays the
-reference; these kernels are its elementwise arithmetic beam by beam (frame by frame), the same operations in the same order, so the results
-are the same floats (IEEE +, −, ×, ÷, |·|, √ are exact functions of their operands; no fused
-multiply-add, no reassociation: ``fastmath=False``). The matrix-vector products stay with
-numpy (BLAS rounds a row differently with the layout and the number of rows): the caller
-computes them and hands them in. Comments name the numpy lines they stand for.
-``error_model="numpy"``: a beam parallel to a plane gives inf/NaN as numpy does.
+reference; these kernels are its elementwise arithmetic beam by beam (frame by frame), the same
+operations in the same order, so the results are the same floats (IEEE +, −, ×, ÷, |·|, √ are
+exact functions of their operands; no fused multiply-add, no reassociation: ``fastmath=False``).
+The matrix-vector products stay with numpy (BLAS rounds a row differently with the layout and
+the number of rows): the caller computes them and hands them in. Comments name the numpy lines
+they stand for. ``error_model="numpy"``: a beam parallel to a plane gives inf/NaN as numpy does.
 
 Units: mm, box frame; arrays float64, rows are beams.
 """

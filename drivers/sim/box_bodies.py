@@ -104,7 +104,8 @@ class BoxBodies:
         if bottom <= 1.0:
             return
         centre = world[:, :3].mean(axis=0)
-        column = (np.array([[centre[0], centre[1], 0.5 * bottom]]), np.array([[STAND_HALF_WIDTH_MM] * 2 + [0.5 * bottom]]))
+        column = (np.array([[centre[0], centre[1], 0.5 * bottom]]),
+                  np.array([[STAND_HALF_WIDTH_MM] * 2 + [0.5 * bottom]]))
         self.client.static_body(np.eye(4), None, column, SLIDER_RGBA)
 
     def _build_splitter(self) -> None:

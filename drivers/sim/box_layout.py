@@ -162,7 +162,8 @@ class BoxLayout:
         out = []
         for screen in self.screens:
             behind = -screen.normal  # the camera looks back at the screen, towards the beam
-            out.append(CameraPlacement(screen.centre + self.screen_to_camera * behind, screen.normal.copy(), _Z.copy(), screen))
+            out.append(CameraPlacement(screen.centre + self.screen_to_camera * behind, screen.normal.copy(), _Z.copy(),
+                                       screen))
         return tuple(out)  # type: ignore[return-value]
 
     # -- the enclosure ---------------------------------------------------------------------

@@ -138,7 +138,8 @@ class CrossImager:
             **common,
         )
 
-    def render(self, view: CrossView, rng: np.random.Generator, light: float = 1.0) -> tuple[np.ndarray, CrossTruth | None]:
+    def render(self, view: CrossView, rng: np.random.Generator,
+               light: float = 1.0) -> tuple[np.ndarray, CrossTruth | None]:
         """(image, truth): the mono frame and the renderer's ground truth (None: no cross);
         ``light`` as in :meth:`spec`."""
         image, truth = render_cross(self.spec(view, light), rng)

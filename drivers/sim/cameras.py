@@ -118,4 +118,5 @@ class ScreenCamera:
         r = np.atleast_2d(np.asarray(readings, dtype=float))
         hx, hz = self.half_field_mm
         with np.errstate(invalid="ignore"):
-            return (np.abs(r[:, 0]) <= hx * (1 - 2 * margin_fraction)) & (np.abs(r[:, 1]) <= hz * (1 - 2 * margin_fraction))
+            return ((np.abs(r[:, 0]) <= hx * (1 - 2 * margin_fraction))
+                    & (np.abs(r[:, 1]) <= hz * (1 - 2 * margin_fraction)))

@@ -145,9 +145,11 @@ class CameraSection(StrictModel):
         check_image_size(self.width, self.height)
         low, high = self.exposure_limits_s
         if not 0 < low < high:
-            raise ValueError(f"exposure_limits_s must be [shortest, longest] with 0 < shortest < longest, got {list(self.exposure_limits_s)}")
+            raise ValueError("exposure_limits_s must be [shortest, longest] with 0 < shortest < longest, got "
+                             f"{list(self.exposure_limits_s)}")
         if not low <= self.exposure_s <= high:
-            raise ValueError(f"exposure_s {self.exposure_s:g} s lies outside exposure_limits_s {list(self.exposure_limits_s)}")
+            raise ValueError(f"exposure_s {self.exposure_s:g} s lies outside exposure_limits_s "
+                             f"{list(self.exposure_limits_s)}")
         return self
 
     @property

@@ -210,7 +210,8 @@ class Vibration:
         self._forced.append(burst)
         return burst
 
-    def shake(self, start: float, amplitude_mm: float | None = None, amplitude_mrad: float | None = None) -> Oscillation:
+    def shake(self, start: float, amplitude_mm: float | None = None,
+              amplitude_mrad: float | None = None) -> Oscillation:
         """The floor shakes steadily from ``start`` s (the config's burst size unless given)
         until :meth:`calm`; returns the shake."""
         shake = self._burst(self.rng, start, np.inf,

@@ -326,7 +326,8 @@ def expose(
 
 
 def _expose_compiled(kernels, starts: np.ndarray, rest_poses: np.ndarray, meets: np.ndarray, twist: np.ndarray,
-                     tracer: LaserTracer, cameras: Sequence[ScreenCamera], edge_margin_fraction: float) -> ExposureBatch:
+                     tracer: LaserTracer, cameras: Sequence[ScreenCamera],
+                     edge_margin_fraction: float) -> ExposureBatch:
     """:func:`expose` of shakes ``twist`` (N, F, 16, 6) meeting frames ``meets`` (N, F), its
     elementwise arithmetic in :mod:`drivers.sim._optics_kernels`: the same operations in the same
     order, the products (matrix by vector) and sin, cos, arctan2 still numpy's on the same
@@ -483,7 +484,8 @@ def _standard_readings(kernels, beams, d: np.ndarray, z: np.ndarray, normal: np.
     return out
 
 
-def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int, f: int) -> list[list[tuple[str, str]]]:
+def _blocked(traced: _Beams, blocked_rows, arm: np.ndarray, frame: np.ndarray, n: int,
+             f: int) -> list[list[tuple[str, str]]]:
     """What stopped the beam per arm, frame and camera: at rest, else at the first instant."""
     if traced.blocked_by is None and blocked_rows is None:
         return [[("", "")] * f for _ in range(n)]

@@ -45,14 +45,16 @@ class FaultInjector:
 
     def check_robot(self, command: str) -> None:
         """Raise :class:`ConnectionLostError` if this robot command is to fail."""
-        random_loss = self.config.connection_loss_probability > 0 and self.rng.random() < self.config.connection_loss_probability
+        random_loss = (self.config.connection_loss_probability > 0
+                       and self.rng.random() < self.config.connection_loss_probability)
         if self._connection_losses > 0 or random_loss:
             self._connection_losses = max(self._connection_losses - 1, 0)
             raise ConnectionLostError(f"{command}: connection to the (simulated) controller lost; nothing was done")
 
     def camera_times_out(self, camera: int) -> bool:
         """True if this frame of ``camera`` is to be dropped (the caller raises after the timeout)."""
-        random_drop = self.config.camera_timeout_probability > 0 and self.rng.random() < self.config.camera_timeout_probability
+        random_drop = (self.config.camera_timeout_probability > 0
+                       and self.rng.random() < self.config.camera_timeout_probability)
         if self._camera_drops[camera] > 0 or random_drop:
             self._camera_drops[camera] = max(self._camera_drops[camera] - 1, 0)
             return True

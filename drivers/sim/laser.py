@@ -12,9 +12,10 @@ is traced in two ray batches:
 
 Hit points come from exact ray casts (world frame): PyBullet's triangle-mesh ray casts, or
 the same casts computed in numpy for the box's own parts (:mod:`drivers.sim.ray_caster`,
-when no obstacle is in the cell); they are returned in the box frame, mm, with the beam direction and the cross's arm axes as they
-arrive at each screen (reflected for screen 2), so that the cameras can work out the
-cross angle. Where a screen is not reached, ``blocked_by`` names what stopped the beam.
+when no obstacle is in the cell); they are returned in the box frame, mm, with the beam
+direction and the cross's arm axes as they arrive at each screen (reflected for screen 2), so
+that the cameras can work out the cross angle. Where a screen is not reached, ``blocked_by``
+names what stopped the beam.
 
 Most beams take the *standard path* (:class:`StandardPath`): through the window, onto the
 splitter plate, on to both screens' sheets, nowhere near an edge. That path is decided and
@@ -213,7 +214,8 @@ class StandardPath:
             # distance along it and the reflected beam's x direction.
             across = np.concatenate([window.reshape(4, -1), (q @ u)[None], q[None, :, 2], at1[:, 0::2].T,
                                      at2[None, :, 1] - self.screen2_y, at2[None, :, 2]])
-            positive = np.concatenate([self._half_sizes - np.abs(across), self._outer - o[None, :, 1], -split[None, :, 1],
+            positive = np.concatenate([self._half_sizes - np.abs(across), self._outer - o[None, :, 1],
+                                       -split[None, :, 1],
                                        (split - self.lo).T, (self.hi - split).T, dy[None], t[None], r[None, :, 0]])
             ok = np.logical_and.reduce(positive > 0.0, axis=0) & (t <= MAX_RANGE_MM)
             legs = np.concatenate([split - o, at1 - split, at2 - split]).reshape(3, -1, 3)

@@ -309,7 +309,8 @@ class PyBulletCell(Backend):
             frame.reading = seen.mean + noise if seen.readable else None
         else:
             u, v, angle = self.cameras[c].to_pixels(seen.mean)[0] if seen.visible else (0.0, 0.0, 0.0)
-            view = CrossView(seen.visible, float(u), float(v), float(angle), seen.path_mm, seen.smear_mm, self._transmission)
+            view = CrossView(seen.visible, float(u), float(v), float(angle), seen.path_mm, seen.smear_mm,
+                             self._transmission)
             frame.image, image_truth = self._imagers[c].render(view, rng, exposure / cam_cfg.exposure_s)
             frame.info["image_truth"] = image_truth
         frame.info["in_view"] = seen.in_view
@@ -501,7 +502,8 @@ class PyBulletCell(Backend):
     # -- looking at it --------------------------------------------------------------------------
     @_serialised
     def render(self, width: int | None = None, height: int | None = None, target_mm: np.ndarray | None = None,
-               distance_mm: float | None = None, yaw_deg: float | None = None, pitch_deg: float | None = None) -> np.ndarray:
+               distance_mm: float | None = None, yaw_deg: float | None = None,
+               pitch_deg: float | None = None) -> np.ndarray:
         """RGB view (height, width, 3) uint8 of the cell with the beam drawn in; world frame
         viewpoint from the config's ``view`` unless given."""
         self._check_open()

@@ -224,7 +224,8 @@ def plan_lines(config: CellConfig, robot: RobotModel, lines: Sequence[LineDesign
     box = BoxSpec(distance=config.box.distance_mm, screen2_y=config.box.screen_separation_mm)
     plans = []
     for line in lines:
-        plan = LinePlan(q0, points=line.points, spacing=line.spacing_mm, rolls_deg=line.rolls_deg, off_line=line.off_line)
+        plan = LinePlan(q0, points=line.points, spacing=line.spacing_mm, rolls_deg=line.rolls_deg,
+                        off_line=line.off_line)
         plan = plan.with_planned_branches(robot, box, noise, line.parameter_names())
         for roll in plan.rolls_deg:
             for point in range(plan.n_poses):
@@ -248,20 +249,20 @@ def placement_problem(
 ) -> str:
     """Why the box placement of ``config`` is unusable (``"reason: details"``), or "" if every line plans.
 
-    ``robot``: the cell's controller model (:func:`~drivers.sim.cell_config.controller_robot`); ``true_robot``: its true arm,
-    which the box is aligned to. Checked: the nominal pose and the box (:class:`RandomCellLimits`),
-    then every roll of every line: it must have an IK branch that reaches all its points
-    (:meth:`LinePlan.branch_candidates`, the branches the campaign chooses among); EVERY such
-    branch, with every J4/J6 turn the campaign may give it (``line_plan._nearest_turns``), must
-    keep every point inside ``limits``, and at least one must put the true beam on the screens
-    at the roll's nominal pose. If every branch does, whichever branches
-    :meth:`LinePlan.with_planned_branches` picks for identifiability, the campaign's plan passes,
-    and that choice (seconds to tens of seconds with four branches a roll) is not run. If only
-    some do (an arm configuration that turns errors of ~0.3° into a spot far off centre, e.g.
-    the flipped wrist with a large dtheta5), or the lines have poses off the line (whose poses
-    depend on the choice), the campaign's own plan (:func:`plan_lines`) is made and checked
-    pose by pose and spot by spot; with ``choose_branches`` False such a placement is refused
-    with :data:`NEEDS_CHOICE` instead.
+    ``robot``: the cell's controller model (:func:`~drivers.sim.cell_config.controller_robot`);
+    ``true_robot``: its true arm, which the box is aligned to. Checked: the nominal pose and the
+    box (:class:`RandomCellLimits`), then every roll of every line: it must have an IK branch
+    that reaches all its points (:meth:`LinePlan.branch_candidates`, the branches the campaign
+    chooses among); EVERY such branch, with every J4/J6 turn the campaign may give it
+    (``line_plan._nearest_turns``), must keep every point inside ``limits``, and at least one
+    must put the true beam on the screens at the roll's nominal pose. If every branch does,
+    whichever branches :meth:`LinePlan.with_planned_branches` picks for identifiability, the
+    campaign's plan passes, and that choice (seconds to tens of seconds with four branches a
+    roll) is not run. If only some do (an arm configuration that turns errors of ~0.3° into a
+    spot far off centre, e.g. the flipped wrist with a large dtheta5), or the lines have poses
+    off the line (whose poses depend on the choice), the campaign's own plan
+    (:func:`plan_lines`) is made and checked pose by pose and spot by spot; with
+    ``choose_branches`` False such a placement is refused with :data:`NEEDS_CHOICE` instead.
     """
     q0 = np.radians(_nominal_joints_deg(config))
     height = config.base_height_mm

@@ -84,7 +84,8 @@ def load_target(name_or_path: str | Path = DEFAULT_TARGET) -> ChessboardTarget:
         return SHIPPED_TARGETS[str(name_or_path)]
     path = Path(name_or_path)
     if not path.suffix:
-        raise ValueError(f"unknown target {str(name_or_path)!r}; shipped: {', '.join(SHIPPED_TARGETS)} (or a YAML path)")
+        raise ValueError(f"unknown target {str(name_or_path)!r}; shipped: "
+                         f"{', '.join(SHIPPED_TARGETS)} (or a YAML path)")
     try:
         data = yaml.safe_load(path.read_text())
         target = ChessboardTarget(str(data["name"]), (int(data["squares"][0]), int(data["squares"][1])),
@@ -93,7 +94,8 @@ def load_target(name_or_path: str | Path = DEFAULT_TARGET) -> ChessboardTarget:
     except OSError as exc:
         raise ValueError(f"{path}: cannot read the target file ({exc.strerror or exc})") from None
     except (KeyError, TypeError, ValueError, IndexError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: not a chessboard target (needs name, squares, square_mm, margin_mm): {exc}") from None
+        raise ValueError(f"{path}: not a chessboard target (needs name, squares, "
+                         f"square_mm, margin_mm): {exc}") from None
     if min(target.squares) < 3 or not target.square_mm > 0 or target.margin_mm < 0:
         raise ValueError(f"{path}: squares must be >= 3 each and square_mm > 0")
     return target

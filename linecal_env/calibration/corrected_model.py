@@ -58,7 +58,8 @@ class CorrectedRobot:
             std = "-" if not math.isfinite(c.std) else f"{c.std:.5f}"
             note = f"  ({c.note})" if c.note else ""
             lines.append(
-                f"{c.name:<10} {c.before:>10.5f} {c.change:>10.5f} {c.after:>10.5f} {std:>9} {c.unit:<4}  {c.status}{note}"
+                f"{c.name:<10} {c.before:>10.5f} {c.change:>10.5f} {c.after:>10.5f} {std:>9} "
+                f"{c.unit:<4}  {c.status}{note}"
             )
         rest = [c.name for c in self.changes if c.status == NOT_ESTIMATED]
         if rest:

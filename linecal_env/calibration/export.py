@@ -41,7 +41,8 @@ class ExportBundle:
         write_files_atomically(dict(self.files))
 
 
-def build_export(config: RobotConfig, identified: IdentifiedParameters, out_dir: Path, created: str | None = None) -> ExportBundle:
+def build_export(config: RobotConfig, identified: IdentifiedParameters, out_dir: Path,
+                 created: str | None = None) -> ExportBundle:
     """Build (not write) the export of ``identified`` applied to the robot of ``config``."""
     robot = config.to_model()
     corrected = correct_robot(robot, identified)

@@ -135,7 +135,8 @@ class JointZeroCorrections:
         return "\n".join(lines)
 
     def to_csv(self) -> str:
-        """CSV text: ``#`` comment lines, then axis, correction_deg, std_deg, pulses, std_pulses, status, parameters, note."""
+        """CSV text: ``#`` comment lines, then axis, correction_deg, std_deg, pulses, std_pulses,
+        status, parameters, note."""
         out = io.StringIO()
         out.write(f"# joint-zero corrections of {self.robot}: add correction_deg to the angle the controller reports\n")
         out.write("# (pulses: add to the reported count, i.e. a stored zero-position count decreases by it)\n")
@@ -183,10 +184,12 @@ def joint_zero_corrections(corrected: CorrectedRobot) -> JointZeroCorrections:
             status = HELD if HELD in statuses else NOT_ESTIMATED
             std = math.nan
         notes = [
-            corrected.change(n).note for n in involved if corrected.change(n).status == IDENTIFIED and corrected.change(n).note
+            corrected.change(n).note for n in involved if corrected.change(n).status == IDENTIFIED
+            and corrected.change(n).note
         ]
         if status == PARTLY:
-            notes.append("uses " + ", ".join(n for n in involved if corrected.change(n).status != IDENTIFIED) + " unchanged")
+            notes.append("uses " + ", ".join(n for n in involved if corrected.change(n).status != IDENTIFIED)
+                         + " unchanged")
         if status in (HELD, NOT_ESTIMATED):
             notes.append("unchanged: " + ", ".join(involved) + f" {status}")
         aliased = {h: c for n in involved if corrected.change(n).status == IDENTIFIED

@@ -283,7 +283,8 @@ def accuracy_from_json(doc: dict[str, Any]) -> PredictedAccuracy:
         distance_mm=f("relative_distance_mm_rms"), rotation_deg=f("relative_rotation_deg_rms"),
         poses=int(doc.get("poses") or 0), pairs=int(doc.get("pairs") or 0), seed=int(doc.get("seed") or 0),
         parameters=tuple(doc.get("parameters") or ()),
-        correction_distance_mm=f("correction_distance_mm_rms"), correction_rotation_deg=f("correction_rotation_deg_rms"),
+        correction_distance_mm=f("correction_distance_mm_rms"),
+        correction_rotation_deg=f("correction_rotation_deg_rms"),
         considered=tuple(doc.get("considered") or ()), distance_noise_mm=f("relative_distance_mm_rms_noise_only"),
         absolute_position_mm=f("absolute_position_mm_rms"), absolute_orientation_deg=f("absolute_orientation_deg_rms"),
         joint_zero_only_distance_mm=f("joint_zero_only_distance_mm_rms"), held_cost_mm=costs("held_cost_mm_rms"),
@@ -330,7 +331,8 @@ def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
                           f"than its own uncertainty ({sigma:.3f} mm) would"))
     if isinstance(noise, (int, float)) and noise**2 < 0.5 * total**2:
         top = ", ".join(f"{n} {v:.2f} mm" for n, v in largest_unseen(acc, 4))
-        out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly what the night could not see "
+        out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly what the "
+                          "night could not see "
                           f"({top}; assumed priors, not measured; the data alone would give {noise:.3f} mm): estimate "
                           "them (poses off the line, identification.params) or state their priors "
                           "(identification.priors) from a measurement"))
@@ -575,7 +577,8 @@ class NightOutcome:
                 estimates=dict(doc.get("estimates") or {}),
                 robot_name=robot.get("name"),
                 robot_source=str(robot.get("source", "")),
-                joint_zero=None if block.get("joint_zero") is None else JointZeroCorrections.from_json(block["joint_zero"]),
+                joint_zero=(None if block.get("joint_zero") is None
+                            else JointZeroCorrections.from_json(block["joint_zero"])),
                 accuracy=None if not isinstance(acc, dict) else accuracy_from_json(acc),
                 weak=tuple(block.get("weak") or ()),
                 held={str(k): str(v) for k, v in (block.get("held") or {}).items()},

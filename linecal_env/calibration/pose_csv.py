@@ -69,7 +69,8 @@ def read_pose_csv(path: str | Path) -> PoseTable:
 def parse_pose_csv(text: str, name: str = "<csv>") -> PoseTable:
     """Parse the text of a pose CSV (see the module docstring); ``name`` is used in messages."""
     text = text.removeprefix("\ufeff")  # Excel's "CSV UTF-8" byte-order mark
-    rows = [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip() and not line.lstrip().startswith("#")]
+    rows = [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip()
+            and not line.lstrip().startswith("#")]
     if len(rows) > MAX_POSES + 1:
         raise PoseFileError(f"{name}: {len(rows) - 1} poses is more than the limit of {MAX_POSES} per file; split it")
     if not rows:
@@ -134,7 +135,8 @@ def compensation_csv(table: PoseTable, result: Compensation) -> str:
         + ["correction_mm", "correction_deg", "note"]
     )
     target_poses = _display_pose(matrix_to_pose(result.targets))
-    command_poses = _display_pose(matrix_to_pose(np.where(np.isfinite(result.commanded), result.commanded, result.targets)))
+    command_poses = _display_pose(matrix_to_pose(np.where(np.isfinite(result.commanded), result.commanded,
+                                                          result.targets)))
     moved_mm, turned_rad = result.correction()
     for i, name in enumerate(table.names):
         ok = bool(result.reachable[i])

@@ -263,7 +263,8 @@ def planned_accuracy(robot: RobotModel, plan: PlanResult, n_poses: int = DEFAULT
         values=np.zeros(len(plan.names)), std=np.sqrt(np.clip(np.diag(total), 0.0, None)),
         correlation=correlation_matrix(total), considered=c.names,
         prior_std=np.asarray(c.prior_std, dtype=float), sensitivity=np.asarray(c.sensitivity, dtype=float),
-        noise_std=np.asarray(plan.predicted_std, dtype=float), noise_correlation=correlation_matrix(plan.noise_covariance))
+        noise_std=np.asarray(plan.predicted_std, dtype=float),
+        noise_correlation=correlation_matrix(plan.noise_covariance))
     return predicted_accuracy(robot, identified, n_poses, seed)
 
 

@@ -90,7 +90,8 @@ class CampaignInfo:
         aborted sets are named after it (``; rejected by the per-set χ² test, left out: set 2``)."""
         planned = ("until the window closed" if self.sets_planned is None
                    else f"{len(self.finished)} of {self.sets_planned} planned")
-        rejected = (f"; rejected by the per-set χ² test, left out: {_plural('set', self.rejected)} {_ids(self.rejected)}"
+        rejected = (f"; rejected by the per-set χ² test, left out: {_plural('set', self.rejected)} "
+                    f"{_ids(self.rejected)}"
                     if self.rejected else "")
         aborted = f"; aborted, left out: {_ids(self.aborted)}" if self.aborted else ""
         return (f"campaign {self.name}: {_plural('set', self.sets)} {_ids(self.sets) or 'none'} ({planned}), "
@@ -280,7 +281,8 @@ def load_result_json_text(text: str, source: str) -> IdentifiedParameters:
             f"(the one holding {RESULT_FILE}, which linecal run writes after every set) or its {RESULT_FILE}"
         )
     if not isinstance(estimates, dict):
-        raise ResultFileError(f"{source}: estimates: missing or not an object (is this a `linecal identify --json` file?)")
+        raise ResultFileError(f"{source}: estimates: missing or not an object (is this a `linecal "
+                              "identify --json` file?)")
     if not estimates:
         raise ResultFileError(
             f"{source}: estimates: empty, so there is nothing to apply; re-run linecal identify with data that "
@@ -423,7 +425,8 @@ def load_result(path: str | Path) -> LoadedResult:
             f"`linecal run` command again, or give {result_path} to use the sets done so far"
         )
     robot_file = result_path.parent / ROBOT_FILE
-    return LoadedResult(identified, result_path, robot_file if info is not None and robot_file.is_file() else None, folder)
+    return LoadedResult(identified, result_path, robot_file if info is not None and robot_file.is_file() else None,
+                        folder)
 
 
 def _nesting(text: str) -> int:
@@ -457,7 +460,8 @@ def _correlation(block: Any, names: tuple[str, ...], source: str) -> np.ndarray:
     np.fill_diagonal(out, 1.0)
     if block is None:
         return out
-    if not isinstance(block, dict) or not isinstance(block.get("names"), list) or not isinstance(block.get("matrix"), list):
+    if (not isinstance(block, dict) or not isinstance(block.get("names"), list)
+            or not isinstance(block.get("matrix"), list)):
         raise ResultFileError(f"{source}: correlation: expected {{'names': [...], 'matrix': [[...]]}}")
     file_names = [str(n) for n in block["names"]]
     matrix = block["matrix"]

@@ -50,7 +50,8 @@ def calibration_record(corrected: CorrectedRobot, result_file: str, created: str
     )
 
 
-def corrected_config(start: RobotConfig, corrected: CorrectedRobot, result_file: str, created: str | None = None) -> RobotConfig:
+def corrected_config(start: RobotConfig, corrected: CorrectedRobot, result_file: str,
+                     created: str | None = None) -> RobotConfig:
     """``start`` (the config the identification used) with the corrected errors and the record."""
     record = calibration_record(corrected, result_file, created)
     errors = corrected.model.errors.to_config(nonzero_only=True) if corrected.model.errors else {}
@@ -61,7 +62,8 @@ def corrected_config(start: RobotConfig, corrected: CorrectedRobot, result_file:
     return start.model_copy(update={"errors": errors, "calibration": record, "source": source})
 
 
-def corrected_robot_yaml(start: RobotConfig, corrected: CorrectedRobot, result_file: str, created: str | None = None) -> str:
+def corrected_robot_yaml(start: RobotConfig, corrected: CorrectedRobot, result_file: str,
+                         created: str | None = None) -> str:
     """The YAML text of :func:`corrected_config`, checked to reload into the corrected model."""
     config = corrected_config(start, corrected, result_file, created)
     data = config.model_dump(mode="json", exclude_none=True)

@@ -40,9 +40,11 @@ PERFECT = "perfect model (simulator truth)"
 MAX_DRAWS_PER_POSE = 50
 
 FIGURE_MEANINGS = {
-    "absolute_position_mm": "absolute: tool position vs target in the robot base frame (includes the base-frame error a line constraint cannot see)",
+    "absolute_position_mm": "absolute: tool position vs target in the robot base frame (includes the base-frame error "
+                            "a line constraint cannot see)",
     "absolute_orientation_deg": "absolute: tool orientation vs target in the base frame",
-    "registered_position_mm": "absolute after a best-fit rigid base transform (a laser tracker registered to the robot)",
+    "registered_position_mm": "absolute after a best-fit rigid base transform (a laser tracker "
+                              "registered to the robot)",
     "relative_distance_mm": "relative: error of the distance between pose pairs (ballbar / tracker), base-frame free",
     "relative_rotation_deg": "relative: error of the rotation between pose pairs, base-frame free",
 }
@@ -92,7 +94,8 @@ class ValidationReport:
             f"{self.description}" if self.description else "accuracy on random poses",
             f"{self.used} poses ({self.unreachable} of {self.requested} drawn left out: unreachable after correction), "
             f"{self.pairs} pose pairs, seed {self.seed}",
-            f"{'figure':<26} {'stat':<5} " + " ".join(f"{lab.split(' (')[0]:>14}" for lab in labels) + f" {'reduction':>10}",
+            f"{'figure':<26} {'stat':<5} " + " ".join(f"{lab.split(' (')[0]:>14}" for lab in labels)
+            + f" {'reduction':>10}",
         ]
         for figure in FIGURE_MEANINGS:
             for stat in ("mean", "rms", "max"):
@@ -122,7 +125,8 @@ class ValidationReport:
         }
 
 
-def sample_workspace(robot: RobotModel, n: int, rng: np.random.Generator, sampling: WorkspaceSampling | None = None) -> np.ndarray:
+def sample_workspace(robot: RobotModel, n: int, rng: np.random.Generator,
+                     sampling: WorkspaceSampling | None = None) -> np.ndarray:
     """``n`` controller configurations (n, 6) rad inside ``robot``'s limits (see :class:`WorkspaceSampling`)."""
     sampling = sampling or WorkspaceSampling()
     if n < 2:
@@ -130,7 +134,8 @@ def sample_workspace(robot: RobotModel, n: int, rng: np.random.Generator, sampli
     lo = np.maximum(robot.joint_limits[:, 0], -sampling.max_turn) + sampling.joint_margin
     hi = np.minimum(robot.joint_limits[:, 1], sampling.max_turn) - sampling.joint_margin
     if np.any(lo >= hi):
-        raise ValueError(f"{robot.name}: the joint ranges are too small for a {np.degrees(sampling.joint_margin):.1f} deg margin")
+        raise ValueError(f"{robot.name}: the joint ranges are too small for a "
+                         f"{np.degrees(sampling.joint_margin):.1f} deg margin")
     accepted: list[np.ndarray] = []
     count = 0
     for _ in range(MAX_DRAWS_PER_POSE):
@@ -140,7 +145,8 @@ def sample_workspace(robot: RobotModel, n: int, rng: np.random.Generator, sampli
         count += len(q)
         if count >= n:
             return np.concatenate(accepted)[:n]
-    raise ValueError(f"{robot.name}: fewer than {n} usable poses in {MAX_DRAWS_PER_POSE * 2 * n} draws (floor too high?)")
+    raise ValueError(f"{robot.name}: fewer than {n} usable poses in {MAX_DRAWS_PER_POSE * 2 * n} "
+                     "draws (floor too high?)")
 
 
 def _usable(robot: RobotModel, q: np.ndarray, sampling: WorkspaceSampling) -> np.ndarray:
@@ -175,10 +181,12 @@ def validate_accuracy(
         if perfect is None:
             raise ValueError("a TCP teach needs the true arm (perfect)")
         teach = teach_joints(perfect, q_nominal)
-        taught = {label: model.with_tool(taught_tool(model, teach)) for label, model in ((BEFORE, nominal), (AFTER, corrected))}
+        taught = {label: model.with_tool(taught_tool(model, teach))
+                  for label, model in ((BEFORE, nominal), (AFTER, corrected))}
         before = compensate(targets, nominal, taught[BEFORE], hints=q_nominal)
         before_joints, keep = before.joints, before.reachable
-        moved = {label.split(" (")[0]: np.linalg.norm(m.tool[:3, 3] - nominal.tool[:3, 3]) for label, m in taught.items()}
+        moved = {label.split(" (")[0]: np.linalg.norm(m.tool[:3, 3] - nominal.tool[:3, 3])
+                 for label, m in taught.items()}
         notes.append(f"TCP taught on the true arm ({len(teach)} orientations at one point, the controllers' 4-point "
                      "method; dd6 and the tool's own length go into it): it moved the tool "
                      + ", ".join(f"{k} {v:.3f} mm" for k, v in moved.items()))

@@ -149,10 +149,6 @@ class ConstraintModel:
     def n_nuisance(self) -> int:
         return NUISANCE_PER_GROUP * self.data.n_groups + self.n_scale
 
-    @property
-    def n_residuals(self) -> int:
-        return RESIDUALS_PER_POSE * self.data.n_poses + self.n_scale
-
     def camera_scales(self, nuisance: np.ndarray) -> np.ndarray:
         """Relative scale errors (ε1, ε2) of the two cameras in a nuisance vector."""
         eps = np.asarray(nuisance, dtype=float)[NUISANCE_PER_GROUP * self.data.n_groups:]
@@ -411,4 +407,5 @@ class ConstraintModel:
         laser = model.laser_pose(self.data.joints)
         frames = self.nuisance_frames(np.zeros(self.n_nuisance))
         along = self.nominal_along(invert_transform(frames[self._group]) @ laser)
-        return np.einsum("nik,njk->nij", self._twist_sensitivity(laser, frames, along), joint_twists(model, self.data.joints))
+        return np.einsum("nik,njk->nij", self._twist_sensitivity(laser, frames, along),
+                         joint_twists(model, self.data.joints))

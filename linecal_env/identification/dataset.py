@@ -24,9 +24,10 @@ needs readings. The optional block ``nominal_x1, nominal_z1, nominal_x2, nominal
 each row its group's *absolute* nominal reading — where that group's line crosses the screens,
 which says how obliquely it meets them (:attr:`DataSet.nominal_readings`); empty cells: unknown.
 Column names are case-insensitive; unknown columns are ignored, a column given twice is an error.
-Files with readings must give ``# box_distance_mm`` (the readings mean nothing without it); a missing ``# screen2_y_mm`` takes the shipped box's 150 mm, with a note. ``# joint_units: deg`` (default) or ``rad`` says what the
-joint columns hold; data whose every angle is within ±2π (radians, by the look of it) are refused
-unless the file says ``# joint_units: deg``.
+Files with readings must give ``# box_distance_mm`` (the readings mean nothing without it); a
+missing ``# screen2_y_mm`` takes the shipped box's 150 mm, with a note. ``# joint_units: deg``
+(default) or ``rad`` says what the joint columns hold; data whose every angle is within ±2π
+(radians, by the look of it) are refused unless the file says ``# joint_units: deg``.
 
 Limits checked before parsing: :data:`MAX_CSV_BYTES` per file, :data:`MAX_CSV_ROWS` data rows.
 A UTF-8 byte-order mark (Excel's "CSV UTF-8") is dropped with a note in :attr:`DataSet.notes`.
@@ -166,7 +167,8 @@ class DataSet:
             lacking = off & ~self._rows_with_readings(n)
             if lacking.any():
                 raise DataSetError(
-                    f"pose {int(np.argmax(lacking))}: off the line (target {targets[int(np.argmax(lacking))].tolist()} mm) "
+                    f"pose {int(np.argmax(lacking))}: off the line (target "
+                    f"{targets[int(np.argmax(lacking))].tolist()} mm) "
                     "but without readings; an off-line pose is measured by its readings"
                 )
             object.__setattr__(self, "targets", targets if off.any() else None)
@@ -375,7 +377,8 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
         columns[h] = i
     for col in JOINT_COLUMNS:
         if col not in columns:
-            raise DataSetError(f"{name}: row {header_line}, column '{col}': missing from the header ({','.join(header)})")
+            raise DataSetError(f"{name}: row {header_line}, column '{col}': missing from the header "
+                               f"({','.join(header)})")
     present_readings = _all_or_none(READING_COLUMNS, "readings", columns, name, header_line)
     present_targets = _all_or_none(TARGET_COLUMNS, "targets", columns, name, header_line)
     present_nominals = _all_or_none(NOMINAL_COLUMNS, "nominal readings", columns, name, header_line)

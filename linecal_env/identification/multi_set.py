@@ -101,8 +101,9 @@ class SetEstimate:
             {n: float(s) for n, s in zip(result.names, std)},
             "" if result.converged else f"fit did not converge: {result.message}",
             result.covariance() if square else np.diag(std**2),
-            *(() if c is None else (c.names, np.asarray(c.prior_std, dtype=float), np.asarray(c.sensitivity, dtype=float),
-                                    result.noise_covariance())),
+            *(() if c is None
+              else (c.names, np.asarray(c.prior_std, dtype=float), np.asarray(c.sensitivity, dtype=float),
+                    result.noise_covariance())),
         )
 
     @classmethod
@@ -210,7 +211,8 @@ class ConsistencyTest:
 
     def describe(self, false_rejection: float | None = None) -> str:
         others = ", ".join(str(k) for k in self.others)
-        cmp = "" if false_rejection is None else (" < " if self.fails(false_rejection) else " ≥ ") + f"{false_rejection:g}"
+        cmp = ("" if false_rejection is None
+               else (" < " if self.fails(false_rejection) else " ≥ ") + f"{false_rejection:g}")
         worst = "; ".join(g.describe() for g in self.gaps[:GAPS_IN_REASON])
         text = (
             f"χ² = {self.chi2:.1f} for {self.dof} dof (p = {self.p_value:.2g}{cmp}) against the joint fit of "
@@ -274,10 +276,12 @@ def consistency_test(
     ]
     gaps.sort(key=lambda g: -abs(g.z))
     log_p = float(stats.chi2.logsf(chi2, dof)) if dof > 0 else 0.0
-    return ConsistencyTest(own.set_id, tuple(others_ids), chi2, dof, math.exp(log_p), log_p, tuple(gaps), round_no, note)
+    return ConsistencyTest(own.set_id, tuple(others_ids), chi2, dof, math.exp(log_p), log_p, tuple(gaps), round_no,
+                           note)
 
 
-def weighted_combination(estimates: Sequence[SetEstimate], names: Sequence[str] | None = None, set_id: int = -1) -> SetEstimate:
+def weighted_combination(estimates: Sequence[SetEstimate], names: Sequence[str] | None = None,
+                         set_id: int = -1) -> SetEstimate:
     """Covariance-weighted mean of ``estimates`` on the parameters all of them estimate.
 
     The linearised joint fit: ``x = (Σ W_k)⁻¹ Σ W_k x_k`` with ``W_k = Σ_k⁺``, covariance
@@ -296,7 +300,8 @@ def weighted_combination(estimates: Sequence[SetEstimate], names: Sequence[str] 
         vec += W @ np.array([e.values[n] for n in common])
     cov = np.linalg.pinv(info, rcond=_EIG_RTOL, hermitian=True)
     x = cov @ vec
-    return SetEstimate(set_id, dict(zip(common, x)), dict(zip(common, np.sqrt(np.clip(np.diag(cov), 0, None)))), "", cov)
+    return SetEstimate(set_id, dict(zip(common, x)), dict(zip(common, np.sqrt(np.clip(np.diag(cov), 0, None)))), "",
+                       cov)
 
 
 @dataclass(frozen=True)
@@ -400,7 +405,8 @@ class MultiSetResult:
         ]
         for k, n in enumerate(self.names):
             vals = [display_value(n, float(a[k])) for a in (self.mean, self.std, self.spread, self.set_std)]
-            lines.append(f"{n:<10} {vals[0]:>10.4f} {vals[1]:>9.4f} {vals[2]:>9.4f} {vals[3]:>9.4f} {parameter_unit(n)}")
+            lines.append(f"{n:<10} {vals[0]:>10.4f} {vals[1]:>9.4f} {vals[2]:>9.4f} "
+                         f"{vals[3]:>9.4f} {parameter_unit(n)}")
         for set_id, t in sorted(self.tests.items()):
             if set_id not in self.rejected:
                 lines.append(f"set {set_id} consistent: χ² = {t.chi2:.1f} for {t.dof} dof, p = {t.p_value:.2g}")
@@ -462,7 +468,8 @@ def _leave_one_out(
 
 
 def _describe_spread(names: Sequence[str], accepted: Sequence[SetEstimate]) -> dict[str, np.ndarray]:
-    stats_: dict[str, list[float]] = {k: [] for k in ("sample_mean", "spread", "median", "robust_std", "set_std", "counts")}
+    stats_: dict[str, list[float]] = {k: [] for k in ("sample_mean", "spread", "median", "robust_std", "set_std",
+                                                      "counts")}
     for n in names:
         x = np.array([s.values[n] for s in accepted if n in s.values])
         sd = np.array([s.std[n] for s in accepted if n in s.std])

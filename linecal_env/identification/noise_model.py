@@ -226,7 +226,8 @@ class NoiseModel:
     def to_config(self) -> dict[str, Any]:
         """In config units (mm, degrees, ppm); ``joint_deg`` a number or a list of six."""
         joint = (
-            [math.degrees(v) for v in self.joint_rad] if isinstance(self.joint_rad, tuple) else math.degrees(self.joint_rad)
+            [math.degrees(v) for v in self.joint_rad] if isinstance(self.joint_rad, tuple)
+            else math.degrees(self.joint_rad)
         )
         return {
             "screen_mm": self.screen_mm,

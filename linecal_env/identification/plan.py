@@ -106,12 +106,14 @@ class PlanResult:
         off = f" ({self.n_off_line} off the line)" if self.n_off_line else ""
         scale = {True: "; the length scale is seen", False: "; the length scale is not seen (a line has no scale)",
                  None: ""}[self.scale_seen]
-        return f"condition number {self.condition_number:.4g}; {self.n_poses} poses{off} in {self.n_groups} group(s){scale}"
+        return (f"condition number {self.condition_number:.4g}; {self.n_poses} poses{off} in "
+                f"{self.n_groups} group(s){scale}")
 
     def display_std(self, name: str) -> str:
         """``"0.01234"`` (deg or mm), ``"held"``, or ``"-"`` for a parameter not asked for."""
         if name in self.names:
-            return f"{display_value(name, self.std_of(name)):.5f}" + (" weak" if self.status(name) == STATUS_WEAK else "")
+            return (f"{display_value(name, self.std_of(name)):.5f}"
+                    + (" weak" if self.status(name) == STATUS_WEAK else ""))
         return "held" if name in self.held else "-"
 
     def to_json(self) -> dict[str, Any]:

@@ -112,7 +112,8 @@ class ParameterPriors:
                     check_parameter_names([key])
                 except ValueError:
                     raise ValueError(
-                        f"prior {key!r}: not a prior class ({', '.join(DEFAULT_CLASS_STD)}, backlash_deg) nor a parameter name "
+                        f"prior {key!r}: not a prior class ({', '.join(DEFAULT_CLASS_STD)}, backlash_deg) "
+                        "nor a parameter name "
                         "(dtheta2, dd6, laser_rz, ...)"
                     ) from None
                 overrides[key] = float(value)

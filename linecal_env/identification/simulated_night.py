@@ -115,7 +115,8 @@ def simulate_night(
 
     ``robot``: the controller's model (plans the poses); ``true_robot``: the arm; ``box``: the
     box as placed (base frame), ``spec`` what the campaign records of it (distance from the
-    nominal laser origin to screen 1, screen separation; mm). Raises :class:`UnreachableLineError` if a pose is out of reach.
+    nominal laser origin to screen 1, screen separation; mm). Raises
+    :class:`UnreachableLineError` if a pose is out of reach.
     """
     plan = design.line_plan()
     off = [] if design.off_line is None else design.off_line.poses(design.points)

@@ -203,7 +203,8 @@ _Changed = tuple[np.ndarray, np.ndarray, np.ndarray]
 _NOTHING_CHANGED: _Changed = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
 
 
-def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def _band_pixels(seg: _LineSegment, half_width: float, width: int,
+                 height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Pixels within ``half_width`` (px, across) of a segment: ``rows``, ``cols`` (int64,
     broadcastable to one 2-D shape) and ``inside`` (bool of that shape; None: all inside).
 
@@ -240,7 +241,8 @@ def _band_pixels(seg: _LineSegment, half_width: float, width: int, height: int) 
 
 
 def _speckle_modulation(
-    along: np.ndarray, across: np.ndarray, s_range: tuple[float, float], d_half: float, spec: CrossImageSpec, rng: np.random.Generator
+    along: np.ndarray, across: np.ndarray, s_range: tuple[float, float], d_half: float, spec: CrossImageSpec,
+    rng: np.random.Generator
 ) -> np.ndarray:
     """Multiplicative dot pattern (mean 1) sampled at line coordinates ``along``, ``across`` (px).
 
@@ -266,7 +268,8 @@ def _speckle_modulation(
     for k, (offset, w_s, w_d) in enumerate(((0, gs, gd), (stride, fs, gd), (1, gs, fd), (stride + 1, fs, fd))):
         np.add(base, offset, out=flat[k * n_dots : (k + 1) * n_dots])
         np.multiply(w_s, w_d, out=weights[k * n_dots : (k + 1) * n_dots])
-    grid = np.bincount(flat, weights, minlength=(n_s + 1) * stride).reshape(n_s + 1, stride)[:n_s, :n_d].astype(np.float32)
+    grid = (np.bincount(flat, weights, minlength=(n_s + 1) * stride)
+            .reshape(n_s + 1, stride)[:n_s, :n_d].astype(np.float32))
     sigma = math.sqrt(spec.speckle_dot_sigma_px**2 + spec.blur_sigma_px**2)
     grid = cv2.GaussianBlur(grid, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
     grid *= np.float32(1.0 / density)
@@ -290,7 +293,8 @@ def _soft_ends(along: np.ndarray, seg: _LineSegment) -> np.ndarray:
     ends = np.ones_like(along)
     flat_along, flat_ends = along.reshape(-1), ends.reshape(-1)
     reach = _ERFC_FLAT / float(scale)
-    for near, sign, end in ((along > f32(seg.s_end - reach), 1, seg.s_end), (along < f32(seg.s_start + reach), -1, seg.s_start)):
+    for near, sign, end in ((along > f32(seg.s_end - reach), 1, seg.s_end),
+                            (along < f32(seg.s_start + reach), -1, seg.s_start)):
         index = np.flatnonzero(near)
         flat_ends[index] *= f32(0.5) * erfc((flat_along[index] - f32(end)) * scale * f32(sign))
     return ends
@@ -313,7 +317,8 @@ def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec,
     along = du * c - dv * s
     across = du * s + dv * c - f32(seg.lateral_offset)
     abs_along = np.abs(along)
-    sigma = _effective_sigma(f32(seg.line_sigma) + f32(seg.sigma_slope) * abs_along, spec.blur_sigma_px).astype(f32, copy=False)
+    sigma = _effective_sigma(f32(seg.line_sigma) + f32(seg.sigma_slope) * abs_along,
+                             spec.blur_sigma_px).astype(f32, copy=False)
     # Power per unit length is kept as the line widens, so the peak drops as 1/sigma.
     amplitude = f32(seg.peak_e * seg.sigma_at_centre) / sigma
     amplitude *= 1.0 - f32(seg.falloff) * np.square(np.minimum(abs_along * f32(1.0 / seg.falloff_length), f32(1.0)))
@@ -327,7 +332,8 @@ def _add_segment(electrons: np.ndarray, seg: _LineSegment, spec: CrossImageSpec,
         s_range = (seg.s_start - 4 * seg.softness, seg.s_end + 4 * seg.softness)
         value *= _speckle_modulation(along, across, s_range, half_width, spec, rng)
     if inside is not None:
-        rows, cols, value = np.broadcast_to(rows, inside.shape)[inside], np.broadcast_to(cols, inside.shape)[inside], value[inside]
+        rows, cols, value = (np.broadcast_to(rows, inside.shape)[inside], np.broadcast_to(cols, inside.shape)[inside],
+                             value[inside])
     flat_index = rows * width + cols
     electrons.reshape(-1)[flat_index] += value
     return flat_index, rows, cols
@@ -427,9 +433,11 @@ class _AmbientField:
         half_diag = 0.5 * math.hypot(spec.width, spec.height)
         slope = spec.ambient_gradient_fraction * spec.full_well_e / half_diag
         # Separable: a column term plus a row term (gradient direction as displayed, v down).
-        col_term = spec.ambient_fraction * spec.full_well_e + slope * math.cos(psi) * (np.arange(spec.width) - (spec.width - 1) / 2)
+        col_term = (spec.ambient_fraction * spec.full_well_e
+                    + slope * math.cos(psi) * (np.arange(spec.width) - (spec.width - 1) / 2))
         row_term = -slope * math.sin(psi) * (np.arange(spec.height) - (spec.height - 1) / 2)
-        self.key, self.row_term, self.col_term = self.key_of(spec), row_term.astype(np.float32), col_term.astype(np.float32)
+        self.key, self.row_term, self.col_term = (self.key_of(spec), row_term.astype(np.float32),
+                                                  col_term.astype(np.float32))
         np.add(self.row_term[:, None], self.col_term[None, :], out=self.electrons)
         self.std_read_noise_e = None
 

@@ -65,7 +65,8 @@ def _import_attribute(spec: str, where: str) -> object:
                 f"{where}: no module named {missing!r}; install the package that provides it, or put its folder "
                 f"on PYTHONPATH"
             ) from None
-        raise PolicySpecError(f"{where}: importing {module_name} failed: it needs the missing module {missing!r}") from None
+        raise PolicySpecError(f"{where}: importing {module_name} failed: it needs the "
+                              f"missing module {missing!r}") from None
     except Exception as exc:  # any error in someone else's module is bad input here
         raise PolicySpecError(f"{where}: importing {module_name} failed: {type(exc).__name__}: {exc}") from None
     obj: object = module
@@ -108,7 +109,8 @@ def build_policy(factory: Callable[[], object], where: str) -> AdjustmentPolicy:
     except PolicySpecError:
         raise
     except Exception as exc:  # a third-party constructor: report, don't crash
-        raise PolicySpecError(f"{where}: creating the policy (called with no arguments) failed: {type(exc).__name__}: {exc}") from None
+        raise PolicySpecError(f"{where}: creating the policy (called with no arguments) failed: "
+                              f"{type(exc).__name__}: {exc}") from None
     if not isinstance(policy, AdjustmentPolicy):
         raise PolicySpecError(
             f"{where}: returned a {type(policy).__name__}, not an adjustment policy; return an instance of an "

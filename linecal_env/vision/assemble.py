@@ -51,7 +51,8 @@ def check_arm_lengths(
                 f"the {name} arm runs off the image after {count} usable samples{note} "
                 f"(need {params.min_samples_per_arm}): move the cross towards the image centre"
             )
-        raise NoCross(f"the {name} arm has only {count} usable samples{note} (need {params.min_samples_per_arm}): incomplete cross")
+        raise NoCross(f"the {name} arm has only {count} usable samples{note} (need "
+                      f"{params.min_samples_per_arm}): incomplete cross")
 
 
 def check_clipping(direction: str, arm: np.ndarray, unflanked: np.ndarray, params: DetectParams) -> None:

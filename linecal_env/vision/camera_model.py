@@ -154,7 +154,8 @@ class CameraCalibration:
     def _x_sign(self) -> float:
         return -1.0 if self.mirror else 1.0
 
-    def to_screen_mm(self, u: ArrayOrFloat, v: ArrayOrFloat, angle_deg: ArrayOrFloat) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
+    def to_screen_mm(self, u: ArrayOrFloat, v: ArrayOrFloat,
+                     angle_deg: ArrayOrFloat) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
         """Image (u, v px, angle deg) -> screen (x mm, z mm, gamma deg)."""
         if self.homography is not None:
             return self._through(self.matrix(), u, v, angle_deg, to_image=False)
@@ -165,7 +166,8 @@ class CameraCalibration:
             return float(x), float(z), float(gamma)
         return x, z, gamma
 
-    def to_pixels(self, x_mm: ArrayOrFloat, z_mm: ArrayOrFloat, gamma_deg: ArrayOrFloat) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
+    def to_pixels(self, x_mm: ArrayOrFloat, z_mm: ArrayOrFloat,
+                  gamma_deg: ArrayOrFloat) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
         """Screen (x mm, z mm, gamma deg) -> image (u, v px, angle deg); inverse of to_screen_mm."""
         if self.homography is not None:
             return self._through(np.linalg.inv(self.matrix()), x_mm, z_mm, gamma_deg, to_image=True)

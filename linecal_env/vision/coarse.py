@@ -153,7 +153,8 @@ def _keep_cross_shape(mask: np.ndarray, factor: int, params: DetectParams) -> np
         if stats[other, cv2.CC_STAT_WIDTH] >= 0.3 * w_main and stats[other, cv2.CC_STAT_HEIGHT] >= 0.3 * h_main:
             raise Ambiguous(
                 "two cross-like shapes, near coarse px "
-                f"({centroids[main][0]:.1f}, {centroids[main][1]:.1f}) and ({centroids[other][0]:.1f}, {centroids[other][1]:.1f}) "
+                f"({centroids[main][0]:.1f}, {centroids[main][1]:.1f}) and ({centroids[other][0]:.1f}, "
+                f"{centroids[other][1]:.1f}) "
                 "(double reflection or a second laser?)"
             )
     if not params.remove_side_shapes:
@@ -161,7 +162,8 @@ def _keep_cross_shape(mask: np.ndarray, factor: int, params: DetectParams) -> np
     return cv2.bitwise_and(mask, cv2.compare(labels, int(main), cv2.CMP_EQ))
 
 
-def _line_shape(us: np.ndarray, vs: np.ndarray, u0: float, v0: float, direction: np.ndarray, other: np.ndarray) -> tuple[float, float, float]:
+def _line_shape(us: np.ndarray, vs: np.ndarray, u0: float, v0: float, direction: np.ndarray,
+                other: np.ndarray) -> tuple[float, float, float]:
     """Reach forward, reach backward and thickness (px) of the lit pixels along one line."""
     du, dv = us - u0, vs - v0
     along = du * direction[0] + dv * direction[1]
@@ -175,7 +177,8 @@ def _line_shape(us: np.ndarray, vs: np.ndarray, u0: float, v0: float, direction:
     return float(np.percentile(along[mine], 99.5)), float(-np.percentile(along[mine], 0.5)), thickness
 
 
-def cross_from_hough(first: np.ndarray, second: np.ndarray, xs: np.ndarray, ys: np.ndarray, factor: int, level: float) -> CoarseCross:
+def cross_from_hough(first: np.ndarray, second: np.ndarray, xs: np.ndarray, ys: np.ndarray, factor: int,
+                     level: float) -> CoarseCross:
     """Centre, line slopes, reach and thickness from two Hough lines and the lit pixels.
 
     ``xs``, ``ys`` are the lit pixels of the (block-averaged by ``factor``) mask the lines
@@ -195,10 +198,12 @@ def cross_from_hough(first: np.ndarray, second: np.ndarray, xs: np.ndarray, ys: 
     dir_v = np.array([slope_v, 1.0]) / math.hypot(1.0, slope_v)  # towards +v (down)
     right, left, width_h = _line_shape(us, vs, u0, v0, dir_h, dir_v)
     down, up, width_v = _line_shape(us, vs, u0, v0, dir_v, dir_h)
-    inside = (us.min() - 2 * factor <= u0 <= us.max() + 2 * factor) and (vs.min() - 2 * factor <= v0 <= vs.max() + 2 * factor)
+    inside = ((us.min() - 2 * factor <= u0 <= us.max() + 2 * factor)
+              and (vs.min() - 2 * factor <= v0 <= vs.max() + 2 * factor))
     if not inside:
         raise NoCross("the two lines found do not cross inside the lit shape")
-    return CoarseCross(u0, v0, slope_h, slope_v, (right, left, up, down), max(width_h, 1.0), max(width_v, 1.0), level, factor)
+    return CoarseCross(u0, v0, slope_h, slope_v, (right, left, up, down), max(width_h, 1.0), max(width_v, 1.0), level,
+                       factor)
 
 
 def mask_points(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,8 @@ def _refine_hough(mask: np.ndarray, line: np.ndarray, span_deg: float, resolutio
     for start, stop, shift in windows:
         if stop - start <= 0:
             continue
-        lines = cv2.HoughLinesWithAccumulator(mask, 1, math.radians(resolution_deg), votes, min_theta=start, max_theta=stop)
+        lines = cv2.HoughLinesWithAccumulator(mask, 1, math.radians(resolution_deg), votes, min_theta=start,
+                                              max_theta=stop)
         if lines is not None and len(lines):
             rows = lines.reshape(-1, 3).astype(np.float64)
             if shift:

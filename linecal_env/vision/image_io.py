@@ -50,7 +50,8 @@ def _mono(image: np.ndarray) -> np.ndarray:
         raise UnreadableImage(f"expected a 2-D mono image, got shape {image.shape}")
     if image.shape[0] < 8 or image.shape[1] < 8:
         raise UnreadableImage(f"image of {image.shape[1]}x{image.shape[0]} px is too small")
-    if image.dtype == np.bool_ or not (np.issubdtype(image.dtype, np.integer) or np.issubdtype(image.dtype, np.floating)):
+    if image.dtype == np.bool_ or not (np.issubdtype(image.dtype, np.integer)
+                                       or np.issubdtype(image.dtype, np.floating)):
         raise UnreadableImage(f"unsupported pixel type {image.dtype}")
     if image.dtype not in (np.uint8, np.uint16):
         image = image.astype(np.float32, copy=False)

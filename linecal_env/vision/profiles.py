@@ -83,7 +83,8 @@ def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int 
     return out
 
 
-def thresholded_centroid(strips: Strips, background: np.ndarray, fraction: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+def thresholded_centroid(strips: Strips, background: np.ndarray,
+                         fraction: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
     """Centroid (px) of the part of each strip above ``fraction`` of its peak, and the peak.
 
     Coarse but hard to fool: used to find the line before the exact windowed centroid.

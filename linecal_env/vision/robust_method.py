@@ -88,7 +88,8 @@ class _Geometry:
         return 1.0 / math.hypot(1.0, self.slope)
 
 
-def _geometry(coarse: CoarseCross, direction: str, image_shape: tuple[int, int], params: DetectParams) -> tuple[_Geometry, int]:
+def _geometry(coarse: CoarseCross, direction: str, image_shape: tuple[int, int],
+              params: DetectParams) -> tuple[_Geometry, int]:
     """Sampling geometry of one line from the Hough estimate, and the first-pass half-window."""
     h, w = image_shape
     if direction == "horizontal":
@@ -267,7 +268,8 @@ def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, locat
     for window_pass in range(_WINDOW_PASSES):
         predicted = fit.offset + fit.slope * (t - geo.t_centre)
         half_width = params.window_sigmas * sigma
-        strips = gather_strips(image, geo.direction, t, predicted, math.ceil(float(half_width.max())) + 1 + _EDGE_PIXELS)
+        strips = gather_strips(image, geo.direction, t, predicted,
+                               math.ceil(float(half_width.max())) + 1 + _EDGE_PIXELS)
         if gradient is None:  # the ambient slope (DN/px) doesn't depend on the window
             gradient = edge_gradient(strips, arm, saturation=stats.saturation)
         background = edge_background(strips)
@@ -294,7 +296,8 @@ def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, locat
     return _Windowed(strips, result, sigma, amplitude, good, clip)
 
 
-def _final_fit(geo: _Geometry, located: _Located, win: _Windowed, params: DetectParams) -> tuple[np.ndarray, FittedLine]:
+def _final_fit(geo: _Geometry, located: _Located, win: _Windowed,
+               params: DetectParams) -> tuple[np.ndarray, FittedLine]:
     """Step 3: drop the arm tips, over-wide strips (dust, speckle clumps) and the fit's
     outliers, each with its neighbours (a dust grain that throws one centroid out also
     nudges the ones beside it, by less than the outlier cut), then fit the line.
@@ -309,7 +312,8 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed, params: Detect
         idx = np.flatnonzero((arm == k) & candidate)
         n_trim = min(_END_TRIM, max(idx.size - params.min_samples_per_arm, 0))
         candidate[idx[idx.size - n_trim:]] = False
-    wide = candidate & (win.centroids.sigma / _truncated_rms_ratio(params.window_sigmas) > params.max_width_ratio * win.sigma)
+    wide = candidate & (win.centroids.sigma / _truncated_rms_ratio(params.window_sigmas)
+                        > params.max_width_ratio * win.sigma)
     narrow = candidate & ~wide
     first = fit_line(t[narrow], centroid[narrow], geo.t_centre, arm[narrow], True, params.outlier_sigmas,
                      estimate_correlation=False, max_iterations=4)
@@ -324,7 +328,8 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed, params: Detect
     return candidate, dataclasses.replace(fit, kept=np.isin(np.flatnonzero(candidate), kept))
 
 
-def _measure_line(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, direction: str, params: DetectParams) -> tuple[LineMeasurement, float]:
+def _measure_line(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, direction: str,
+                  params: DetectParams) -> tuple[LineMeasurement, float]:
     """Sub-pixel centroids along one direction and the robust line through them, and the
     line's median peak over the pixel noise."""
     geo, half1 = _geometry(coarse, direction, image.shape, params)

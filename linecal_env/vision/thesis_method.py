@@ -143,7 +143,8 @@ def _measure_line(image: np.ndarray, cross: CoarseCross, direction: str, low: fl
         roi = roi[t - t_min]
         normalised = (roi.astype(np.float32) - np.float32(low)) * np.float32(scale)
         t_parts.append(t.astype(float))
-        c_parts.append(plain_centroid(normalised, across[None, :].astype(np.float32), params.centroid_power).astype(float))
+        c_parts.append(plain_centroid(normalised, across[None, :].astype(np.float32),
+                                      params.centroid_power).astype(float))
         arm_parts.append(np.full(t.size, arm_index))
         peaks = roi.max(axis=1).astype(float)
         peak_parts.append(peaks - stats.background)
@@ -163,7 +164,8 @@ def _measure_line(image: np.ndarray, cross: CoarseCross, direction: str, low: fl
     t_c = cross.u if direction == "horizontal" else cross.v
     fit = fit_line(t, centroid, t_c, arm, robust=False)
     width = cross.width_h if direction == "horizontal" else cross.width_v
-    measurement = LineMeasurement(direction, t, centroid, arm, fit, width, np.concatenate(sat_parts)[measurable], pixels)
+    measurement = LineMeasurement(direction, t, centroid, arm, fit, width, np.concatenate(sat_parts)[measurable],
+                                  pixels)
     return measurement, float(np.median(np.concatenate(peak_parts)))
 
 

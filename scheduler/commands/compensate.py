@@ -99,7 +99,8 @@ def check_same_table(nominal: RobotModel, corrected: RobotModel, model_arg: str,
     same = (
         a.coupling == b.coupling
         and np.array_equal(a.joint_signs, b.joint_signs)
-        and all(np.allclose(getattr(a, k), getattr(b, k), atol=SAME_TABLE_TOL, rtol=0) for k in ("alpha", "a", "theta", "d"))
+        and all(np.allclose(getattr(a, k), getattr(b, k), atol=SAME_TABLE_TOL, rtol=0)
+                for k in ("alpha", "a", "theta", "d"))
     )
     if not same:
         raise CliError(

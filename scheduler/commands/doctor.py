@@ -106,7 +106,8 @@ def _check_cell_data(hw: LoadedHardware, findings: Findings) -> None:
                 q = np.radians(box.nominal_joints_deg)
                 lo, hi = robot.joint_limits.T
                 for j in np.flatnonzero((q < lo) | (q > hi)):
-                    findings.problem(f"{hw.path}: box.nominal_joints_deg: J{j + 1} = {box.nominal_joints_deg[j]:g} deg is "
+                    findings.problem(f"{hw.path}: box.nominal_joints_deg: J{j + 1} = "
+                                     f"{box.nominal_joints_deg[j]:g} deg is "
                                      f"outside the robot's limits [{np.degrees(lo[j]):.1f}, {np.degrees(hi[j]):.1f}]")
     for slot, camera in enumerate(hw.config.cameras, start=1):
         if camera is None or camera.calibration is None:
@@ -116,10 +117,11 @@ def _check_cell_data(hw: LoadedHardware, findings: Findings) -> None:
         print(f"camera {slot} calibration: {cal.mm_per_px:.6f} mm/px, origin at ({cal.u0:.1f}, {cal.v0:.1f}) px, "
               f"{'mirrored' if cal.mirror else 'not mirrored'}{res}")
         if cal.mirror != (slot == 2):
-            findings.problem(f"{hw.path}: cameras.{slot - 1}.calibration: camera {slot} is "
-                             f"{'mirrored' if cal.mirror else 'not mirrored'} but the box's camera {slot} "
-                             f"{'sees its screen via the splitter (mirrored)' if slot == 2 else 'sees its screen directly'}"
-                             "; recalibrate with the right --camera")
+            findings.problem(
+                f"{hw.path}: cameras.{slot - 1}.calibration: camera {slot} is "
+                f"{'mirrored' if cal.mirror else 'not mirrored'} but the box's camera {slot} "
+                f"{'sees its screen via the splitter (mirrored)' if slot == 2 else 'sees its screen directly'}"
+                "; recalibrate with the right --camera")
 
 
 def _print_safety(hw: LoadedHardware) -> None:
@@ -167,7 +169,8 @@ def _check_robot(hw: LoadedHardware, findings: Findings) -> None:
             findings.problem(f"controller: {p}")
         q = driver.read_joints()
         print("  joints [deg]: " + "  ".join(f"J{i + 1} {a:9.3f}" for i, a in enumerate(np.degrees(q))))
-        print("  (as the box's nominal pose: nominal_joints_deg: [" + ", ".join(f"{a:.3f}" for a in np.degrees(q)) + "])")
+        print("  (as the box's nominal pose: nominal_joints_deg: [" + ", ".join(f"{a:.3f}" for a in np.degrees(q))
+              + "])")
         _check_limits(driver.robot, q, findings)
         controller = driver.read_tool_pose()
         model = driver.robot.fk(q)
@@ -219,7 +222,8 @@ def _check_camera(hw: LoadedHardware, slot: int, detect, findings: Findings) -> 
         if image is None:
             findings.problem(f"camera {slot}: the frame has no image")
             return
-        print(f"  frame: {image.shape[1]}x{image.shape[0]} px, {image.dtype}, DN {int(image.min())}..{int(image.max())}")
+        print(f"  frame: {image.shape[1]}x{image.shape[0]} px, {image.dtype}, DN "
+              f"{int(image.min())}..{int(image.max())}")
         try:
             print(f"  exposure: {1e3 * camera.exposure_s():.4g} ms (auto-exposure adjusts it)")
         except ExposureUnsupported as exc:  # a fact about the camera, not a problem
@@ -229,7 +233,8 @@ def _check_camera(hw: LoadedHardware, slot: int, detect, findings: Findings) -> 
             cal = calibration.calibration()
             if not (0 <= cal.u0 <= image.shape[1] - 1 and 0 <= cal.v0 <= image.shape[0] - 1):
                 findings.problem(
-                    f"{hw.path}: cameras.{slot - 1}.calibration: its screen origin ({cal.u0:.1f}, {cal.v0:.1f}) px lies "
+                    f"{hw.path}: cameras.{slot - 1}.calibration: its screen origin ({cal.u0:.1f}, "
+                    f"{cal.v0:.1f}) px lies "
                     f"outside the camera's {image.shape[1]}x{image.shape[0]} frames: calibrated at another resolution? "
                     "recalibrate with linecal cameras calibrate")
         if detect is None:

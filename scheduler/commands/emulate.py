@@ -71,9 +71,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--camera-port", type=int, metavar="N",
                         help=f"frame server port (default {DEFAULT_CAMERA_PORT}; 0 with --port 0)")
     parser.add_argument("--session-port", type=int, metavar="N",
-                        help=f"RMI session port named in the FRC_Connect reply (default {RMI_SESSION_PORT}; 0 with --port 0)")
+                        help="RMI session port named in the FRC_Connect reply (default "
+                             f"{RMI_SESSION_PORT}; 0 with --port 0)")
     parser.add_argument("--camera-size", metavar="WxH",
-                        help="override the cell cameras' resolution (same field of view), e.g. 640x480 for a quick rehearsal")
+                        help="override the cell cameras' resolution (same field of view), e.g. 640x480 "
+                             "for a quick rehearsal")
     parser.add_argument("--move-duration", type=float, default=0.1, metavar="S",
                         help="wall-clock seconds every motion takes (default 0.1)")
     parser.add_argument("--seed", type=int, help="the cell's random seed (default: the cell config's)")

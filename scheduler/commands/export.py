@@ -40,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "terms. Parameters the data could not see are listed as held and left unchanged.",
     )
     parser.add_argument("result", metavar="RESULT.json|OUT",
-                        help="identification result (linecal identify --json) or a campaign output folder (linecal run)")
+                        help="identification result (linecal identify --json) or a campaign output "
+                             "folder (linecal run)")
     parser.add_argument("--robot", metavar="NAME|PATH",
                         help="the robot config the identification used (shipped name or YAML file); default for a "
                         "campaign result: the robot.yaml beside it")
@@ -60,7 +61,8 @@ def load_result_argument(text: str, option: str = "RESULT") -> LoadedResult:
 
 
 def announce(loaded: LoadedResult, stream: TextIO | None = None) -> None:
-    """Print which sets (or data) went into the result and which were rejected (why), and warn of an unfinished night."""
+    """Print which sets (or data) went into the result and which were rejected (why), and warn
+    of an unfinished night."""
     stream = stream or sys.stdout
     print(f"result {loaded.path}: {loaded.describe()}", file=stream)
     info = loaded.identified.campaign

@@ -69,7 +69,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="also fit each set on its own, reject the inconsistent ones (chi-squared test against "
                              "the joint fit of the others) and fit the consistent sets jointly")
     parser.add_argument("--false-rejection", type=float, default=DEFAULT_FALSE_REJECTION, metavar="P",
-                        help=f"--per-set: probability of rejecting a consistent set (default {DEFAULT_FALSE_REJECTION:g})")
+                        help="--per-set: probability of rejecting a consistent set (default "
+                             f"{DEFAULT_FALSE_REJECTION:g})")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the result as JSON (degrees, mm)")
     parser.set_defaults(func=run)
 

@@ -63,7 +63,8 @@ def parse_rolls(text: str, option: str = "--rolls") -> tuple[float, ...]:
         raise CliError(f"{option}: {len(rolls)} rolls is more than the limit of {MAX_ROLLS}")
     for roll in rolls:
         if not (math.isfinite(roll) and abs(roll) <= MAX_ROLL_DEG):
-            raise CliError(f"{option}: roll {roll:g} is not a finite angle in [-{MAX_ROLL_DEG:g}, {MAX_ROLL_DEG:g}] deg")
+            raise CliError(f"{option}: roll {roll:g} is not a finite angle in [-{MAX_ROLL_DEG:g}, "
+                           f"{MAX_ROLL_DEG:g}] deg")
     if len(set(rolls)) != len(rolls):
         raise CliError(f"{option}: {text!r} repeats a roll; list each once")
     return rolls

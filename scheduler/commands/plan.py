@@ -173,7 +173,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cell.add_argument("--hardware", metavar="HW.yaml",
                       help="real cell (configs/hardware/*.yaml or a shipped name): robot model, box and nominal pose")
     parser.add_argument("--tool", metavar="X,Y,Z,W,P,R",
-                        help=f"flange -> tool (laser) frame, mm and deg, beam = tool +Y (e.g. {_TOOL_EXAMPLE}); default: "
+                        help="flange -> tool (laser) frame, mm and deg, beam = tool +Y (e.g. "
+                             f"{_TOOL_EXAMPLE}); default: "
                         "the cell's robot.tool, else the robot file's tool")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--line", metavar="X,Y,Z,W,P,R,LENGTH",
@@ -344,7 +345,8 @@ def load_hardware_data(name: str, robot_text: str | None = None, tool: np.ndarra
         label=f"hardware {path}",
         robot=robot,
         nominal_joints=None if box is None or box.nominal_joints_deg is None else np.radians(box.nominal_joints_deg),
-        box=None if box is None else BoxSpec(box.screen1_distance_mm, box.screen2_distance_mm - box.screen1_distance_mm),
+        box=(None if box is None
+             else BoxSpec(box.screen1_distance_mm, box.screen2_distance_mm - box.screen1_distance_mm)),
         reading_repeatability=(rep.reading_mm, rep.reading_mm, float(np.radians(rep.reading_gamma_deg))),
         joint_repeatability_rad=float(np.radians(rep.joint_deg)),
         joint_resolution_rad=steps,
@@ -433,7 +435,8 @@ def _plan(args: argparse.Namespace) -> int:
     _check_search(args)
     check_number(args.box_distance, "--box-distance", 0, MAX_BOX_DISTANCE_MM, low_open=True, unit="mm")
     check_number(args.screen_separation, "--screen-separation", -1000, 1000, unit="mm")
-    if args.screen_separation is not None and (args.screen_separation == 0 or not math.isfinite(args.screen_separation)):
+    if args.screen_separation is not None and (args.screen_separation == 0
+                                               or not math.isfinite(args.screen_separation)):
         raise CliError("--screen-separation must be a non-zero number of mm, e.g. 150")
     if cell is not None or args.nominal_joints is not None or args.search is not None:
         return _run_nominal_joints(args, robot, cell, noise, names, rolls, notes)
@@ -446,7 +449,8 @@ def _plan(args: argparse.Namespace) -> int:
     else:
         values = parse_numbers(args.line, 7, "--line", "1849.5,1354.3,-187.5,112.2,-49.9,15.4,300")
         if not 0 < values[6] <= MAX_LINE_LENGTH_MM:
-            raise CliError(f"--line: the length (7th number) must be in (0, {MAX_LINE_LENGTH_MM:g}] mm, got {values[6]:g}")
+            raise CliError(f"--line: the length (7th number) must be in (0, {MAX_LINE_LENGTH_MM:g}] "
+                           f"mm, got {values[6]:g}")
         line = LaserLine.from_pose(values[:6], values[6])
         points = args.points or 20
     if points < 2:
@@ -555,7 +559,8 @@ def _check_search(args: argparse.Namespace) -> None:
     if args.search is None:
         for given, option in ((args.seed is not None, "--seed"), (args.no_progress, "--no-progress")):
             if given:
-                raise CliError(f"{option}: only with --search N (the placement search); add --search N or drop {option}")
+                raise CliError(f"{option}: only with --search N (the placement search); add "
+                               f"--search N or drop {option}")
         return
     if args.line is not None or args.scenario is not None:
         given = "--line" if args.line is not None else "--scenario"
@@ -580,7 +585,8 @@ def _search(args: argparse.Namespace, robot: RobotModel, cell: CellData | None, 
     try:
         found = search_placements(
             robot, design, box, score_noise, args.search, 0 if args.seed is None else args.seed,
-            branch_noise=branch_noise, reference=reference, base_height_mm=None if cell is None else cell.base_height_mm,
+            branch_noise=branch_noise, reference=reference,
+            base_height_mm=None if cell is None else cell.base_height_mm,
             workspace=None if cell is None else cell.workspace, field=field, on_trial=bar.update)
     except ConfigError as exc:  # joint ranges too small to draw from
         raise CliError(f"--search: {exc}") from None
@@ -603,7 +609,8 @@ def _floor_note(cell: CellData | None) -> str:
 
 
 def _score_text(p: PlacementScore) -> str:
-    drop = f", {100 * p.dropped_fraction:.0f} % of the pattern dropped at 2σ at the worst roll" if p.plan.off_line else ""
+    drop = (f", {100 * p.dropped_fraction:.0f} % of the pattern dropped at 2σ at the worst roll" if p.plan.off_line
+            else "")
     return f"{p.joints_deg} deg: {p.score:.3f} mm{drop}"
 
 
@@ -686,7 +693,8 @@ def _off_line(args: argparse.Namespace, points: int, cell_half: tuple[float, flo
     return off_line
 
 
-def predict_sets(robot: RobotModel, one: PlanResult, names: tuple[str, ...], noise: NoiseModel, sets: int) -> PlanResult:
+def predict_sets(robot: RobotModel, one: PlanResult, names: tuple[str, ...], noise: NoiseModel,
+                 sets: int) -> PlanResult:
     """The prediction for ``sets`` independent sets of ``one``'s design fitted jointly
     (:func:`noise_for_sets`); its counts are of all the sets."""
     if one.data is None:
@@ -726,8 +734,10 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
     for label, r in (("", final), (f", {sets} sets", joint[-1] if joint else None)):
         if r is not None and r.names:
             acc = accuracy if r is final and accuracy is not None else planned_accuracy(robot, r)
-            print(f"predicted relative accuracy after correction{label}: distance {acc.distance_mm:.3f} mm RMS, rotation "
-                  f"{acc.rotation_deg:.4f} deg (1 sigma; the noise alone {acc.distance_noise_mm:.3f} mm; largest unseen: "
+            print(f"predicted relative accuracy after correction{label}: distance "
+                  f"{acc.distance_mm:.3f} mm RMS, rotation "
+                  f"{acc.rotation_deg:.4f} deg (1 sigma; the noise alone {acc.distance_noise_mm:.3f} "
+                  "mm; largest unseen: "
                   + ", ".join(f"{n} {v:.3f} mm" for n, v in list(acc.held_cost_mm.items())[:3]) + ")")
     if spread:
         print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "

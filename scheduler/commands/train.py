@@ -51,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train an RL agent that jogs the tool until both cameras read the nominal reading, "
         "on the simulated cell with analytic readings, and save it for `linecal bench --policies learned`.",
     )
-    parser.add_argument("--out", required=True, metavar="MODEL.zip", help="where to save the model (.zip; a .json is written beside it)")
+    parser.add_argument("--out", required=True, metavar="MODEL.zip",
+                        help="where to save the model (.zip; a .json is written beside it)")
     parser.add_argument("--algorithm", choices=ALGORITHMS, help=f"SB3 algorithm (default {TrainConfig.algorithm})")
     parser.add_argument("--steps", type=int, help=f"agent steps (jogs) to train for, in all (default {DEFAULT_STEPS}; "
                         "with --resume: the checkpoint's)")
@@ -64,11 +65,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--threshold", type=float, help="acceptance threshold in px (default 3)")
     parser.add_argument("--max-steps", type=int, help="jogs per training episode (default 8)")
     parser.add_argument("--offset-mm", type=float, help=f"1-sigma start offset, mm (default {OffsetSpec.sigma_mm:g})")
-    parser.add_argument("--offset-deg", type=float, help=f"1-sigma start offset, deg (default {OffsetSpec.sigma_deg:g})")
+    parser.add_argument("--offset-deg", type=float,
+                        help=f"1-sigma start offset, deg (default {OffsetSpec.sigma_deg:g})")
     parser.add_argument("--tensorboard", metavar="DIR", help="write TensorBoard logs to DIR (needs tensorboard)")
     parser.add_argument("--checkpoint-every", type=int, metavar="N",
                         help="save a checkpoint into OUT_checkpoints/ about every N steps")
-    parser.add_argument("--resume", metavar="CKPT", help="continue from a checkpoint: step_N.zip or its folder (newest)")
+    parser.add_argument("--resume", metavar="CKPT",
+                        help="continue from a checkpoint: step_N.zip or its folder (newest)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--force", action="store_true", help="overwrite an existing model")
     parser.set_defaults(func=run)

@@ -10,10 +10,10 @@ the ones the calibration can be judged by. ``--tcp taught`` (the default) teache
 TCP on the true arm first, as a user does after entering a calibration (the controllers'
 4-point method, :mod:`linecal_env.calibration.tcp_teach`): dd6, which nothing measured through
 the arm tells from the tool's length, goes into it, and the figures judge what the calibration
-corrects; ``--tcp model`` keeps each model's own tool (a TCP from a drawing). ``--json`` and ``--plot`` are written atomically
-after everything is computed. Same seed, same numbers. ``--result`` may be a campaign's output
-folder (``linecal run``; an unfinished night's folder is refused, naming the missing sets) and
-the first line printed says which sets went in.
+corrects; ``--tcp model`` keeps each model's own tool (a TCP from a drawing). ``--json`` and
+``--plot`` are written atomically after everything is computed. Same seed, same numbers.
+``--result`` may be a campaign's output folder (``linecal run``; an unfinished night's folder is
+refused, naming the missing sets) and the first line printed says which sets went in.
 """
 
 from __future__ import annotations
@@ -44,9 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Absolute and relative (pose-pair) accuracy of the simulated cell's true arm, with the "
         "nominal model, the corrected model of RESULT and a perfect model.",
     )
-    parser.add_argument("--cell", default="default", metavar="CONFIG", help="cell config name or YAML (default: default)")
+    parser.add_argument("--cell", default="default", metavar="CONFIG",
+                        help="cell config name or YAML (default: default)")
     parser.add_argument("--result", required=True, metavar="RESULT.json|OUT",
-                        help="identification result (linecal identify --json) or a campaign output folder (linecal run)")
+                        help="identification result (linecal identify --json) or a campaign output "
+                             "folder (linecal run)")
     parser.add_argument("--poses", type=int, default=200, metavar="N", help="random poses (default 200)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed of poses and cell (default 0)")
     parser.add_argument("--tcp", choices=("taught", "model"), default="taught",
@@ -120,7 +122,8 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
         lines.append(f"not corrected by this result (held or not estimated; in the figures above as the arm has them): "
                      f"{', '.join(left)}")
     if taught:
-        lines.append(f"in the taught TCP, not the result: {', '.join(TCP_PARAMETERS)} (--tcp model shows them uncorrected)")
+        lines.append(f"in the taught TCP, not the result: {', '.join(TCP_PARAMETERS)} (--tcp model "
+                     "shows them uncorrected)")
     try:
         block = json.loads(result_path.read_text()).get("predicted_accuracy") or {}
     except (OSError, ValueError):
@@ -133,7 +136,8 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
         after = report.stats(AFTER)["relative_distance_mm"].rms
         perfect = report.stats(PERFECT)["relative_distance_mm"].rms if PERFECT in report.figures else float("nan")
         kinematic = math.sqrt(max(after**2 - perfect**2, 0.0))  # the floor is independent of the model's errors
-        lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS (1 sigma, kinematics only); measured "
+        lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS (1 sigma, "
+                     "kinematics only); measured "
                      f"after: {after:.3f} mm ({after / predicted:.2f}x), of which the perfect model's floor (backlash, "
                      f"repeatability) {perfect:.3f} mm; the kinematic part, (after² − floor²)^½: {kinematic:.3f} mm "
                      f"({kinematic / predicted:.2f}x the prediction)")
