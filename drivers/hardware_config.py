@@ -30,7 +30,7 @@ from drivers.motoman.driver import MotomanHsesRobot
 from drivers.motoman.protocol import HSES_PORT
 from drivers.real_backend import DEFAULT_READING_REPEATABILITY, RealBackend
 from drivers.robot_driver import RobotDriver
-from drivers.safety import SafeBackend, SafetyEnvelope
+from drivers.safety import SafeBackend, SafetyEnvelope, margin_problem
 from linecal_env.config_base import StrictModel
 from linecal_env.robot_config import ConfigError, format_validation_error, load_robot, read_yaml
 from linecal_env.robot_model import RobotModel
@@ -334,12 +334,24 @@ def cell_data_problems(hw: LoadedHardware) -> list[str]:
     if hw.config.box is None and "box" not in hw.invalid:
         problems.append(f"{hw.path}: box: missing: give screen1_distance_mm and screen2_distance_mm "
                         "(mm along the beam from the tool origin; see drivers/hardware_config.py)")
+    problems += safety_problems(hw)
     for slot, camera in enumerate(hw.config.cameras, start=1):
         if camera is not None and camera.calibration is None:
             problems.append(f"{hw.path}: cameras.{slot - 1}.calibration: missing: run "
                             f"'linecal cameras calibrate {hw.path} --camera {slot} IMAGE...' with images of the "
                             "printed chessboard (docs/targets/) on screen " + str(slot))
     return problems
+
+
+def safety_problems(hw: LoadedHardware) -> list[str]:
+    """What in ``safety`` cannot work with this robot (a joint margin wider than a joint's range)."""
+    if hw.config.robot is None or hw.config.safety is None:
+        return []
+    try:
+        problem = margin_problem(hw.config.safety.envelope(), load_robot_model(hw))
+    except ConfigError:
+        return []  # the robot model's own problem is reported where it is loaded
+    return [f"{hw.path}: safety.joint_margin_deg: {problem}"] if problem else []
 
 
 def load_robot_model(hw: LoadedHardware) -> RobotModel:

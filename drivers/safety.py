@@ -76,6 +76,7 @@ import numpy as np
 
 from drivers.tool_jog import as_jog, jog_size, jog_transform, pose_difference
 from linecal_env.backend import Backend, BackendError, CameraFrame, ConnectionLostError, SafetyError, SpeedOverride
+from linecal_env.robot_model import RobotModel
 
 _Arg = TypeVar("_Arg")
 
@@ -212,6 +213,17 @@ class _Latch:
     history: list[str] = field(default_factory=list)
 
 
+def margin_problem(envelope: SafetyEnvelope, robot: RobotModel) -> str:
+    """Why ``envelope.joint_margin_deg`` leaves no room inside ``robot``'s joint limits ('' when it does)."""
+    lo, hi = np.degrees(np.asarray(robot.joint_limits, dtype=float)).T
+    narrow = np.flatnonzero(lo + envelope.joint_margin_deg >= hi - envelope.joint_margin_deg)
+    if not narrow.size:
+        return ""
+    j = int(narrow[0])
+    return (f"joint_margin_deg = {envelope.joint_margin_deg:g} leaves no room on joint {j + 1} (limits "
+            f"[{lo[j]:.1f}, {hi[j]:.1f}] deg of {getattr(robot, 'name', 'the robot')}); make it smaller")
+
+
 class SafeBackend(Backend):
     """``SafeBackend(inner, envelope)``: the inner backend, with every motion checked first.
 
@@ -223,15 +235,9 @@ class SafeBackend(Backend):
         self.inner = inner
         self.envelope = envelope
         self.robot = inner.robot
-        lo, hi = np.degrees(np.asarray(self.robot.joint_limits, dtype=float)).T
-        narrow = np.flatnonzero(lo + envelope.joint_margin_deg >= hi - envelope.joint_margin_deg)
-        if narrow.size:
-            j = int(narrow[0])
-            raise ValueError(
-                f"safety envelope: joint_margin_deg = {envelope.joint_margin_deg:g} leaves no room on joint {j + 1} "
-                f"(limits [{lo[j]:.1f}, {hi[j]:.1f}] deg of "
-                f"{getattr(self.robot, 'name', 'the robot')}); make it smaller"
-            )
+        problem = margin_problem(envelope, self.robot)
+        if problem:
+            raise ValueError(f"safety envelope: {problem}")
         self.refusals: list[Refusal] = []
         self._latch = _Latch()
         self._jog_start: np.ndarray | None = None  # tool pose (4, 4) where the current run of jogs began

@@ -63,7 +63,7 @@ from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_
 from linecal_env.line_plan import LinePlan, UnplannableLineError
 from linecal_env.off_line import describe_fits, fit_pattern
 from linecal_env.readings import BoxReading
-from scheduler.run_config import RunConfig
+from scheduler.run_config import NOMINAL_MIN_FRAMES, RunConfig
 from scheduler.store import CampaignStore, PoseRecord
 from scheduler.time_window import CellClock, Clock, WallClock
 
@@ -281,7 +281,7 @@ class Campaign:
             kalman="filterpy",  # a night's readings go through filterpy's filter (same numbers as the closed form)
         )
         nominal_fusion = FusionConfig(
-            repeatability=fusion.repeatability, min_frames=max(f.min_frames, 5),
+            repeatability=fusion.repeatability, min_frames=max(f.min_frames, NOMINAL_MIN_FRAMES),
             max_frames=f.nominal_max_frames, gate_probability=f.gate_probability,
             target_std_ratio=f.target_std_ratio / 2, max_rejection=shaking, kalman="filterpy",
         )

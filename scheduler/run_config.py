@@ -43,6 +43,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from linecal_env.auto_exposure import AutoExposureSettings
 from linecal_env.config_base import StrictModel
 from linecal_env.identification import EstimatorName, ParameterPriors
+from linecal_env.identification.parameter_sets import parse_parameter_list
 from linecal_env.off_line import MAX_POSES_PER_ROLL, OffLineError, OffLinePoses
 from linecal_env.policies import PolicySpecError, check_policy_spec
 from linecal_env.robot_config import ConfigError, format_validation_error, read_yaml
@@ -51,6 +52,7 @@ from scheduler.time_window import TimeWindow, parse_hhmm
 
 #: Most sets one campaign may ask for.
 MAX_SETS = 10_000
+NOMINAL_MIN_FRAMES = 5  # a nominal reading (the line's origin) takes at least this many frames
 #: Largest |roll| of a line (deg): one turn either way.
 MAX_ROLL_DEG = 360.0
 #: Largest nesting of ``backend.cell_overrides`` (the cell config itself is 3 levels deep).
@@ -174,6 +176,18 @@ class FusionSpec(StrictModel):
     target_std_ratio: float = Field(0.5, gt=0)
     nominal_max_frames: int = Field(16, ge=1)
 
+    @model_validator(mode="after")
+    def _frame_counts(self) -> FusionSpec:
+        # checked here, not when the first point is fused: a night must not start (and create
+        # its database) with settings it cannot run
+        if self.min_frames > self.max_frames:
+            raise ValueError(f"min_frames ({self.min_frames}) must not exceed max_frames ({self.max_frames})")
+        nominal_min = max(self.min_frames, NOMINAL_MIN_FRAMES)
+        if nominal_min > self.nominal_max_frames:
+            raise ValueError(f"nominal_max_frames ({self.nominal_max_frames}) must be at least {nominal_min} "
+                             f"(a nominal reading takes at least max(min_frames, {NOMINAL_MIN_FRAMES}) frames)")
+        return self
+
 
 class WindowSpec(StrictModel):
     start: str
@@ -234,6 +248,13 @@ class IdentificationSpec(StrictModel):
     # (joint_zero_deg, twist_deg, length_mm, laser_offset_mm, laser_angle_deg) or per parameter
     # (dd6: 0.05); None: the defaults of linecal_env.identification.priors.
     priors: dict[str, float] | None = None
+
+    @field_validator("params")
+    @classmethod
+    def _params(cls, v: list[str] | None) -> list[str] | None:
+        if v is not None:
+            parse_parameter_list(",".join(v))  # the message names the unknown one
+        return v
 
     @field_validator("priors")
     @classmethod
@@ -380,6 +401,9 @@ def load_run_config(path: str | Path) -> tuple[RunConfig, Path]:
         raise ConfigError(format_validation_error(path, exc)) from None
     base = path.resolve().parent
     _check_backend_files(config, base, path)
+    if config.policy_model is not None and not resolve(base, config.policy_model).is_file():
+        raise ConfigError(f"{path}: policy_model: no file at {resolve(base, config.policy_model)}; train one with "
+                          "`linecal train` and give its path, or drop policy_model for the shipped model")
     return config, base
 
 
@@ -393,12 +417,15 @@ def _check_backend_files(config: RunConfig, base: Path, path: Path) -> None:
         except ConfigError as exc:
             raise ConfigError(f"{path}: backend.cell: {exc}") from None
     else:
-        from drivers.hardware_config import load_hardware_config
+        from drivers.hardware_config import load_hardware_config, safety_problems
 
         try:
-            load_hardware_config(resolve(base, config.backend.hardware_path))
+            hw = load_hardware_config(resolve(base, config.backend.hardware_path))
         except ConfigError as exc:
             raise ConfigError(f"{path}: backend.hardware: {exc}") from None
+        problems = safety_problems(hw)
+        if problems:
+            raise ConfigError(f"{path}: backend.hardware: {'; '.join(problems)}")
 
 
 def resolve(base: Path, relative: str) -> Path:
