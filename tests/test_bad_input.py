@@ -186,8 +186,20 @@ JSON_OUT = ("--json", "{ws}/stored/result.json")
 EXPORT = ("--out", "{ws}/stored/export")
 FAST_BENCH = ("--episodes", "1", "--workers", "1", "--no-progress")
 
+def _roll(ws: Path, value: str) -> str:
+    """good.csv with the first data row's roll replaced by ``value``."""
+    lines = (ws / "good.csv").read_text().splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("set,"))
+    cells = lines[header + 1].split(",")
+    cells[lines[header].split(",").index("roll")] = value
+    lines[header + 1] = ",".join(cells)
+    return "\n".join(lines) + "\n"
+
+
 CASES: list[Case] = [
     # identify: the CSV
+    Case("csv-roll-1e300", (*ID, "{ws}/bad.csv", *ROBOT), ("bad.csv", "column 'roll'", "beyond"),
+         {"bad.csv": lambda ws: _roll(ws, "1e300")}, exit_code=2),
     Case("csv-no-box-distance", (*ID, "{ws}/bad.csv", *ROBOT, *JSON_OUT), ("bad.csv", "box_distance_mm"),
          {"bad.csv": lambda ws: "\n".join(_lines((ws / "good.csv").read_text())[1:]) + "\n"}),
     Case("csv-negative-box", (*ID, "{ws}/bad.csv", *ROBOT), ("bad.csv", "row 1", "box_distance_mm"),

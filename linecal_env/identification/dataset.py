@@ -66,6 +66,7 @@ MAX_CSV_ROWS = 200_000
 MAX_BOX_DISTANCE_MM = 20_000.0
 MAX_READING_MM = 500.0
 MAX_GAMMA_DEG = 90.0
+MAX_ID = 1e9  # set, line and roll ids: whole numbers far below an int64
 #: A joint angle further than this outside the robot's limits is refused (deg).
 JOINT_LIMIT_SLACK_DEG = 90.0
 
@@ -605,6 +606,9 @@ def _integer(cell: str, name: str, lineno: int, column: str) -> int:
     if not cell:
         return 0
     value = _number(cell, name, lineno, column)
+    if abs(value) > MAX_ID:  # an id, not a count: beyond this it is a typo (and overflows an int64)
+        raise DataSetError(f"{name}: row {lineno}, column '{column}': {cell!r} is beyond ±{MAX_ID:g}; an id is a "
+                           "small whole number (set, line, or the roll in degrees)")
     if value != int(value):
         raise DataSetError(f"{name}: row {lineno}, column '{column}': {cell!r} must be a whole number (an id)")
     return int(value)

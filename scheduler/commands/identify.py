@@ -29,6 +29,7 @@ from linecal_env.identification.multi_set import DEFAULT_FALSE_REJECTION
 from linecal_env.identification.parameter_sets import KEYWORDS
 from linecal_env.identification.priors import DEFAULT_CLASS_STD, ParameterPriors
 from linecal_env.robot_model import RobotModel
+from scheduler import exit_codes
 from scheduler.commands.options import (
     add_noise_argument,
     add_robot_arguments,
@@ -91,8 +92,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         data = load_csv(args.data)
         warnings = list(data.notes) + check_joint_limits(data, robot)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    except ValueError as exc:  # the CSV names its row and column
+        raise CliError(str(exc), exit_codes.BAD_INPUT) from None
     for warning in warnings:
         print(f"warning: {warning}")
     fit = _fitter(robot, names, noise, args.method, priors)
