@@ -18,7 +18,7 @@ import numpy as np
 from linecal_env.env import LineCalEnv
 from linecal_env.failures import Failure
 from linecal_env.identification.dataset import BoxSpec, DataSet
-from linecal_env.policies.base import AdjustmentPolicy, PolicyContext
+from linecal_env.policies.base import AdjustmentPolicy, PolicyContext, next_action
 from linecal_env.readings import BoxReading
 
 log = logging.getLogger(__name__)
@@ -90,7 +90,7 @@ def run_point(env: LineCalEnv, policy: AdjustmentPolicy, point: int, roll_deg: f
     done = info["is_success"]
     truncated = False
     while not done:
-        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        obs, _, terminated, truncated, info = env.step(next_action(policy, obs))
         done = terminated or truncated
     if not info["is_success"]:
         if info["read_failure"]:

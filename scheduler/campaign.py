@@ -62,6 +62,7 @@ from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
 from linecal_env.line_plan import LinePlan, UnplannableLineError
 from linecal_env.off_line import describe_fits, fit_pattern
+from linecal_env.policies.base import PolicyFailure
 from linecal_env.readings import BoxReading
 from scheduler.run_config import NOMINAL_MIN_FRAMES, RunConfig
 from scheduler.store import CampaignStore, PoseRecord
@@ -570,7 +571,11 @@ class Campaign:
         cfg = self.config
         pauses = tries = exposures = 0
         while True:
-            outcome = run_point(env, policy, point, roll)
+            try:
+                outcome = run_point(env, policy, point, roll)
+            except PolicyFailure as exc:  # a bug in the policy: no retry helps; the data so far stay
+                raise CampaignStopped(f"point {point} of roll {roll:g}: {exc}; fix the policy (or choose another) "
+                                      "and run the same command again") from None
             self._log_exposure(env, set_id, point)
             if outcome.success:
                 return outcome

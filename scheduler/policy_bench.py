@@ -76,7 +76,7 @@ import numpy as np
 from linecal_env.env import EnvSettings, LineCalEnv
 from linecal_env.failures import Failure
 from linecal_env.policies import POLICY_NAMES, PolicySpecError, available_policies, check_policy_spec, make_policy
-from linecal_env.policies.base import AdjustmentPolicy, PolicyContext
+from linecal_env.policies.base import AdjustmentPolicy, PolicyContext, next_action
 from linecal_env.policies.external import installed_policies, is_import_path
 from linecal_env.start_states import OffsetSpec, StartState, begin_episode, sample_start_states
 
@@ -266,7 +266,7 @@ def run_episode(env: LineCalEnv, policy: AdjustmentPolicy, start: StartState,
     if not begun.done:
         policy.start_episode(PolicyContext.from_env(env, seed=policy_seed(start)), begun.obs)
         while True:
-            obs_next, _, terminated, truncated, info = env.step(policy.act(obs))
+            obs_next, _, terminated, truncated, info = env.step(next_action(policy, obs))
             if info["read_failure"]:
                 reason = info["read_failure"].value
                 break

@@ -68,6 +68,10 @@ def _distances_at_point(env, nominal: tuple[float, float]) -> tuple[float, float
     return (float(nominal[0]), float(nominal[1])) if line is None else line.screen_distances_mm(env.point, nominal)
 
 
+class PolicyFailure(RuntimeError):
+    """A policy's own code raised: the policy is broken, not the cell (a person must fix it)."""
+
+
 class AdjustmentPolicy(abc.ABC):
     """Chooses actions in [-1, 1]^6 from observations (x1, z1, γ1, x2, z2, γ2; mm, deg)."""
 
@@ -84,3 +88,12 @@ class AdjustmentPolicy(abc.ABC):
     def action_for_jog(self, jog: np.ndarray) -> np.ndarray:
         """Action that commands ``jog`` (mm, rad), clipped into the action box."""
         return np.clip(np.asarray(jog) / self.context.jog_scale, -1.0, 1.0).astype(np.float32)
+
+
+def next_action(policy: AdjustmentPolicy, obs: np.ndarray) -> np.ndarray:
+    """``policy.act(obs)``; whatever its code raises comes out as :class:`PolicyFailure` naming it."""
+    try:
+        return policy.act(obs)
+    except Exception as exc:  # a plugin's bug of any kind: the night stops for a person, with its data
+        raise PolicyFailure(f"policy {policy.name!r} ({type(policy).__module__}.{type(policy).__qualname__}) "
+                            f"raised {type(exc).__name__}: {exc}") from exc

@@ -32,6 +32,7 @@ from pathlib import Path
 from drivers.sim.cell_config import check_image_size
 from linecal_env.atomic_files import write_json_document
 from linecal_env.policies import POLICY_NAMES, PolicySpecError
+from linecal_env.policies.base import PolicyFailure
 from linecal_env.start_states import OffsetSpec
 from scheduler import exit_codes, policy_suite
 from scheduler.commands.options import MAX_SEED, check_count, check_number, parse_rolls
@@ -189,6 +190,8 @@ def run(args: argparse.Namespace) -> int:
         result = run_bench(config, policies, args.episodes, args.seed, args.workers, args.engine, progress=progress)
     except PolicySpecError as exc:
         raise CliError(str(exc), exit_codes.BAD_INPUT) from None
+    except PolicyFailure as exc:
+        raise CliError(f"{exc}; fix the policy and run the bench again") from None
     except (ValueError, ImportError) as exc:
         raise CliError(str(exc)) from None
     except BrokenProcessPool as exc:
