@@ -338,3 +338,19 @@ def test_the_browser_check_catches_a_broken_image_and_a_page_too_wide(bumped, tm
     probe.write_text(wide)
     shot = _screenshot(probe, 390, images, tmp_path / "wide.png", tmp_path / "p2")
     assert tuple(shot[5, 5]) == (0, 0, 255)
+
+
+def test_what_the_prediction_rests_on_names_the_estimates_bias_when_no_unseen_parameter_explains_it():
+    """The complete night: every length estimated, dd6 in the TCP, the noise 0.071 of 0.171 mm; the
+    rest is the joints' backlash in the estimates, not "what the night could not see"."""
+    from linecal_env.calibration.night_outcome import accuracy_reasons
+
+    acc = {"relative_distance_mm_rms": 0.171, "relative_distance_mm_rms_noise_only": 0.071,
+           "held_cost_mm_rms": {"dd3": 1e-7}, "tcp_cost_mm_rms": {"dd6": 0.289}, "correction_distance_mm_rms": 1.4}
+    text = " ".join(t for _, t in accuracy_reasons(acc))
+    assert "the estimates' own bias, 0.156 mm (the joints' backlash" in text
+    assert "could not see" not in text and "with a TCP from a drawing add dd6 0.289 mm" in text
+    unseen = {**acc, "relative_distance_mm_rms": 0.95, "relative_distance_mm_rms_noise_only": 0.09,
+              "held_cost_mm_rms": {"dd4": 0.6, "da1": 0.5, "dd2": 0.4, "da3": 0.3}}
+    text = " ".join(t for _, t in accuracy_reasons(unseen))
+    assert "what the night could not see (dd4 0.60 mm" in text and "own bias" not in text

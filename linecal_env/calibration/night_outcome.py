@@ -330,11 +330,20 @@ def accuracy_reasons(acc: dict[str, Any] | None) -> list[tuple[str, str]]:
         out.append((WARN, f"not worth applying: the correction changes pair distances by {moved:.3f} mm RMS, no more "
                           f"than its own uncertainty ({sigma:.3f} mm) would"))
     if isinstance(noise, (int, float)) and noise**2 < 0.5 * total**2:
-        top = ", ".join(f"{n} {v:.2f} mm" for n, v in largest_unseen(acc, 4))
-        out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly what the "
-                          "night could not see "
-                          f"({top}; assumed priors, not measured; the data alone would give {noise:.3f} mm): estimate "
-                          "them (poses off the line, identification.params) or state their priors "
+        unseen = largest_unseen(acc, 4)
+        # what the unseen parameters' own values do not explain is in the estimates' std: the joints'
+        # backlash and the bias the unseen parameters put into the estimates
+        bias = math.sqrt(max(total**2 - noise**2 - sum(v**2 for _, v in unseen), 0.0))
+        parts = []
+        if unseen:
+            parts.append("what the night could not see (" + ", ".join(f"{n} {v:.2f} mm" for n, v in unseen) + ")")
+        if bias > 0.5 * total or not unseen:
+            parts.append(f"the estimates' own bias, {bias:.3f} mm (the joints' backlash: each joint zero is that "
+                         "of the side the night approached from, identification.priors backlash_deg; and what "
+                         "unseen parameters put into the estimates)")
+        out.append((INFO, f"the predicted {total:.3f} mm relative distance error is mostly {' and '.join(parts)}: "
+                          f"assumed priors, not measured; the data's noise alone would give {noise:.3f} mm; estimate "
+                          "what is unseen (poses off the line, identification.params) or state the priors "
                           "(identification.priors) from a measurement"))
     else:
         out.append((OK, f"predicted relative distance error {total:.3f} mm RMS after correction, most of it measured "
