@@ -10,10 +10,10 @@ message names the holder in one line.
 - The controller lock is ``controller-<host>-<port>.lock`` in a per-user runtime folder
   (``$XDG_RUNTIME_DIR/linecal``, else ``/tmp/linecal-<uid>``; :func:`controller_lock_path`),
   so two campaigns with different output folders cannot share one robot either. The host is
-  compared as a normalised IP address where it is one and lower-cased otherwise; a host name and
-  an IP address of the same controller do not match (no DNS lookup at start-up), and other
-  users' or other machines' runs are not seen — the controller's own single-client rule remains
-  the last guard.
+  compared as the address the OS connects to (``127.1``, ``0x7f.0.0.1``, ``localhost`` and
+  ``127.0.0.1`` are one controller; a name that does not resolve is compared lower-cased), and
+  other users' or other machines' runs are not seen — the controller's own single-client rule
+  remains the last guard.
 
 Stale locks need no clean-up: the kernel drops a flock when the holding process dies, however
 it dies (``kill -9``, a crash, a reboot), so the next run simply takes it and overwrites the
@@ -105,14 +105,27 @@ def runtime_dir() -> Path:
 
 
 def controller_key(host: str, port: int) -> str:
-    """``host:port`` in one spelling: IP addresses normalised (``::1`` = ``0:0::1``), names
-    lower-cased."""
+    """``host:port`` in one spelling: the address the OS connects to (``127.1``, ``0x7f.0.0.1``,
+    ``2130706433`` and ``localhost`` are all ``127.0.0.1``; IPv4 preferred when a name has both),
+    the lower-cased name when it does not resolve."""
     name = host.strip().strip("[]")
     try:
         name = str(ipaddress.ip_address(name))
     except ValueError:
         name = name.lower().rstrip(".")
+        name = _resolved(name) or name
     return f"{name}:{int(port)}"
+
+
+def _resolved(name: str) -> str | None:
+    """The address ``name`` connects to as the OS resolves it (inet_aton forms, /etc/hosts, DNS)."""
+    try:
+        infos = socket.getaddrinfo(name, None)
+    except (OSError, UnicodeError):
+        return None
+    addresses = sorted({ipaddress.ip_address(str(info[4][0]).split("%")[0]) for info in infos},
+                       key=lambda a: (a.version, a))
+    return str(addresses[0]) if addresses else None
 
 
 def controller_lock_path(host: str, port: int) -> Path:

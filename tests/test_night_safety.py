@@ -24,7 +24,7 @@ from test_campaign import campaign, write_config
 
 from scheduler import exit_codes
 from scheduler.cli import main
-from scheduler.lock import LockBusy, acquire, campaign_lock_path, controller_lock_path, read_holder
+from scheduler.lock import LockBusy, acquire, campaign_lock_path, controller_key, controller_lock_path, read_holder
 from scheduler.run_config import load_run_config
 from scheduler.store import CampaignStore, PoseRecord, StoreError
 from scheduler.time_window import SimulatedClock, WallClock
@@ -140,6 +140,9 @@ def test_one_controller_one_run_however_its_address_is_spelled(tmp_path, monkeyp
     path = write_config(tmp_path, backend={"kind": "fanuc_rmi", "hardware": str(tmp_path / "hw.yaml")},
                         clock="wall", lines=[{"points": 3, "rolls": [0], "nominal_joints_deg": [0, 0, 0, 0, -90, 0]}])
     assert controller_lock_path("::1", 16001) == controller_lock_path("0:0::1", 16001)
+    # issue 30: the spellings the OS resolves to one address are one controller
+    spellings = ("127.0.0.1", "127.1", "127.0.0.01", "0x7f.0.0.1", "2130706433", "localhost", "LOCALHOST.")
+    assert {controller_key(h, 16001) for h in spellings} == {"127.0.0.1:16001"}
     env = {**os.environ, "XDG_RUNTIME_DIR": str(tmp_path / "runtime")}
     code = ("import sys, time; from scheduler.lock import acquire, controller_lock_path; "
             "held = acquire(controller_lock_path('::1', 16001), 'controller ::1:16001'); "
