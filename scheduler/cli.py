@@ -64,6 +64,18 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """True when a KeyboardInterrupt is in ``exc``'s chain of causes and contexts."""
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return False
+
+
 def _forget_unhandled_interrupt() -> None:
     """Clear CPython's note of a KeyboardInterrupt that escaped a nested ``PyRun_*`` call.
 
@@ -137,7 +149,11 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, OSError, KeyError) as exc:
             print(f"linecal {command}: error: {exc}", file=sys.stderr)
             return exit_codes.ERROR
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ImportError) as exc:
+        # A Ctrl-C (or SIGTERM) landing in an extension module's initialisation comes out as that
+        # module's ImportError, the interrupt its cause: still an interrupt, not a broken install.
+        if isinstance(exc, ImportError) and not _caused_by_interrupt(exc):
+            raise
         _forget_unhandled_interrupt()
         hint = "; nothing is lost: run the same command again to resume" if command == "run" else ""
         try:

@@ -491,3 +491,28 @@ def test_a_stop_request_ends_a_wall_clock_wait_at_once():
     assert WallClock().sleep(3600, wake) is True
     assert time.monotonic() - started < 5
     assert WallClock().sleep(0.01, threading.Event()) is False
+
+
+def test_an_interrupt_inside_an_extension_modules_import_is_an_interrupt(monkeypatch, capsys):
+    """Ctrl-C landing in a C extension's initialisation (scipy's pocketfft, seen in CI) comes out
+    as that module's ImportError with the KeyboardInterrupt as its cause: exit 3, one line; an
+    ImportError of its own stays an error."""
+    import scheduler.cli as cli
+
+    def interrupted_import():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as stop:
+            raise ImportError("initialization failed") from stop
+
+    monkeypatch.setattr(cli, "build_parser", interrupted_import)
+    assert cli.main(["run", "x.yaml"]) == exit_codes.INTERRUPTED
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "linecal run: interrupted; nothing is lost: run the same command again to resume"]
+
+    def broken_import():
+        raise ImportError("no module named nothing")
+
+    monkeypatch.setattr(cli, "build_parser", broken_import)
+    with pytest.raises(ImportError, match="no module named nothing"):
+        cli.main(["run", "x.yaml"])
