@@ -407,30 +407,14 @@ def parse_csv(text: str, name: str = "<csv>") -> DataSet:
                 _check_readings(values, name, lineno)
                 readings.append(values)
         if present_targets:
-            cells = [row[columns[c]].strip() for c in TARGET_COLUMNS]
-            if all(not c for c in cells):
-                targets.append([0.0] * 4)
-            else:
-                target = [_number(cells[k], name, lineno, c) for k, c in enumerate(TARGET_COLUMNS)]
-                for column, mm in zip(TARGET_COLUMNS, target):
-                    if abs(mm) > MAX_READING_MM:
-                        raise DataSetError(f"{name}: row {lineno}, column '{column}': {mm:g} mm is beyond the "
-                                           f"±{MAX_READING_MM:g} mm a target reading can be")
-                if any(target) and np.isnan(readings[-1]).any():
-                    raise DataSetError(f"{name}: row {lineno}: a pose off the line (target {target} mm) needs its "
-                                       "readings x1..gamma")
-                targets.append(target)
+            target = _screen_mm(row, columns, TARGET_COLUMNS, name, lineno, "a target reading")
+            if target is not None and any(target) and np.isnan(readings[-1]).any():
+                raise DataSetError(f"{name}: row {lineno}: a pose off the line (target {target} mm) needs its "
+                                   "readings x1..gamma")
+            targets.append([0.0] * 4 if target is None else target)
         if present_nominals:
-            cells = [row[columns[c]].strip() for c in NOMINAL_COLUMNS]
-            if all(not c for c in cells):
-                nominals.append([np.nan] * 4)
-            else:
-                nominal = [_number(cells[k], name, lineno, c) for k, c in enumerate(NOMINAL_COLUMNS)]
-                for column, mm in zip(NOMINAL_COLUMNS, nominal):
-                    if abs(mm) > MAX_READING_MM:
-                        raise DataSetError(f"{name}: row {lineno}, column '{column}': {mm:g} mm is beyond the "
-                                           f"±{MAX_READING_MM:g} mm a screen reading can be")
-                nominals.append(nominal)
+            nominal = _screen_mm(row, columns, NOMINAL_COLUMNS, name, lineno, "a screen reading")
+            nominals.append([np.nan] * 4 if nominal is None else nominal)
     if not joints:
         raise DataSetError(f"{name}: no data rows after the header (row {header_line})")
     q = np.array(joints, dtype=float)
@@ -501,6 +485,21 @@ def _joints_to_rad(q: np.ndarray, units: str, name: str, rows: list[int], notes:
             "if they really are degrees)"
         )
     return np.radians(q)
+
+
+def _screen_mm(row: list[str], columns: dict[str, int], names: tuple[str, ...], name: str, lineno: int,
+               what: str) -> list[float] | None:
+    """A row's optional block of screen positions (mm), ``None`` when every cell is empty;
+    DataSetError names the cell that is not a number or beyond :data:`MAX_READING_MM`."""
+    cells = [row[columns[c]].strip() for c in names]
+    if all(not c for c in cells):
+        return None
+    values = [_number(cells[k], name, lineno, c) for k, c in enumerate(names)]
+    for column, mm in zip(names, values):
+        if abs(mm) > MAX_READING_MM:
+            raise DataSetError(f"{name}: row {lineno}, column '{column}': {mm:g} mm is beyond the "
+                               f"±{MAX_READING_MM:g} mm {what} can be")
+    return values
 
 
 def _check_readings(values: list[float], name: str, lineno: int) -> None:
