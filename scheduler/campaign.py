@@ -73,6 +73,7 @@ from linecal_env.collection import PointOutcome, box_spec, run_point
 from linecal_env.env import EnvSettings, LineCalEnv
 from linecal_env.errors import LineCalError
 from linecal_env.failures import Failure
+from linecal_env.identification.dataset import JOINT_COLUMNS
 from linecal_env.identification.noise_model import NoiseModel
 from linecal_env.identification.parameter_sets import DEFAULT_PARAMETERS, parse_parameter_list
 from linecal_env.line_plan import LinePlan, UnreachableLineError
@@ -157,7 +158,7 @@ MAX_EXPOSURE_RETRIES = 2
 
 def _stored_joints(pose: dict) -> np.ndarray:
     """A stored pose's controller angles (6,) rad."""
-    return np.array([pose[f"q{i}"] for i in range(1, 7)], dtype=float)
+    return np.array([pose[c] for c in JOINT_COLUMNS], dtype=float)
 
 
 def _stored_residual(pose: dict) -> BoxReading:

@@ -13,6 +13,7 @@ from linecal_env.backend import Backend, CameraRepeatability, JointResolution, c
 from linecal_env.collection import box_spec
 from linecal_env.identification import BoxSpec, DataSet, FitOptions, IdentificationResult, NoiseModel, estimate
 from linecal_env.identification.constraint_method import require_enough_data
+from linecal_env.identification.dataset import JOINT_COLUMNS
 from linecal_env.identification.fitter import ConstraintFitter, box_from_json, fit_inputs_json
 from linecal_env.identification.multi_set import SetEstimate, combine_sets, identify_sets
 from linecal_env.identification.noise_model import PPM
@@ -45,9 +46,10 @@ def policy_factory(config: RunConfig, base: Path) -> Callable[[], AdjustmentPoli
     return partial(make_policy, config.policy, model)
 
 
-def set_dataset(store: CampaignStore, set_id: int, box: BoxSpec) -> DataSet:
-    """The accepted poses of one set as a DataSet (gamma = mean of the two cameras)."""
-    poses = store.poses(set_id)
+def set_dataset(store: CampaignStore, set_id: int, box: BoxSpec, poses: list[dict] | None = None) -> DataSet:
+    """The accepted poses of one set as a DataSet (gamma = mean of the two cameras); ``poses``:
+    the set's stored poses when the caller has read them already."""
+    poses = store.poses(set_id) if poses is None else poses
     if not poses:
         raise ValueError(f"set {set_id} has no accepted poses")
     # Each group's absolute nominal reading (stored x1, z1, γ1, x2, z2, γ2): where its line meets the box.
@@ -58,7 +60,7 @@ def set_dataset(store: CampaignStore, set_id: int, box: BoxSpec) -> DataSet:
             stored = store.nominal(set_id, *key)
             nominal[key] = np.full(4, np.nan) if stored is None else np.asarray(stored, dtype=float)[[0, 1, 3, 4]]
     return DataSet(
-        joints=np.array([[p[f"q{i}"] for i in range(1, 7)] for p in poses]),
+        joints=np.array([[p[c] for c in JOINT_COLUMNS] for p in poses]),
         set_ids=np.array([p["set_id"] for p in poses]),
         line_ids=np.array([p["line"] for p in poses]),
         roll_ids=np.array([int(round(p["roll"])) for p in poses]),

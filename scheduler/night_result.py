@@ -107,11 +107,12 @@ def write_night_result(
     reasons = rejected_sets(across, done)
     used = tuple(k for k in done if k not in reasons)
     box = box_spec(backend)
-    data = DataSet.concatenate([factories.set_dataset(store, set_id, box) for set_id in used])
-    frames, settle = reading_stats(store, used)
+    stored = {set_id: store.poses(set_id) for set_id in used}  # read once for the data and the figures
+    data = DataSet.concatenate([factories.set_dataset(store, set_id, box, stored[set_id]) for set_id in used])
+    frames, settle = reading_stats(stored)
     info = CampaignInfo(config.name, config.sets if isinstance(config.sets, int) else None, used, aborted,
-                        data.n_poses, tuple(reasons), reasons, *robot_time(store, used),
-                        poses_by_jogs=poses_by_jogs(store, used), frames_per_reading=frames, settle_s=settle)
+                        data.n_poses, tuple(reasons), reasons, *robot_time(stored),
+                        poses_by_jogs=poses_by_jogs(stored), frames_per_reading=frames, settle_s=settle)
     poses_path, robot_path, result_path = folder / POSES_FILE, folder / ROBOT_FILE, folder / RESULT_FILE
     csv_text = poses_csv_text(data, info)
     robot_text = robot_config_text(backend.robot, config.name)
@@ -238,12 +239,13 @@ def identify_command(config: RunConfig, noise_arg: str) -> str:
             "--json check.json")
 
 
-def robot_time(store: CampaignStore, sets: tuple[int, ...]) -> tuple[float | None, float | None]:
-    """(robot time of ``sets`` s, median s between consecutive poses) from the stored poses' clock
-    (:attr:`CampaignInfo.robot_time_s`); (None, None) without two timed poses."""
+def robot_time(stored: dict[int, list[dict]]) -> tuple[float | None, float | None]:
+    """(robot time of the sets s, median s between consecutive poses) from the stored poses' clock
+    (:attr:`CampaignInfo.robot_time_s`), ``stored`` each set's stored poses; (None, None) without
+    two timed poses."""
     spans, steps = [], []
-    for set_id in sets:
-        times = np.sort([p["sim_time"] for p in store.poses(set_id) if p["sim_time"] is not None])
+    for poses in stored.values():
+        times = np.sort([p["sim_time"] for p in poses if p["sim_time"] is not None])
         if len(times) >= 2:
             spans.append(float(times[-1] - times[0]))
             steps.extend(np.diff(times).tolist())
@@ -252,22 +254,22 @@ def robot_time(store: CampaignStore, sets: tuple[int, ...]) -> tuple[float | Non
     return float(sum(spans)), float(np.median(steps))
 
 
-def poses_by_jogs(store: CampaignStore, sets: tuple[int, ...]) -> tuple[int, int, int] | None:
-    """The stored poses of ``sets`` after each roll's nominal pose (point 0) by the jogs they took
+def poses_by_jogs(stored: dict[int, list[dict]]) -> tuple[int, int, int] | None:
+    """The stored poses (``stored``: by set) after each roll's nominal pose (point 0) by the jogs they took
     before they were accepted: (none, one, two or more) (:attr:`CampaignInfo.poses_by_jogs`); None
     when no pose of them has its jogs recorded (a file of an older LineCal)."""
-    steps = [int(p["steps"]) for set_id in sets for p in store.poses(set_id)
+    steps = [int(p["steps"]) for poses in stored.values() for p in poses
              if p["point"] > 0 and p.get("steps") is not None]
     if not steps:
         return None
     return sum(s == 0 for s in steps), sum(s == 1 for s in steps), sum(s >= 2 for s in steps)
 
 
-def reading_stats(store: CampaignStore, sets: tuple[int, ...]) -> tuple[float | None, float | None]:
+def reading_stats(stored: dict[int, list[dict]]) -> tuple[float | None, float | None]:
     """(mean frames a camera fused into a stored reading, median measured settle s) of the
-    stored poses of ``sets`` (:attr:`CampaignInfo.frames_per_reading`, :attr:`CampaignInfo.settle_s`);
+    stored poses (``stored``: by set) (:attr:`CampaignInfo.frames_per_reading`, :attr:`CampaignInfo.settle_s`);
     None where nothing was recorded (the settle: a backend whose fixed settle decided)."""
-    fused = [f for set_id in sets for p in store.poses(set_id) for f in json.loads(p["fusion"] or "[]")]
+    fused = [f for poses in stored.values() for p in poses for f in json.loads(p["fusion"] or "[]")]
     frames = [f["used"] for f in fused if isinstance(f.get("used"), int)]
     settles = [f["settle_s"] for f in fused if isinstance(f.get("settle_s"), (int, float))]
     return (float(np.mean(frames)) if frames else None), (float(np.median(settles)) if settles else None)
