@@ -232,8 +232,8 @@ class ConstraintModel:
         ``gamma_offsets`` (G,): those groups' cross-angle offsets c, rad, added to every one of
         their predicted angles (None: zero; a group reading absolute angles has none).
         """
-        G = line_frames[self._group]
-        rel = invert_transform(G) @ laser
+        # (frames inverted per group, then spread over its poses: the same floats, G times fewer)
+        rel = invert_transform(line_frames)[self._group] @ laser
         out = np.empty((laser.shape[0], RESIDUALS_PER_POSE))
         out[:, :3] = rotation_log(rel[:, :3, :3])
         out[:, 3] = rel[:, 0, 3]
@@ -249,7 +249,7 @@ class ConstraintModel:
             # (issue 25: +0.03 mm in d4 noise-free at t ≈ 10 mrad, nominal readings ~10 mm off).
             box_in_g = box_in_line_frame(self._nominal_readings, along + self.data.box.distance,
                                          self.data.box.screen2_y, self._group_rolls)
-            in_box = invert_transform(box_in_g[self._group[m]]) @ rel[m]
+            in_box = invert_transform(box_in_g)[self._group[m]] @ rel[m]
             predicted, _ = self._reader.readings(in_box)
             predicted[:, :4] -= self._nominal_readings[self._group[m]]  # relative to the nominal reading
             if scales is not None:
