@@ -73,6 +73,9 @@ class CameraTimeoutError(BackendError):
     reason = Failure.CAMERA_TIMEOUT
 
 
+BACKLASH_APPROACH_DEG = 0.25  # a night's back stop below each pose (thesis 5.1.3, :meth:`Backend.approach_joints`)
+
+
 @dataclass
 class CameraFrame:
     """One exposure of one camera.

@@ -189,6 +189,10 @@ def _accuracy_line(block: Any) -> str:
     note = tcp_note(block)
     if note:
         text += f", {note}"
+    same_side = block.get("relative_distance_mm_rms_same_side")
+    if same_side is not None:
+        text += (f"; {same_side:.3f} mm where every joint approaches its poses from below, as the night's did "
+                 "(the backlash then stays on one side)")
     zeros = block.get("joint_zero_only_distance_mm_rms")
     if zeros is not None:
         text += f"; only the joint zeros entered: {zeros:.3f} mm"

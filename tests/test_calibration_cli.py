@@ -94,6 +94,25 @@ def test_validate_is_reproducible_and_writes_json_and_plot(tmp_path, capsys, cel
     assert 0 < floor < after < 0.5 * before
 
 
+def test_validate_approached_from_below_leaves_the_repeatability(tmp_path, capsys, cell_result):
+    """--approach DEG: every joint approaches each pose from below, as a night's do; the perfect model
+    (the true arm with the lost motion on that side) then leaves only the repeatability, far below the
+    plain moves' backlash floor, and the prediction it is compared with is the same-side one."""
+    argv = ["validate", "--cell", "default", "--result", str(cell_result), "--poses", "40", "--seed", "5"]
+    floors = {}
+    for label, extra in (("plain", ()), ("approached", ("--approach", "0.25"))):
+        code, out, err = run(capsys, *argv, *extra, "--json", str(tmp_path / f"{label}.json"))
+        assert code == 0, err
+        fig = json.loads((tmp_path / f"{label}.json").read_text())["figures"]
+        floors[label] = fig["perfect model (simulator truth)"]["relative_distance_mm"]["rms"]
+    assert "every joint approaching from 0.25 deg below" in out
+    assert 0 < floors["approached"] < 0.3 * floors["plain"], floors
+    for bad in ("-1", "nan", "6"):
+        code, _, err = run(capsys, *argv, "--approach", bad)
+        _one_line_error(code, err, "validate")
+        assert "--approach" in err
+
+
 def _one_line_error(code, err, command):
     assert code != 0
     assert "Traceback" not in err

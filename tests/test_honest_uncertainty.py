@@ -17,6 +17,7 @@ as the demo fits it (joints, twists, laser). What is checked against the simulat
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -31,6 +32,7 @@ from linecal_env.collection import box_spec
 from linecal_env.identification import NoiseModel, identify, predict
 from linecal_env.identification.parameter_sets import parse_parameter_list
 from linecal_env.identification.simulated_night import NightDesign, NightNoise, simulate_night
+from linecal_env.identification.uncertainty import correlation_matrix
 from linecal_env.kinematic_errors import KinematicErrors
 
 CELLS = (("motoman_mh180", 3), ("motoman_mh180", 8), ("fanuc_s420if", 3), ("fanuc_s420if", 8))
@@ -87,6 +89,23 @@ def test_the_predicted_relative_accuracy_is_what_the_truth_shows(nights):
         assert predicted.distance_noise_mm < predicted.distance_mm
     # one cell's truth is one draw of its priors: the ratio scatters; its geometric mean must not
     assert 0.5 < math.exp(np.mean(np.log(ratios))) < 2.0, ratios
+
+
+def test_the_same_side_figure_leaves_out_the_backlash_and_nothing_else(nights):
+    """For poses approached from the night's side (linecal validate --approach) the joint zeros'
+    backlash is out of the prediction: the figure equals the whole prediction of the same result
+    whose std never had the backlash in them."""
+    for robot, _, _, _, result in nights[:2]:
+        identified = IdentifiedParameters.from_result(result)
+        b = identified.backlash_std
+        assert b is not None and b.max() > 0
+        cov = identified.covariance(identified.names) - np.diag(b**2)
+        stripped = replace(identified, std=np.sqrt(np.diag(cov)), correlation=correlation_matrix(cov),
+                           backlash_std=None)
+        predicted = predicted_accuracy(robot, identified)
+        assert predicted.same_side_distance_mm == pytest.approx(predicted_accuracy(robot, stripped).distance_mm,
+                                                                rel=1e-9)
+        assert predicted.distance_noise_mm < predicted.same_side_distance_mm < predicted.distance_mm
 
 
 def test_what_to_enter_does_not_depend_on_where_the_fit_starts(nights):

@@ -59,7 +59,9 @@ MEANING = (
     "values of those parameters, which stay in the arm; relative_*: distance and rotation between pose "
     "pairs (what linecal validate and a ballbar measure), absolute_*: tool pose in the base frame "
     "(includes the base errors a line cannot see); *_noise_only: the noise's part alone; joint_zero_only_*: "
-    "only the joint zeros entered; held_cost_*: each parameter not estimated, its prior alone, net of "
+    "only the joint zeros entered; *_same_side: for poses every joint approaches from the side the night's did "
+    "(linecal validate --approach), the backlash on the joint zeros left out; held_cost_*: each parameter not "
+    "estimated, its prior alone, net of "
     "what the estimates absorb of it; tcp_cost_*: what dd6 (in a TCP taught on the arm, not in the figures) "
     "costs a TCP taken from a drawing; "
     "correction_*: how much the correction changes the same pairs (RMS), correction_uncertainty: the "
@@ -76,7 +78,10 @@ class PredictedAccuracy:
     poses); ``absolute_position_mm`` / ``absolute_orientation_deg``: the tool pose itself.
     ``distance_noise_mm``: the relative distance with the estimates' noise alone.
     ``joint_zero_only_distance_mm``: relative distance when only the joint zeros are entered
-    (the other estimates' effect stays as a bias). ``held_cost_mm``: per considered parameter,
+    (the other estimates' effect stays as a bias). ``same_side_distance_mm``: relative distance
+    for poses every joint approaches from the side the night's did (`linecal validate
+    --approach`): the joint zeros the night measured are that side's, so the backlash on them
+    (``IdentifiedParameters.backlash_std``) is left out. ``held_cost_mm``: per considered parameter,
     what its prior std alone does to the relative distances, net of what the estimates absorb of
     it (dd3 beside a fitted dd2 costs nothing), largest first; ``tcp_cost_mm`` the same for the
     parameters a taught TCP takes in (left out of every other figure). ``poses``/``pairs``/``seed``: the
@@ -98,6 +103,7 @@ class PredictedAccuracy:
     absolute_position_mm: float = math.nan
     absolute_orientation_deg: float = math.nan
     joint_zero_only_distance_mm: float = math.nan
+    same_side_distance_mm: float = math.nan
     held_cost_mm: dict[str, float] = field(default_factory=dict)
     correction_sigma_mm: float = math.nan
     tcp_cost_mm: dict[str, float] = field(default_factory=dict)
@@ -121,6 +127,7 @@ class PredictedAccuracy:
             "absolute_position_mm_rms": _finite(self.absolute_position_mm),
             "absolute_orientation_deg_rms": _finite(self.absolute_orientation_deg),
             "joint_zero_only_distance_mm_rms": _finite(self.joint_zero_only_distance_mm),
+            "relative_distance_mm_rms_same_side": _finite(self.same_side_distance_mm),
             "held_cost_mm_rms": {k: _finite(v) for k, v in self.held_cost_mm.items()},
             "tcp_cost_mm_rms": {k: _finite(v) for k, v in self.tcp_cost_mm.items()},
             "poses": self.poses,
@@ -179,6 +186,10 @@ def predicted_accuracy(
     noise[: len(names), : len(names)] = identified.noise_covariance(names)
     estimates = np.zeros_like(cov)
     estimates[: len(names), : len(names)] = cov[: len(names), : len(names)]
+    same_side = cov.copy()  # the backlash went into the joint zeros' variance as a diagonal term
+    if identified.backlash_std is not None:
+        b = identified.backlash_std[[identified.names.index(n) for n in names]]
+        same_side[: len(names), : len(names)] -= np.diag(b**2)
     base = corrected.fk(q)
     dp, dw = tool_sensitivity(corrected, q, names + considered)
     untaught = _PairSensitivity.of(base, pairs, dp, dw)
@@ -211,6 +222,7 @@ def predicted_accuracy(
         absolute_position_mm=_rms(np.einsum("nik,kl,nil->n", dp, cov, dp)),
         absolute_orientation_deg=math.degrees(_rms(np.einsum("nik,kl,nil->n", dw, cov, dw))),
         joint_zero_only_distance_mm=_rms(zeros_only),
+        same_side_distance_mm=_rms(pair.distance_var(same_side)),
         held_cost_mm=dict(sorted(cost.items(), key=lambda kv: -kv[1])),
         correction_sigma_mm=_rms(pair.distance_var(estimates)),
         tcp_cost_mm=tcp_cost,
@@ -263,6 +275,7 @@ def planned_accuracy(robot: RobotModel, plan: PlanResult, n_poses: int = DEFAULT
         values=np.zeros(len(plan.names)), std=np.sqrt(np.clip(np.diag(total), 0.0, None)),
         correlation=correlation_matrix(total), considered=c.names,
         prior_std=np.asarray(c.prior_std, dtype=float), sensitivity=np.asarray(c.sensitivity, dtype=float),
+        backlash_std=None if c.backlash_std is None else np.asarray(c.backlash_std, dtype=float),
         noise_std=np.asarray(plan.predicted_std, dtype=float),
         noise_correlation=correlation_matrix(plan.noise_covariance))
     return predicted_accuracy(robot, identified, n_poses, seed)

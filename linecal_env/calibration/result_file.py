@@ -222,7 +222,7 @@ class IdentifiedParameters:
     ``considered``/``prior_std``/``sensitivity`` (P, C): the parameters the fit did not estimate,
     their prior std and the estimates' change per unit true value of each (rad, mm; see
     :class:`~linecal_env.identification.result.ConsideredParameters`); ``std`` and ``correlation``
-    already include them.
+    already include them, and the joints' backlash on the joint zeros (``backlash_std``).
     """
 
     method: str
@@ -242,6 +242,7 @@ class IdentifiedParameters:
     considered: tuple[str, ...] = ()
     prior_std: np.ndarray = field(default_factory=lambda: np.zeros(0))
     sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    backlash_std: np.ndarray | None = None  # (P,) the joints' backlash in std, rad on joint zeros (None: none)
     noise_std: np.ndarray | None = None  # the noise's part of std (None: not recorded)
     noise_correlation: np.ndarray | None = None
 
@@ -427,7 +428,8 @@ def _considered(block: Any, names: tuple[str, ...], source: str) -> dict[str, An
         c = ConsideredParameters.from_json(block, names)
     except ValueError as exc:
         raise ResultFileError(f"{source}: considered: {exc}") from None
-    return {"considered": c.names, "prior_std": c.prior_std, "sensitivity": c.sensitivity}
+    return {"considered": c.names, "prior_std": c.prior_std, "sensitivity": c.sensitivity,
+            "backlash_std": c.backlash_std}
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,7 @@ from gymnasium import spaces
 
 from linecal_env.auto_exposure import AutoExposure, AutoExposureSettings, ExposureAdjustment
 from linecal_env.backend import (
+    BACKLASH_APPROACH_DEG,
     Backend,
     BackendError,
     CameraTimeoutError,
@@ -114,7 +115,7 @@ class EnvSettings:
     max_jog_mm: float = 5.0  # norm of one jog's translation
     max_jog_deg: float = 0.5  # norm of one jog's rotation
     reward: Reward = field(default_factory=Reward)
-    backlash_approach_deg: float = 0.25  # thesis 5.1.3; 0 disables the "back" position
+    backlash_approach_deg: float = BACKLASH_APPROACH_DEG  # thesis 5.1.3; 0 disables the "back" position
     approach_every_move: bool = True  # thesis 5.1.3 replaced *every* move by back + target
     # Start each point from the accepted poses before it (extrapolating their drift) instead
     # of the nominal model's line: with errors of a degree the nominal guess leaves the screens

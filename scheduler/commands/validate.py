@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 from linecal_env.atomic_files import write_files_atomically
+from linecal_env.backend import BACKLASH_APPROACH_DEG
 from linecal_env.calibration import WorkspaceSampling, correct_robot, validate_accuracy
 from linecal_env.calibration.accuracy_plot import accuracy_histograms_png
 from linecal_env.calibration.result_file import IdentifiedParameters
@@ -35,6 +36,7 @@ from scheduler.errors import CliError
 
 FLOOR_CLEARANCE_MM = 100.0  # validation poses keep the tool this far above the cell's floor
 MAX_POSES = 5000
+MAX_APPROACH_DEG = 5.0  # a back stop farther than this is no backlash approach
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -54,6 +56,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--tcp", choices=("taught", "model"), default="taught",
                         help="taught (default): each model's TCP taught on the true arm first (dd6 goes into it, as "
                         "on a real cell); model: the models' own tool, as from a drawing")
+    parser.add_argument("--approach", type=float, default=0.0, metavar="DEG",
+                        help="every joint approaches each pose from DEG below, as a night's poses do "
+                        f"(linecal run: {BACKLASH_APPROACH_DEG:g}); the lost motion then sits on one side. Default 0: "
+                        "plain joint moves, the backlash in every figure")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON (mm, deg)")
     parser.add_argument("--plot", type=Path, metavar="PNG", help="write before/after histograms")
     parser.set_defaults(func=run)
@@ -63,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
     check_count(args.seed, "--seed", 0, MAX_SEED)
     if not 2 <= args.poses <= MAX_POSES:
         raise CliError(f"--poses: give 2..{MAX_POSES} poses, got {args.poses}")
+    if not 0.0 <= args.approach <= MAX_APPROACH_DEG:  # NaN fails too
+        raise CliError(f"--approach: give 0..{MAX_APPROACH_DEG:g} deg (0: plain moves), got {args.approach:g}")
     for option, path in (("--json", args.json), ("--plot", args.plot)):
         if path is not None and path.is_dir():
             raise CliError(f"{option}: {path} is a folder; give a file name")
@@ -71,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     loaded = load_result_argument(args.result, "--result")
     identified = loaded.identified
     try:
-        from drivers.sim.cell_reach import CellReach  # PyBullet only when the command runs
+        from drivers.sim.cell_reach import CellReach, arm_approached_from_below  # PyBullet only when it runs
         from drivers.sim.pybullet_cell import PyBulletCell
 
         cell = PyBulletCell(args.cell)
@@ -87,19 +95,22 @@ def run(args: argparse.Namespace) -> int:
         description = (
             f"cell {cell.config.name} ({cell.robot.name}), result {loaded.path} ({identified.method}; "
             f"{loaded.describe()}): "
-            "true arm through the emulated controller (backlash and repeatability included)"
+            "true arm through the emulated controller (backlash and repeatability included"
+            + (f"; every joint approaching from {args.approach:g} deg below)" if args.approach > 0 else ")")
         )
+        perfect = arm_approached_from_below(cell) if args.approach > 0 else cell.true_robot
         try:
             report = validate_accuracy(
-                cell.robot, corrected.model, CellReach(cell, args.seed), args.poses, args.seed,
-                perfect=cell.true_robot, sampling=sampling, description=description, teach_tcp=args.tcp == "taught",
+                cell.robot, corrected.model, CellReach(cell, args.seed, math.radians(args.approach)), args.poses,
+                args.seed, perfect=perfect, sampling=sampling, description=description,
+                teach_tcp=args.tcp == "taught",
             )
         except ValueError as exc:
             raise CliError(str(exc)) from None
     finally:
         cell.close()
     print(report.table())
-    for line in prediction_lines(loaded.path, report, identified, args.tcp == "taught"):
+    for line in prediction_lines(loaded.path, report, identified, args.tcp == "taught", args.approach > 0):
         print(line)
     files: dict[Path, str | bytes] = {}
     if args.json is not None:
@@ -114,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def prediction_lines(result_path: Path, report: ValidationReport, identified: IdentifiedParameters,
-                     taught: bool) -> list[str]:
-    """What the result predicted for itself beside what was measured, and what it left uncorrected."""
+                     taught: bool, same_side: bool = False) -> list[str]:
+    """What the result predicted for itself beside what was measured, and what it left uncorrected;
+    ``same_side``: the poses were approached from below (``--approach``), the prediction that goes
+    with them is the one without the backlash on the joint zeros."""
     lines = []
     left = [n for n in PARAMETER_NAMES if n not in identified.names and not (taught and n in TCP_PARAMETERS)]
     if left:
@@ -128,7 +141,8 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
         block = json.loads(result_path.read_text()).get("predicted_accuracy") or {}
     except (OSError, ValueError):
         block = {}
-    predicted = block.get("relative_distance_mm_rms")
+    key = "relative_distance_mm_rms_same_side" if same_side else "relative_distance_mm_rms"
+    predicted = block.get(key)
     if not taught and isinstance(predicted, (int, float)):  # the prediction is for a taught TCP
         costs = [v for v in (block.get("tcp_cost_mm_rms") or {}).values() if isinstance(v, (int, float))]
         predicted = math.hypot(predicted, *costs)
@@ -136,9 +150,12 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
         after = report.stats(AFTER)["relative_distance_mm"].rms
         perfect = report.stats(PERFECT)["relative_distance_mm"].rms if PERFECT in report.figures else float("nan")
         kinematic = math.sqrt(max(after**2 - perfect**2, 0.0))  # the floor is independent of the model's errors
-        lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS (1 sigma, "
+        side = " for poses approached from below" if same_side else ""
+        floor = ("repeatability; the backlash on one side, in the model's zeros" if same_side
+                 else "backlash, repeatability")
+        lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS{side} (1 sigma, "
                      "kinematics only); measured "
-                     f"after: {after:.3f} mm ({after / predicted:.2f}x), of which the perfect model's floor (backlash, "
-                     f"repeatability) {perfect:.3f} mm; the kinematic part, (after² − floor²)^½: {kinematic:.3f} mm "
+                     f"after: {after:.3f} mm ({after / predicted:.2f}x), of which the perfect model's floor ({floor}) "
+                     f"{perfect:.3f} mm; the kinematic part, (after² − floor²)^½: {kinematic:.3f} mm "
                      f"({kinematic / predicted:.2f}x the prediction)")
     return lines
