@@ -388,6 +388,11 @@ def test_one_outcome_the_summary_and_the_report_show_result_jsons_figures(tmp_pa
                           f"{acc['absolute_position_mm_rms']:.2f} mm RMS")
     assert f"predicted relative accuracy after correction: distance {relative}" in summary
     assert relative in page and f"absolute {absolute}" in page
+    # the same-side figure (poses approached from below, as the night's): without the backlash, so smaller
+    same_side = acc["relative_distance_mm_rms_same_side"]
+    assert acc["relative_distance_mm_rms_noise_only"] <= same_side < acc["relative_distance_mm_rms"]
+    assert f"{same_side:.3f} mm where every joint approaches its poses from below" in summary
+    assert f"{same_side:.3f} mm RMS" in page and "poses approached from below" in page
     assert report["headline"]["joint_zero"] == doc["outcome"]["joint_zero"]
     assert (report["headline"]["trust"] == doc["outcome"]["trust"]
             and report["headline"]["sets"] == doc["outcome"]["sets"])
