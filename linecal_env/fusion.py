@@ -81,6 +81,7 @@ DIM = 3  # x, z, gamma
 #: measured settle: a frame counts once it and the frames before it, this many in all, agree each with
 #: the one before (the frames before it are settling)
 SETTLE_STILL_FRAMES = 3
+STILL_PROBABILITY = 0.9  # the still test a reader that measures the settle applies unless told otherwise
 CEILING_TOLERANCE_S = 1e-6  # s: a frame starting this close before the settle ceiling starts at it
 NOMINAL_MIN_FRAMES = 5  # a nominal reading (the line's origin) takes at least this many frames
 #: 1 sigma of one frame's reading (x mm, z mm, gamma rad) when nobody states the cameras' own
@@ -105,9 +106,12 @@ class FusionSettings(StrictModel):
 
     ``settle_probability``: the measured settle's still test (module docstring, "Measured
     settle"): after a stop a frame counts once it agrees with the frame before it within this
-    chi-square probability of their difference; None: every frame counts (the backend's fixed
-    settle decides alone). 0.9: a still cross passes nine times in ten, one that still rings by
-    ~2.5 per-frame sigmas between two frames is held back.
+    chi-square probability of their difference (0.9: a still cross passes nine times in ten, one
+    that still rings by ~2.5 per-frame sigmas between two frames is held back); None (the
+    default): every frame counts, the backend's fixed settle decides alone. Opt-in: on random
+    MH180 cells the complete night's estimates came out 1.21–1.23 RMS z with it, 0.81–0.97 with
+    the fixed settle on the same cells (docs/BENCHMARKS.md, "The complete design on 30 random
+    cells"), for 8 % less robot time.
     """
 
     min_frames: int = Field(3, ge=1)
@@ -115,7 +119,7 @@ class FusionSettings(StrictModel):
     gate_probability: float = Field(0.999, gt=0.5, lt=1.0)
     target_std_ratio: float = Field(0.5, gt=0)
     nominal_max_frames: int = Field(16, ge=1)
-    settle_probability: float | None = Field(0.9, gt=0.0, lt=1.0)
+    settle_probability: float | None = Field(None, gt=0.0, lt=1.0)
 
     @model_validator(mode="after")
     def _frame_counts(self) -> FusionSettings:
@@ -205,7 +209,7 @@ class FusionConfig:
     max_rejection: float = 1.0  # share of gated frames rejected beyond which the reading fails (1: never)
     kalman: Literal["closed-form", "filterpy"] = "closed-form"  # who runs the update (same numbers)
     # the measured settle's still test (FusionSettings); used when the caller gives the stop (fuse's ``settle``)
-    settle_probability: float | None = _SETTINGS.settle_probability
+    settle_probability: float | None = STILL_PROBABILITY
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_frames <= self.max_frames:

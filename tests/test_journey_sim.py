@@ -50,10 +50,6 @@ clock: simulated
 start_time: "2026-12-14T19:05"
 window: {start: "19:00", end: "06:30"}
 identification: {method: constraint}
-# the cell's fixed 1 s settle: on this nearly noise-free cell (10 nm) the ringing stays above the
-# noise until the ceiling, so a measured settle waits it out all the same (its night validated
-# 0.888 of the reduction below, the fixed settle's >= 0.90; docs/BENCHMARKS.md, issue 26.2)
-fusion: {settle_probability: null}
 output: out
 """
 
