@@ -13,10 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from linecal_env.vision.compiled import kernels
 from linecal_env.vision.order_stats import median
 
 _TUKEY_C = 4.685  # biweight tuning constant: 95 % efficiency for Gaussian residuals
 _MAD_TO_SIGMA = 1.4826
+_MAX_LAG = 200  # correlation_time's longest lag, samples
 
 
 @dataclass(frozen=True)
@@ -55,7 +57,7 @@ def _robust_scale(r: np.ndarray) -> float:
     return _MAD_TO_SIGMA * median(np.abs(r))
 
 
-def correlation_time(residuals: np.ndarray, segment: np.ndarray, max_lag: int = 200) -> float:
+def correlation_time(residuals: np.ndarray, segment: np.ndarray, max_lag: int = _MAX_LAG) -> float:
     """Integrated autocorrelation time (samples, >= 1) of residuals within each segment.
 
     Neighbouring centroids share defocus blur and speckle, so their errors are correlated;
@@ -114,9 +116,15 @@ def fit_line(
     m = np.asarray(m, float)
     x = t - ref
     kept = np.ones(t.size, bool)
-    # Every weighted fit below needs the same five weighted sums, one product with the weights.
     m0 = float(m.mean()) if m.size else 0.0  # centred, so that the sums keep their precision
     mc = m - m0
+    jit = kernels()
+    if jit is not None and t.size:  # the same steps in loops: ~60 numpy calls fewer per fit
+        offset, slope, kept, variance, tau, mean_square, (n, s1, s2) = jit.fit_line(
+            x, mc, np.asarray(segment, np.int64), robust, outlier_sigmas, estimate_correlation, max_iterations,
+            _MAX_LAG)
+        return _fitted(offset + m0, slope, ref, n, s1, s2, variance, tau, mean_square, kept)
+    # Every weighted fit below needs the same five weighted sums, one product with the weights.
     basis = np.stack([np.ones_like(x), x, mc, x * x, x * mc])
     if robust:
         offset, slope = _line_from_sums(basis.sum(axis=1))
@@ -146,10 +154,18 @@ def fit_line(
     dof = max(rk.size - 2, 1)
     variance = float(np.dot(rk, rk)) / dof
     tau = correlation_time(rk, np.asarray(segment)[kept]) if estimate_correlation else 1.0
-    n, s1, s2 = float(sums[0]), float(sums[1]), float(sums[3])
-    det = n * s2 - s1 * s1  # the normal matrix [[n, s1], [s1, s2]], inverted in closed form
+    return _fitted(offset + m0, slope, ref, float(sums[0]), float(sums[1]), float(sums[3]), variance, tau,
+                   float(np.mean(rk * rk)), kept)
+
+
+def _fitted(offset: float, slope: float, ref: float, n: float, s1: float, s2: float, variance: float, tau: float,
+            mean_square: float, kept: np.ndarray) -> FittedLine:
+    """The :class:`FittedLine` of a fit whose kept samples' normal matrix is [[n, s1], [s1, s2]]
+    (sums of 1 and x, x^2), with residual ``variance`` (px^2, per degree of freedom) and mean
+    square (px^2), and correlation time ``tau`` (samples)."""
+    det = n * s2 - s1 * s1  # the normal matrix, inverted in closed form
     covariance = np.array([[s2, -s1], [-s1, n]]) / det * (variance * tau)
-    return FittedLine(offset + m0, slope, ref, covariance, math.sqrt(float(np.mean(rk * rk))), kept, tau)
+    return FittedLine(offset, slope, ref, covariance, math.sqrt(mean_square), kept, tau)
 
 
 def intersect(horizontal: FittedLine, vertical: FittedLine) -> tuple[float, float, np.ndarray]:

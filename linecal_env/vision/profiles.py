@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
+from linecal_env.vision.compiled import kernels
 from linecal_env.vision.order_stats import median
 
 
@@ -137,6 +138,14 @@ def windowed_centroids(strips: Strips, background: np.ndarray, centre: np.ndarra
     ``centre`` (|d| < 100 px).
     """
     f32 = np.float32
+    jit = kernels()
+    if jit is not None and power == 1.0:  # the same floats, without ~20 numpy calls on (n, k) arrays
+        values = np.ascontiguousarray(strips.values, dtype=f32)
+        use_gradient = gradient is not None
+        grad = gradient.astype(f32) if gradient is not None else np.zeros(1, f32)
+        return WindowedCentroids(*jit.windowed_centroids(values, strips.first.astype(np.int64),
+                                                         np.asarray(centre, float), np.asarray(half_width, float),
+                                                         background.astype(f32), grad, use_gradient))
     k = strips.values.shape[1]
     offsets = np.arange(k, dtype=f32)
     d = (strips.first - centre).astype(f32)[:, None] + offsets[None, :]
@@ -228,6 +237,15 @@ def smooth_along(values: np.ndarray, size: int = 31) -> np.ndarray:
         return values
     if values.size < size:
         return np.full_like(values, median(values))
+    return _median_filter(values, size)
+
+
+def _median_filter(values: np.ndarray, size: int) -> np.ndarray:
+    """``scipy.ndimage.median_filter(values, size, mode="nearest")`` of a 1-D array, ``size``
+    odd (compiled when numba is on: the same numbers without scipy's per-call overhead)."""
+    jit = kernels()
+    if jit is not None:
+        return jit.running_median(np.ascontiguousarray(values), size)
     from scipy.ndimage import median_filter  # here: `linecal detect --help` starts without scipy
 
     return median_filter(values, size=size, mode="nearest")
@@ -245,12 +263,10 @@ def smooth_arms(values: np.ndarray, arm: np.ndarray, size: int = 31) -> np.ndarr
         for idx in (first, second):
             out[idx] = smooth_along(values[idx], size)
         return out
-    from scipy.ndimage import median_filter
-
     half = size // 2
     a, b = values[first], values[second]
     joined = np.concatenate([a, np.full(half, a[-1]), np.full(half, b[0]), b])
-    smoothed = median_filter(joined, size=size, mode="nearest")
+    smoothed = _median_filter(joined, size)
     out[first] = smoothed[:a.size]
     out[second] = smoothed[a.size + 2 * half:]
     return out

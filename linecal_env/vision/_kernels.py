@@ -1,0 +1,285 @@
+"""numba kernels behind the robust fine stage's hot loops (importing this module needs numba).
+
+The numpy code stays the reference: :func:`~linecal_env.vision.line_fit.fit_line` and
+:func:`~linecal_env.vision.line_fit.correlation_time`,
+:func:`~linecal_env.vision.profiles.windowed_centroids` and the running median of
+:func:`~linecal_env.vision.profiles.smooth_along`. Those work on arrays of a few hundred
+samples, where numpy's per-call overhead, not the arithmetic, is the time; these kernels are the
+same formulas in loops (:func:`linecal_env.vision.compiled.kernels` says when they are used).
+
+How close to the numpy code:
+
+- :func:`running_median`: a median is one of the inputs (odd window), so bit for bit.
+- :func:`windowed_centroids`: float32 as the numpy code, every elementwise step in the same
+  order (``fastmath=False``: no fused multiply-add, no reassociation), and its row sums are
+  numpy's pairwise summation (:func:`_sum_f32`), so bit for bit. This matters: the windowed
+  centroids feed the window placement and the sample selection of the next pass, where a
+  float32 rounding difference (1e-7) grows to ~1e-6 px in the result.
+- :func:`fit_line` and :func:`correlation_time`: float64, the same steps and the same
+  decisions; the weighted sums are added in another order than numpy's (BLAS, pairwise), so
+  the results agree to rounding (~1e-15 relative).
+
+Units: px (positions, widths), image units (values); ``t``/``m`` as in line_fit.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from linecal_env.vision.line_fit import _MAD_TO_SIGMA, _TUKEY_C
+
+jit = numba.njit(cache=True, error_model="numpy", fastmath=False)
+
+_PW_BLOCK = 128  # numpy's PW_BLOCKSIZE: above it, pairwise summation splits in two
+
+
+@jit
+def _block_sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
+    """numpy's pairwise sum of ``a[lo:lo + n]``, ``n <= 128``: sequential below 8 values, else
+    eight running sums, added in pairs, then the rest one by one."""
+    if n < 8:
+        res = np.float32(-0.0)
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@jit
+def _sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
+    """``a[lo:lo + n].sum()`` of a contiguous float32 array exactly as numpy adds it (pairwise
+    summation: blocks of at most 128 values, longer runs halved at a multiple of 8 and the two
+    halves' sums added). The halving runs on a stack, not by recursion, which numba's cache
+    does not load reliably."""
+    if n <= _PW_BLOCK:
+        return _block_sum_f32(a, lo, n)
+    los, ns = np.empty(64, np.int64), np.empty(64, np.int64)  # tasks: n >= 0 a run, n < 0 "add the top two"
+    sums = np.empty(32, np.float32)
+    los[0], ns[0] = lo, n
+    tasks, done = 1, 0
+    while tasks:
+        tasks -= 1
+        start, size = los[tasks], ns[tasks]
+        if size < 0:
+            done -= 1
+            sums[done - 1] = sums[done - 1] + sums[done]
+        elif size <= _PW_BLOCK:
+            sums[done] = _block_sum_f32(a, start, size)
+            done += 1
+        else:
+            half = size // 2
+            half -= half % 8
+            los[tasks], ns[tasks] = 0, -1  # after both halves
+            los[tasks + 1], ns[tasks + 1] = start + half, size - half  # the right half second
+            los[tasks + 2], ns[tasks + 2] = start, half  # the left half first
+            tasks += 3
+    return sums[0]
+
+
+@jit
+def windowed_centroids(values: np.ndarray, first: np.ndarray, centre: np.ndarray, half_width: np.ndarray,
+                       background: np.ndarray, gradient: np.ndarray,
+                       use_gradient: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """profiles.windowed_centroids with ``power == 1``: (centroid, sigma, flux, pixels) per strip.
+
+    ``values`` (n, k) float32 C-contiguous; ``first`` (n,) int64; ``centre``, ``half_width``
+    (n,) float64; ``background``, ``gradient`` (n,) float32 (``gradient`` read only with
+    ``use_gradient``).
+    """
+    n, k = values.shape
+    f32 = np.float32
+    centroid, sigma = np.empty(n), np.empty(n)
+    flux_out, pixels = np.empty(n), np.empty(n)
+    d, window, w, tmp = np.empty(k, f32), np.empty(k, f32), np.empty(k, f32), np.empty(k, f32)
+    mid = f32(0.5 * (k - 1))
+    for i in range(n):
+        d0 = f32(first[i] - centre[i])  # (first - centre).astype(f32)
+        hw = f32(half_width[i]) + f32(0.5)
+        bg = background[i]
+        grad = gradient[i] if use_gradient else f32(0.0)
+        for j in range(k):
+            dj = d0 + f32(j)
+            d[j] = dj
+            window[j] = min(max(hw - abs(dj), f32(0.0)), f32(1.0))  # np.clip(.., 0, 1)
+            excess = values[i, j] - bg
+            if use_gradient:
+                excess -= grad * (f32(j) - mid)
+            w[j] = window[j] * excess
+        flux = _sum_f32(w, 0, k)
+        safe = flux if abs(flux) > 0 else f32(1.0)
+        for j in range(k):
+            tmp[j] = w[j] * d[j]
+        shift = _sum_f32(tmp, 0, k) / safe
+        for j in range(k):
+            dd = d[j] - shift
+            tmp[j] = w[j] * (dd * dd)
+        second = _sum_f32(tmp, 0, k) / safe
+        centroid[i] = centre[i] + np.float64(shift)
+        sigma[i] = np.float64(f32(np.sqrt(max(second, f32(0.0)))))  # a float32 root, as numpy's
+        flux_out[i] = np.float64(flux)
+        pixels[i] = np.float64(_sum_f32(window, 0, k))
+    return centroid, sigma, flux_out, pixels
+
+
+@jit
+def running_median(values: np.ndarray, size: int) -> np.ndarray:
+    """scipy.ndimage.median_filter(values, size, mode="nearest") of a 1-D array, ``size`` odd:
+    a window kept sorted, one value out and one in per step."""
+    n = values.size
+    half = size // 2
+    out = np.empty_like(values)
+    window = np.empty(size, values.dtype)
+    for j in range(size):  # the window at 0: the edge value repeated ("nearest")
+        window[j] = values[min(max(j - half, 0), n - 1)]
+    window.sort()
+    out[0] = window[half]
+    for i in range(1, n):
+        leaving = values[min(max(i - 1 - half, 0), n - 1)]
+        entering = values[min(i + half, n - 1)]
+        pos = 0
+        while pos < size - 1 and window[pos] != leaving:
+            pos += 1
+        # close the gap at pos, then open one where ``entering`` belongs
+        while pos < size - 1 and window[pos + 1] < entering:
+            window[pos] = window[pos + 1]
+            pos += 1
+        while pos > 0 and window[pos - 1] > entering:
+            window[pos] = window[pos - 1]
+            pos -= 1
+        window[pos] = entering
+        out[i] = window[half]
+    return out
+
+
+@jit
+def _median(values: np.ndarray) -> float:
+    """order_stats.median of a non-empty float64 array."""
+    s = np.sort(values)
+    n = s.size
+    k = n // 2
+    if n % 2:
+        return s[k]
+    return (s[k - 1] + s[k]) / 2
+
+
+@jit
+def _line_from_sums(sw: float, sx: float, sm: float, sxx: float, sxm: float) -> tuple[float, float]:
+    """line_fit._line_from_sums."""
+    xm, mm = sx / sw, sm / sw
+    vxx = sxx - sx * xm
+    slope = (sxm - sx * mm) / vxx if vxx > 0 else 0.0
+    return mm - slope * xm, slope
+
+
+@jit
+def correlation_time(residuals: np.ndarray, segment: np.ndarray, max_lag: int) -> float:
+    """line_fit.correlation_time."""
+    n = residuals.size
+    if n < 8:
+        return 1.0
+    r = residuals - residuals.sum() / n
+    denom = 0.0
+    for i in range(n):
+        denom += r[i] * r[i]
+    if denom <= 0:
+        return 1.0
+    tau = -1.0
+    previous = 1.0  # rho(0)
+    for lag in range(1, min(max_lag, n // 4) + 1, 2):
+        rho = np.zeros(2)
+        for q in range(2):  # lags ``lag`` (odd) and ``lag + 1`` (even)
+            shift = lag + q
+            dot, same = 0.0, 0
+            for i in range(shift, n):
+                if segment[i] == segment[i - shift]:
+                    dot += r[i] * r[i - shift]
+                    same += 1
+            if same == 0:
+                return max(tau, 1.0)
+            rho[q] = dot / denom * n / same
+        pair = previous + rho[0]
+        if pair <= 0:
+            break
+        tau += 2.0 * pair
+        previous = rho[1]
+    return max(tau, 1.0)
+
+
+@jit
+def fit_line(x: np.ndarray, mc: np.ndarray, segment: np.ndarray, robust: bool, outlier_sigmas: float,
+             estimate_correlation: bool, max_iterations: int,
+             max_lag: int) -> tuple[float, float, np.ndarray, float, float, float, np.ndarray]:
+    """line_fit.fit_line's arithmetic on ``x = t - ref`` and ``mc = m - mean(m)`` (n >= 1).
+
+    Returns (offset about mc, slope, kept, residual variance, tau, residual mean square,
+    [n, s1, s2] of the normal matrix).
+    """
+    n = x.size
+    kept = np.ones(n, np.bool_)
+    if robust:
+        s = np.zeros(5)
+        for i in range(n):
+            s[0] += 1.0
+            s[1] += x[i]
+            s[2] += mc[i]
+            s[3] += x[i] * x[i]
+            s[4] += x[i] * mc[i]
+        offset, slope = _line_from_sums(s[0], s[1], s[2], s[3], s[4])
+        r = mc - (offset + slope * x)
+        scale = max(_MAD_TO_SIGMA * _median(np.abs(r)), 1e-9)
+        reach = np.abs(x).max()
+        for _ in range(max_iterations):
+            s[:] = 0.0
+            for i in range(n):
+                z = r[i] * (1.0 / (_TUKEY_C * scale))
+                wi = max(1.0 - z * z, 0.0)
+                wi = wi * wi  # Tukey's biweight
+                s[0] += wi
+                s[1] += x[i] * wi
+                s[2] += mc[i] * wi
+                s[3] += (x[i] * x[i]) * wi
+                s[4] += (x[i] * mc[i]) * wi
+            new_offset, new_slope = _line_from_sums(s[0], s[1], s[2], s[3], s[4])
+            step = abs(new_offset - offset) + abs(new_slope - slope) * reach
+            offset, slope = new_offset, new_slope
+            r = mc - (offset + slope * x)
+            if step < 1e-4 * scale:
+                break
+        scale = max(_MAD_TO_SIGMA * _median(np.abs(r)), 1e-9)
+        kept = np.abs(r) <= outlier_sigmas * scale
+    sw = sx = sm = sxx = sxm = 0.0
+    for i in range(n):
+        if kept[i]:
+            sw += 1.0
+            sx += x[i]
+            sm += mc[i]
+            sxx += x[i] * x[i]
+            sxm += x[i] * mc[i]
+    offset, slope = _line_from_sums(sw, sx, sm, sxx, sxm)
+    rk = (mc - (offset + slope * x))[kept]
+    variance = 0.0
+    for v in rk:
+        variance += v * v
+    mean_square = variance / rk.size
+    variance /= max(rk.size - 2, 1)
+    tau = correlation_time(rk, segment[kept], max_lag) if estimate_correlation else 1.0
+    return offset, slope, kept, variance, tau, mean_square, np.array([sw, sx, sxx])
