@@ -96,6 +96,40 @@ def _sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
 
 
 @jit
+def gather_strips(image: np.ndarray, horizontal: bool, t: np.ndarray, centre: np.ndarray,
+                  half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """profiles.gather_strips: (first, values float32 (n, 2 * half + 1), inside) of the strips at
+    sampling coordinates ``t`` (int64) centred on ``centre`` (px), down rows if ``horizontal``."""
+    n_measured = image.shape[0] if horizontal else image.shape[1]
+    n, k = t.size, 2 * half + 1
+    first = np.empty(n, np.int64)
+    values = np.empty((n, k), np.float32)
+    inside = np.empty(n, np.bool_)
+    for i in range(n):
+        f = np.int64(np.rint(centre[i])) - half
+        first[i] = f
+        inside[i] = f >= 0 and f + 2 * half < n_measured
+        for j in range(k):
+            a = min(max(f + j, 0), n_measured - 1)  # beyond the border: clamped to it
+            values[i, j] = np.float32(image[a, t[i]]) if horizontal else np.float32(image[t[i], a])
+    return first, values, inside
+
+
+@jit
+def edge_means(values: np.ndarray, n_edge: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of each row's first and of its last ``n_edge`` values (float32, as numpy's
+    ``v[:, :n_edge].sum(axis=1) / n_edge``); ``values`` (n, k) float32 C-contiguous."""
+    n, k = values.shape
+    low, high = np.empty(n, np.float32), np.empty(n, np.float32)
+    count = np.float32(n_edge)
+    for i in range(n):
+        row = values[i]
+        low[i] = _sum_f32(row, 0, n_edge) / count
+        high[i] = _sum_f32(row, k - n_edge, n_edge) / count
+    return low, high
+
+
+@jit
 def windowed_centroids(values: np.ndarray, first: np.ndarray, centre: np.ndarray, half_width: np.ndarray,
                        background: np.ndarray, gradient: np.ndarray,
                        use_gradient: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -171,14 +205,41 @@ def running_median(values: np.ndarray, size: int) -> np.ndarray:
 
 
 @jit
-def _median(values: np.ndarray) -> float:
-    """order_stats.median of a non-empty float64 array."""
-    s = np.sort(values)
-    n = s.size
+def _select(a: np.ndarray, k: int) -> float:
+    """The ``k``-th smallest value of ``a`` (reordered in place): quickselect, the values
+    before index ``k`` end up no larger than it."""
+    lo, hi = 0, a.size - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
+
+
+@jit
+def _abs_median(values: np.ndarray) -> float:
+    """order_stats.median(np.abs(values)) of a non-empty float64 array (NaN-free)."""
+    a = np.abs(values)
+    n = a.size
     k = n // 2
+    upper = _select(a, k)
     if n % 2:
-        return s[k]
-    return (s[k - 1] + s[k]) / 2
+        return upper
+    return (a[:k].max() + upper) / 2  # the (k-1)-th value: the largest of those before k
 
 
 @jit
@@ -236,35 +297,36 @@ def fit_line(x: np.ndarray, mc: np.ndarray, segment: np.ndarray, robust: bool, o
     n = x.size
     kept = np.ones(n, np.bool_)
     if robust:
-        s = np.zeros(5)
+        sw = sx = sm = sxx = sxm = 0.0
         for i in range(n):
-            s[0] += 1.0
-            s[1] += x[i]
-            s[2] += mc[i]
-            s[3] += x[i] * x[i]
-            s[4] += x[i] * mc[i]
-        offset, slope = _line_from_sums(s[0], s[1], s[2], s[3], s[4])
+            sw += 1.0
+            sx += x[i]
+            sm += mc[i]
+            sxx += x[i] * x[i]
+            sxm += x[i] * mc[i]
+        offset, slope = _line_from_sums(sw, sx, sm, sxx, sxm)
         r = mc - (offset + slope * x)
-        scale = max(_MAD_TO_SIGMA * _median(np.abs(r)), 1e-9)
+        scale = max(_MAD_TO_SIGMA * _abs_median(r), 1e-9)
         reach = np.abs(x).max()
         for _ in range(max_iterations):
-            s[:] = 0.0
+            sw = sx = sm = sxx = sxm = 0.0
+            inverse = 1.0 / (_TUKEY_C * scale)
             for i in range(n):
-                z = r[i] * (1.0 / (_TUKEY_C * scale))
+                z = r[i] * inverse
                 wi = max(1.0 - z * z, 0.0)
                 wi = wi * wi  # Tukey's biweight
-                s[0] += wi
-                s[1] += x[i] * wi
-                s[2] += mc[i] * wi
-                s[3] += (x[i] * x[i]) * wi
-                s[4] += (x[i] * mc[i]) * wi
-            new_offset, new_slope = _line_from_sums(s[0], s[1], s[2], s[3], s[4])
+                sw += wi
+                sx += x[i] * wi
+                sm += mc[i] * wi
+                sxx += (x[i] * x[i]) * wi
+                sxm += (x[i] * mc[i]) * wi
+            new_offset, new_slope = _line_from_sums(sw, sx, sm, sxx, sxm)
             step = abs(new_offset - offset) + abs(new_slope - slope) * reach
             offset, slope = new_offset, new_slope
             r = mc - (offset + slope * x)
             if step < 1e-4 * scale:
                 break
-        scale = max(_MAD_TO_SIGMA * _median(np.abs(r)), 1e-9)
+        scale = max(_MAD_TO_SIGMA * _abs_median(r), 1e-9)
         kept = np.abs(r) <= outlier_sigmas * scale
     sw = sx = sm = sxx = sxm = 0.0
     for i in range(n):

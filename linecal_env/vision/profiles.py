@@ -37,6 +37,11 @@ def gather_strips(image: np.ndarray, direction: str, t: np.ndarray, centre: np.n
     are rows and strips run along columns. Pixels beyond the border are clamped to it and
     their strips flagged as not ``inside``.
     """
+    jit = kernels()
+    if jit is not None:  # one pass over the pixels, no index arrays
+        first, values, inside = jit.gather_strips(image, direction == "horizontal", np.asarray(t, np.int64),
+                                                  np.asarray(centre, float), half)
+        return Strips(t, first, values, inside)
     n_measured = image.shape[0] if direction == "horizontal" else image.shape[1]
     first = np.rint(centre).astype(np.int64) - half
     k = 2 * half + 1
@@ -63,9 +68,17 @@ def gather_strips(image: np.ndarray, direction: str, t: np.ndarray, centre: np.n
 def edge_background(strips: Strips, n_edge: int = 3) -> np.ndarray:
     """Background level at the middle of each strip: the mean of its ``n_edge`` outermost
     pixels on both sides (exact at the middle for a linear background)."""
-    v = strips.values
+    low, high = _edge_means(strips.values, n_edge)
+    return 0.5 * (low + high)
+
+
+def _edge_means(values: np.ndarray, n_edge: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of the first and of the last ``n_edge`` pixels of each strip (float32)."""
+    jit = kernels()
+    if jit is not None:
+        return jit.edge_means(np.ascontiguousarray(values, dtype=np.float32), n_edge)
     # sum / n is np.mean's arithmetic (a float32 sum, then one division) without its overhead
-    return 0.5 * (v[:, :n_edge].sum(axis=1) / n_edge + v[:, -n_edge:].sum(axis=1) / n_edge)
+    return values[:, :n_edge].sum(axis=1) / n_edge, values[:, -n_edge:].sum(axis=1) / n_edge
 
 
 def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int = 101,
@@ -82,7 +95,8 @@ def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int 
     v = strips.values
     k = v.shape[1]
     spacing = (k - 1) - (n_edge - 1)
-    slope = (v[:, -n_edge:].sum(axis=1) / n_edge - v[:, :n_edge].sum(axis=1) / n_edge) / spacing
+    low, high = _edge_means(v, n_edge)
+    slope = (high - low) / spacing
     usable = np.ones(slope.size, bool)
     if reaches_full_scale(v, saturation):
         edges = np.concatenate([v[:, :n_edge], v[:, -n_edge:]], axis=1)
