@@ -30,11 +30,14 @@ import numpy as np
 from linecal_env.vision.line_fit import _MAD_TO_SIGMA, _TUKEY_C
 
 jit = numba.njit(cache=True, error_model="numpy", fastmath=False)
+# Small helpers are inlined into their callers (numba's IR): a call per row sum costs more
+# than the sum itself.
+inline = numba.njit(cache=True, error_model="numpy", fastmath=False, inline="always")
 
 _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE: above it, pairwise summation splits in two
 
 
-@jit
+@inline
 def _block_sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
     """numpy's pairwise sum of ``a[lo:lo + n]``, ``n <= 128``: sequential below 8 values, else
     eight running sums, added in pairs, then the rest one by one."""
@@ -64,14 +67,18 @@ def _block_sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
     return res
 
 
-@jit
+@inline
 def _sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
     """``a[lo:lo + n].sum()`` of a contiguous float32 array exactly as numpy adds it (pairwise
     summation: blocks of at most 128 values, longer runs halved at a multiple of 8 and the two
-    halves' sums added). The halving runs on a stack, not by recursion, which numba's cache
-    does not load reliably."""
-    if n <= _PW_BLOCK:
-        return _block_sum_f32(a, lo, n)
+    halves' sums added)."""
+    return _block_sum_f32(a, lo, n) if n <= _PW_BLOCK else _long_sum_f32(a, lo, n)
+
+
+@jit
+def _long_sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
+    """:func:`_sum_f32` of more than 128 values. The halving runs on a stack, not by recursion,
+    which numba's cache does not load reliably."""
     los, ns = np.empty(64, np.int64), np.empty(64, np.int64)  # tasks: n >= 0 a run, n < 0 "add the top two"
     sums = np.empty(32, np.float32)
     los[0], ns[0] = lo, n
@@ -109,9 +116,17 @@ def gather_strips(image: np.ndarray, horizontal: bool, t: np.ndarray, centre: np
         f = np.int64(np.rint(centre[i])) - half
         first[i] = f
         inside[i] = f >= 0 and f + 2 * half < n_measured
+        if inside[i]:
+            if horizontal:
+                for j in range(k):
+                    values[i, j] = image[f + j, t[i]]
+            else:
+                for j in range(k):
+                    values[i, j] = image[t[i], f + j]
+            continue
         for j in range(k):
             a = min(max(f + j, 0), n_measured - 1)  # beyond the border: clamped to it
-            values[i, j] = np.float32(image[a, t[i]]) if horizontal else np.float32(image[t[i], a])
+            values[i, j] = image[a, t[i]] if horizontal else image[t[i], a]
     return first, values, inside
 
 
@@ -242,7 +257,7 @@ def _abs_median(values: np.ndarray) -> float:
     return (a[:k].max() + upper) / 2  # the (k-1)-th value: the largest of those before k
 
 
-@jit
+@inline
 def _line_from_sums(sw: float, sx: float, sm: float, sxx: float, sxm: float) -> tuple[float, float]:
     """line_fit._line_from_sums."""
     xm, mm = sx / sw, sm / sw
