@@ -246,15 +246,127 @@ def _select(a: np.ndarray, k: int) -> float:
 
 
 @jit
-def _abs_median(values: np.ndarray) -> float:
-    """order_stats.median(np.abs(values)) of a non-empty float64 array (NaN-free)."""
-    a = np.abs(values)
+def _median_in_place(a: np.ndarray) -> float:
+    """order_stats.median of a non-empty NaN-free 1-D array, in its dtype (reorders ``a``)."""
     n = a.size
     k = n // 2
     upper = _select(a, k)
     if n % 2:
         return upper
-    return (a[:k].max() + upper) / 2  # the (k-1)-th value: the largest of those before k
+    # the (k-1)-th value is the largest of those before k; * 0.5 is / 2 exactly, in a's dtype
+    return (a[:k].max() + upper) * np.float32(0.5)
+
+
+@jit
+def median(values: np.ndarray) -> float:
+    """order_stats.median of a non-empty NaN-free 1-D array."""
+    return _median_in_place(values.copy())
+
+
+@jit
+def smooth_groups(values: np.ndarray, groups: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
+    """profiles.smooth_along over the samples of each label in ``labels`` (in their order in
+    ``values``), others unchanged: a running median of ``size`` (odd) with "nearest" ends, or
+    the group's median when it has fewer than ``size`` samples."""
+    out = values.copy()
+    for label in labels:
+        idx = np.flatnonzero(groups == label)
+        if idx.size == 0:
+            continue
+        group = values[idx]
+        if idx.size < size:
+            out[idx] = _median_in_place(group)
+        else:
+            out[idx] = running_median(group, size)
+    return out
+
+
+@jit
+def smoothed_widths(measured: np.ndarray, usable: np.ndarray, fallback: float, arm: np.ndarray,
+                    size: int) -> np.ndarray:
+    """robust_method._smoothed_widths, smoothed over ``size`` samples."""
+    n = measured.size
+    filled = np.empty(n)
+    valid = np.empty(n)
+    count = 0
+    for i in range(n):
+        filled[i] = measured[i] if usable[i] else np.nan
+        if not np.isnan(filled[i]):
+            valid[count] = filled[i]
+            count += 1
+    typical = _median_in_place(valid[:count]) if count else fallback
+    for i in range(n):
+        if np.isnan(filled[i]):
+            filled[i] = typical
+    out = smooth_groups(filled, arm, np.arange(2), size)
+    for i in range(n):
+        out[i] = max(out[i], 0.5)
+    return out
+
+
+@jit
+def thresholded_weights(values: np.ndarray, background: np.ndarray,
+                        fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """profiles.thresholded_centroid up to its weighted sum of offsets (left to numpy: its
+    matrix product is BLAS's, whose order of additions no loop here reproduces): each strip's
+    weights above ``fraction`` of its peak (n, k), the peak and the weights' sum (float32)."""
+    n, k = values.shape
+    weight = np.empty((n, k), np.float32)
+    peak, total = np.empty(n, np.float32), np.empty(n, np.float32)
+    cut = np.float32(fraction)
+    for i in range(n):
+        bg = background[i]
+        top = values[i, 0] - bg
+        for j in range(1, k):
+            top = max(top, values[i, j] - bg)
+        level = cut * top
+        for j in range(k):
+            weight[i, j] = max((values[i, j] - bg) - level, np.float32(0.0))
+        peak[i] = top
+        total[i] = _sum_f32(weight[i], 0, k)
+    return weight, peak, total
+
+
+@jit
+def walk_arm(lit: np.ndarray, inside: np.ndarray, max_gap: int) -> tuple[int, bool]:
+    """robust_method._walk_arm: samples of the arm from the centre, and whether a border stopped it."""
+    n = lit.size
+    stop_gap = n
+    if n >= max_gap:
+        run = 0
+        for i in range(n):
+            run = 0 if lit[i] else run + 1
+            if run == max_gap:
+                stop_gap = i - max_gap + 1
+                break
+    stop_edge = n
+    for i in range(n):
+        if not inside[i]:
+            stop_edge = i
+            break
+    return min(stop_gap, stop_edge), stop_edge < n and stop_edge <= stop_gap
+
+
+@jit
+def spread(flags: np.ndarray, arm: np.ndarray, reach: int) -> np.ndarray:
+    """robust_method._spread: ``flags`` widened by ``reach`` samples either way within each of
+    the arms 0 and 1 (samples in order)."""
+    out = np.zeros_like(flags)
+    for label in range(2):
+        idx = np.flatnonzero(arm == label)
+        m = idx.size
+        for j in range(m):
+            for q in range(max(j - reach, 0), min(j + reach + 1, m)):
+                if flags[idx[q]]:
+                    out[idx[j]] = True
+                    break
+    return out
+
+
+@jit
+def _abs_median(values: np.ndarray) -> float:
+    """order_stats.median(np.abs(values)) of a non-empty float64 array (NaN-free)."""
+    return _median_in_place(np.abs(values))
 
 
 @inline
@@ -301,15 +413,18 @@ def correlation_time(residuals: np.ndarray, segment: np.ndarray, max_lag: int) -
 
 
 @jit
-def fit_line(x: np.ndarray, mc: np.ndarray, segment: np.ndarray, robust: bool, outlier_sigmas: float,
+def fit_line(t: np.ndarray, m: np.ndarray, ref: float, segment: np.ndarray, robust: bool, outlier_sigmas: float,
              estimate_correlation: bool, max_iterations: int,
              max_lag: int) -> tuple[float, float, np.ndarray, float, float, float, np.ndarray]:
-    """line_fit.fit_line's arithmetic on ``x = t - ref`` and ``mc = m - mean(m)`` (n >= 1).
+    """line_fit.fit_line's arithmetic (n >= 1 samples).
 
-    Returns (offset about mc, slope, kept, residual variance, tau, residual mean square,
-    [n, s1, s2] of the normal matrix).
+    Returns (offset, slope, kept, residual variance, tau, residual mean square, [n, s1, s2]
+    of the normal matrix).
     """
-    n = x.size
+    n = t.size
+    x = t - ref
+    m0 = m.sum() / n  # centred, so that the sums keep their precision
+    mc = m - m0
     kept = np.ones(n, np.bool_)
     if robust:
         sw = sx = sm = sxx = sxm = 0.0
@@ -359,4 +474,4 @@ def fit_line(x: np.ndarray, mc: np.ndarray, segment: np.ndarray, robust: bool, o
     mean_square = variance / rk.size
     variance /= max(rk.size - 2, 1)
     tau = correlation_time(rk, segment[kept], max_lag) if estimate_correlation else 1.0
-    return offset, slope, kept, variance, tau, mean_square, np.array([sw, sx, sxx])
+    return offset + m0, slope, kept, variance, tau, mean_square, np.array([sw, sx, sxx])

@@ -114,16 +114,16 @@ def fit_line(
     """
     t = np.asarray(t, float)
     m = np.asarray(m, float)
+    jit = kernels()
+    if jit is not None and t.size:  # the same steps in loops: ~60 numpy calls fewer per fit
+        offset, slope, kept, variance, tau, mean_square, (n, s1, s2) = jit.fit_line(
+            t, m, float(ref), np.asarray(segment, np.int64), robust, outlier_sigmas, estimate_correlation,
+            max_iterations, _MAX_LAG)
+        return _fitted(offset, slope, ref, n, s1, s2, variance, tau, mean_square, kept)
     x = t - ref
     kept = np.ones(t.size, bool)
     m0 = float(m.mean()) if m.size else 0.0  # centred, so that the sums keep their precision
     mc = m - m0
-    jit = kernels()
-    if jit is not None and t.size:  # the same steps in loops: ~60 numpy calls fewer per fit
-        offset, slope, kept, variance, tau, mean_square, (n, s1, s2) = jit.fit_line(
-            x, mc, np.asarray(segment, np.int64), robust, outlier_sigmas, estimate_correlation, max_iterations,
-            _MAX_LAG)
-        return _fitted(offset + m0, slope, ref, n, s1, s2, variance, tau, mean_square, kept)
     # Every weighted fit below needs the same five weighted sums, one product with the weights.
     basis = np.stack([np.ones_like(x), x, mc, x * x, x * mc])
     if robust:

@@ -15,6 +15,8 @@ from numpy.lib.stride_tricks import as_strided
 from linecal_env.vision.compiled import kernels
 from linecal_env.vision.order_stats import median
 
+ARM_SMOOTHING = 31  # samples of smooth_arms' running median
+
 
 @dataclass(frozen=True)
 class Strips:
@@ -98,7 +100,11 @@ def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int 
     low, high = _edge_means(v, n_edge)
     slope = (high - low) / spacing
     usable = np.ones(slope.size, bool)
-    if reaches_full_scale(v, saturation):
+    full_scale = reaches_full_scale(v, saturation)
+    jit = kernels()
+    if jit is not None and not full_scale:  # every strip measures its slope: each arm smoothed as it is
+        return jit.smooth_groups(slope, arm, np.unique(arm), smooth)
+    if full_scale:
         edges = np.concatenate([v[:, :n_edge], v[:, -n_edge:]], axis=1)
         usable = ~(edges >= np.float32(0.999 * float(saturation or 0.0))).any(axis=1)
     out = np.zeros_like(slope)
@@ -118,10 +124,15 @@ def thresholded_centroid(strips: Strips, background: np.ndarray,
 
     Coarse but hard to fool: used to find the line before the exact windowed centroid.
     """
-    excess = strips.values - background.astype(np.float32)[:, None]
-    peak = excess.max(axis=1)
-    weight = np.maximum(excess - np.float32(fraction) * peak[:, None], np.float32(0.0))
-    total = weight.sum(axis=1)
+    jit = kernels()
+    if jit is not None:
+        weight, peak, total = jit.thresholded_weights(np.ascontiguousarray(strips.values, dtype=np.float32),
+                                                      background.astype(np.float32), fraction)
+    else:
+        excess = strips.values - background.astype(np.float32)[:, None]
+        peak = excess.max(axis=1)
+        weight = np.maximum(excess - np.float32(fraction) * peak[:, None], np.float32(0.0))
+        total = weight.sum(axis=1)
     safe = np.where(total > 0, total, np.float32(1.0))
     offsets = np.arange(strips.values.shape[1], dtype=np.float32)
     centre_of_strip = 0.5 * (strips.values.shape[1] - 1)
@@ -265,11 +276,14 @@ def _median_filter(values: np.ndarray, size: int) -> np.ndarray:
     return median_filter(values, size=size, mode="nearest")
 
 
-def smooth_arms(values: np.ndarray, arm: np.ndarray, size: int = 31) -> np.ndarray:
+def smooth_arms(values: np.ndarray, arm: np.ndarray, size: int = ARM_SMOOTHING) -> np.ndarray:
     """:func:`smooth_along` of each arm's samples (``arm``: 0/1 per sample), both arms in one
     filter call when each is one run of at least ``size`` samples, arm 0 first: laid end to end
     with ``size // 2`` copies of each one's end value between them, which is what the filter's
     "nearest" edges show it; the same numbers as one call per arm."""
+    jit = kernels()
+    if jit is not None:  # arm by arm, no joining needed
+        return jit.smooth_groups(values, arm, np.arange(2), size)
     first, second = np.flatnonzero(arm == 0), np.flatnonzero(arm == 1)
     runs = all(idx.size >= size and idx[-1] - idx[0] + 1 == idx.size for idx in (first, second))
     out = values.copy()

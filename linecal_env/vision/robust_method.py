@@ -38,11 +38,13 @@ from linecal_env.vision.assemble import (
     saturated_share,
 )
 from linecal_env.vision.coarse import CoarseCross
+from linecal_env.vision.compiled import kernels
 from linecal_env.vision.frame_stats import FrameStats
 from linecal_env.vision.line_fit import FittedLine, fit_line
 from linecal_env.vision.order_stats import median, percentile
 from linecal_env.vision.params import DetectSettings
 from linecal_env.vision.profiles import (
+    ARM_SMOOTHING,
     Clipping,
     Strips,
     WindowedCentroids,
@@ -131,6 +133,9 @@ def _arm_positions(geo: _Geometry, sign: int, reach: float, step: int = 1) -> tu
 
 def _spread(flags: np.ndarray, arm: np.ndarray, reach: int) -> np.ndarray:
     """``flags`` widened by ``reach`` samples either way, within each arm (samples in order)."""
+    jit = kernels()
+    if jit is not None:
+        return jit.spread(flags, arm, reach)
     out = np.zeros_like(flags)
     kernel = np.ones(2 * reach + 1, np.int32)
     for k in range(2):
@@ -146,6 +151,9 @@ def _walk_arm(lit: np.ndarray, inside: np.ndarray, max_gap: int) -> tuple[int, b
     The arm ends before the first run of ``max_gap`` unlit samples or the first strip that
     sticks out of the image.
     """
+    jit = kernels()
+    if jit is not None:
+        return jit.walk_arm(lit, inside, max_gap)
     n = lit.size
     stop_gap = n
     if n >= max_gap:
@@ -253,6 +261,19 @@ class _Windowed:
     clip: Clipping  # cores at full scale, and whether each still has both flanks in its window
 
 
+def _smoothed_widths(measured: np.ndarray, usable: np.ndarray, fallback: float, arm: np.ndarray) -> np.ndarray:
+    """Profile sigmas (px) along the arms for the next window: the ``measured`` ones of the
+    ``usable`` samples, the others filled with their median (``fallback`` if there is none),
+    smoothed along each arm, at least 0.5 px."""
+    jit = kernels()
+    if jit is not None:
+        return jit.smoothed_widths(measured, usable, fallback, arm, ARM_SMOOTHING)
+    measured = np.where(usable, measured, np.nan)
+    valid = measured[~np.isnan(measured)]
+    typical = median(valid) if valid.size else fallback
+    return np.maximum(smooth_arms(np.where(np.isnan(measured), typical, measured), arm), 0.5)
+
+
 def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, located: _Located,
                      params: DetectSettings) -> _Windowed:
     """Step 2: background-subtracted centroids in windows that follow the line and its width.
@@ -285,10 +306,7 @@ def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, locat
         else:
             clip = Clipping.none(t.size)
         usable = good & clip.measurable  # a plateau without both flanks steers neither widths nor lines
-        measured = np.where(usable, result.sigma / rms_ratio, np.nan)
-        valid = measured[~np.isnan(measured)]
-        typical = median(valid) if valid.size else geo.sigma_axis
-        sigma = np.maximum(smooth_arms(np.where(np.isnan(measured), typical, measured), arm), 0.5)
+        sigma = _smoothed_widths(result.sigma / rms_ratio, usable, geo.sigma_axis, arm)
         if window_pass < _WINDOW_PASSES - 1 and usable.sum() >= 2:
             fit = fit_line(t[usable], result.centroid[usable], geo.t_centre, arm[usable], True, params.outlier_sigmas,
                            estimate_correlation=False, max_iterations=4)
