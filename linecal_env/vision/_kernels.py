@@ -159,20 +159,26 @@ def windowed_centroids(values: np.ndarray, first: np.ndarray, centre: np.ndarray
     centroid, sigma = np.empty(n), np.empty(n)
     flux_out, pixels = np.empty(n), np.empty(n)
     d, window, w, tmp = np.empty(k, f32), np.empty(k, f32), np.empty(k, f32), np.empty(k, f32)
-    mid = f32(0.5 * (k - 1))
+    offsets = np.arange(k).astype(f32)
+    ramp = offsets - f32(0.5 * (k - 1))  # offsets from the strip's middle
     for i in range(n):
         d0 = f32(first[i] - centre[i])  # (first - centre).astype(f32)
         hw = f32(half_width[i]) + f32(0.5)
         bg = background[i]
-        grad = gradient[i] if use_gradient else f32(0.0)
+        row = values[i]
         for j in range(k):
-            dj = d0 + f32(j)
+            dj = d0 + offsets[j]
             d[j] = dj
-            window[j] = min(max(hw - abs(dj), f32(0.0)), f32(1.0))  # np.clip(.., 0, 1)
-            excess = values[i, j] - bg
-            if use_gradient:
-                excess -= grad * (f32(j) - mid)
-            w[j] = window[j] * excess
+            x = hw - abs(dj)
+            x = f32(0.0) if x < f32(0.0) else x  # np.clip(.., 0, 1)
+            window[j] = f32(1.0) if x > f32(1.0) else x
+        if use_gradient:  # two loops, so that the test is not made per pixel
+            grad = gradient[i]
+            for j in range(k):
+                w[j] = window[j] * ((row[j] - bg) - grad * ramp[j])
+        else:
+            for j in range(k):
+                w[j] = window[j] * (row[j] - bg)
         flux = _sum_f32(w, 0, k)
         safe = flux if abs(flux) > 0 else f32(1.0)
         for j in range(k):
@@ -204,9 +210,15 @@ def running_median(values: np.ndarray, size: int) -> np.ndarray:
     for i in range(1, n):
         leaving = values[min(max(i - 1 - half, 0), n - 1)]
         entering = values[min(i + half, n - 1)]
-        pos = 0
-        while pos < size - 1 and window[pos] != leaving:
-            pos += 1
+        # any copy of ``leaving`` will do (equal values are interchangeable): a binary search
+        lo, hi = 0, size - 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if window[mid] < leaving:
+                lo = mid + 1
+            else:
+                hi = mid
+        pos = lo
         # close the gap at pos, then open one where ``entering`` belongs
         while pos < size - 1 and window[pos + 1] < entering:
             window[pos] = window[pos + 1]
