@@ -219,14 +219,30 @@ def running_median(values: np.ndarray, size: int) -> np.ndarray:
             else:
                 hi = mid
         pos = lo
-        # close the gap at pos, then open one where ``entering`` belongs
-        while pos < size - 1 and window[pos + 1] < entering:
-            window[pos] = window[pos + 1]
-            pos += 1
-        while pos > 0 and window[pos - 1] > entering:
-            window[pos] = window[pos - 1]
-            pos -= 1
-        window[pos] = entering
+        # ``entering`` takes the place of ``leaving``: the values between shift by one
+        if entering > window[pos]:
+            lo, hi = pos + 1, size  # the first value >= entering after pos
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if window[mid] < entering:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            place = lo - 1
+            for j in range(pos, place):
+                window[j] = window[j + 1]
+        else:
+            lo, hi = 0, pos  # the first value > entering before pos
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if window[mid] > entering:
+                    hi = mid
+                else:
+                    lo = mid + 1
+            place = lo
+            for j in range(pos, place, -1):
+                window[j] = window[j - 1]
+        window[place] = entering
         out[i] = window[half]
     return out
 

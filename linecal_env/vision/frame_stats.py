@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from linecal_env.vision.image_io import saturation_level
-from linecal_env.vision.order_stats import median
+from linecal_env.vision.order_stats import integer_median, median
 
 _MAD_TO_SIGMA = 1.4826
 _NOISE_ROWS = 24  # rows sampled for the noise estimate
@@ -45,9 +45,12 @@ def frame_stats(image: np.ndarray, bit_depth: int | None = None) -> FrameStats:
         steps = steps[steps > 0]
         quantum = float(steps.min()) if steps.size else 0.0
     root6 = math.sqrt(6.0)
-    sigma_mad = _MAD_TO_SIGMA * median(np.abs(second)) / root6
+    magnitude = np.abs(second)
+    # From a uint8 frame, |second| is a whole number up to 1020: its median from a histogram.
+    mad = integer_median(magnitude.astype(np.intp)) if image.dtype == np.uint8 else median(magnitude)
+    sigma_mad = _MAD_TO_SIGMA * mad / root6
     cut = max(5.0 * sigma_mad * root6, 4.0 * quantum)
-    core = second[np.abs(second) <= cut] if cut > 0 else second[:0]
+    core = second[magnitude <= cut] if cut > 0 else second[:0]
     sigma = float(np.sqrt(np.mean(core.astype(np.float64) ** 2) / 6.0)) if core.size else sigma_mad
     floor = max(quantum / math.sqrt(12.0), 1e-6 * max(float(np.abs(rows).max()), 1e-12))
     background = median(rows[:, ::4].ravel())
