@@ -503,3 +503,22 @@ def fit_line(t: np.ndarray, m: np.ndarray, ref: float, segment: np.ndarray, robu
     variance /= max(rk.size - 2, 1)
     tau = correlation_time(rk, segment[kept], max_lag) if estimate_correlation else 1.0
     return offset + m0, slope, kept, variance, tau, mean_square, np.array([sw, sx, sxx])
+
+
+@jit
+def label_areas(labels: np.ndarray, n: int) -> np.ndarray:
+    """``np.bincount(labels.ravel(), minlength=n)`` of a 2-D array of labels 0..n-1
+    (coarse._keep_cross_shape's component areas): one pass, no conversion to intp."""
+    areas = np.zeros(n, np.int64)
+    for i in range(labels.shape[0]):
+        # runs of one label: a count in a register, not a store per pixel to the same counter
+        current, run = labels[i, 0], 0
+        for j in range(labels.shape[1]):
+            label = labels[i, j]
+            if label == current:
+                run += 1
+            else:
+                areas[current] += run
+                current, run = label, 1
+        areas[current] += run
+    return areas

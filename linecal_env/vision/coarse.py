@@ -19,6 +19,7 @@ from typing import overload
 import cv2
 import numpy as np
 
+from linecal_env.vision.compiled import kernels
 from linecal_env.vision.errors import Ambiguous, NoCross, Saturated
 from linecal_env.vision.frame_stats import FrameStats
 from linecal_env.vision.hough import hough_pair
@@ -199,7 +200,8 @@ def _keep_cross_shape(mask: np.ndarray, factor: int, params: DetectSettings,
     n, labels = cv2.connectedComponentsWithAlgorithm(grown[box], 8, cv2.CV_32S, cv2.CCL_BBDT)
     if n <= 1:
         raise NoCross("no lit shape after thresholding")
-    areas = np.bincount(labels.ravel(), minlength=n)[1:]
+    jit = kernels()
+    areas = (jit.label_areas(labels, n) if jit is not None else np.bincount(labels.ravel(), minlength=n))[1:]
     order = np.argsort(areas)[::-1] + 1
     main = order[0]
 
