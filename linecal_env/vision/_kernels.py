@@ -522,3 +522,31 @@ def label_areas(labels: np.ndarray, n: int) -> np.ndarray:
                 current, run = label, 1
         areas[current] += run
     return areas
+
+
+@jit
+def selected_samples(t: np.ndarray, arm: np.ndarray, centroid: np.ndarray, candidate: np.ndarray,
+                     width: np.ndarray, smoothed_width: np.ndarray, ref: float, end_trim: int, min_per_arm: int,
+                     max_width_ratio: float, outlier_sigmas: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """robust_method._selected_samples: (candidates, samples for the final fit, done).
+
+    ``candidate``: lit and measurable samples (copied); ``width``: each sample's measured
+    profile sigma, ``smoothed_width`` the smoothed one (px). Not done (and the numpy code to
+    take over) when no narrow sample is left for the first fit.
+    """
+    candidate = candidate.copy()
+    for label in range(2):  # the arm tips
+        idx = np.flatnonzero((arm == label) & candidate)
+        n_trim = min(end_trim, max(idx.size - min_per_arm, 0))
+        candidate[idx[idx.size - n_trim:]] = False
+    wide = candidate & (width > max_width_ratio * smoothed_width)
+    narrow = np.flatnonzero(candidate & ~wide)
+    if narrow.size == 0:
+        return candidate, candidate, False
+    # the first fit, without the correlation time (so no lags)
+    kept = fit_line(t[narrow].astype(np.float64), centroid[narrow], ref, arm[narrow], True, outlier_sigmas, False, 4,
+                    0)[2]
+    bad = wide.copy()
+    bad[narrow[~kept]] = True
+    reach = int(np.ceil(2.0 * median(smoothed_width))) + 2
+    return candidate, candidate & ~spread(bad, arm, reach), True

@@ -62,6 +62,11 @@ def hough_pair(mask: np.ndarray, xs: np.ndarray, ys: np.ndarray,
     extent = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
     votes = max(6, int(0.2 * extent))
     step = 4.0 * params.hough_resolution_deg
+    # Only the mask up to its last lit row and column: OpenCV reads every pixel of what it is
+    # given, but a pixel votes for rho from its own (x, y), and the accumulator is only
+    # narrower (its rho range stays centred on 0, an odd number of bins), so the lines and
+    # votes are the same; a quarter to a third less to read in a centred cross's mask.
+    mask = mask[: int(ys.max()) + 1, : int(xs.max()) + 1]
     lines = cv2.HoughLinesWithAccumulator(mask, 1, math.radians(step), votes)
     if lines is None or len(lines) == 0:
         raise NoCross("no straight line in the lit shape")

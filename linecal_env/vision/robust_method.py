@@ -324,7 +324,30 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed,
     """
     t, arm, centroid = located.t, located.arm, win.centroids.centroid
     check_clipping(geo.direction, arm[win.good], win.clip.unflanked[win.good], params)
+    candidate, use = _selected_samples(geo, located, win, params)
+    counts = (int(np.count_nonzero(use & (arm == 0))), int(np.count_nonzero(use & (arm == 1))))
+    check_arm_lengths(geo.direction, counts, located.cut_flags, params)
+    fit = fit_line(t[use], centroid[use], geo.t_centre, arm[use], True, params.outlier_sigmas)
+    kept = np.flatnonzero(use)[fit.kept]
+    kept_flags = np.zeros(t.size, bool)
+    kept_flags[kept] = True
+    return candidate, dataclasses.replace(fit, kept=kept_flags[candidate])
+
+
+def _selected_samples(geo: _Geometry, located: _Located, win: _Windowed,
+                      params: DetectSettings) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_final_fit`'s samples: the candidates (lit, measurable, arm tips dropped) and
+    those of them for the final fit (masks over ``located.t``)."""
+    t, arm, centroid = located.t, located.arm, win.centroids.centroid
     candidate = win.good & win.clip.measurable
+    jit = kernels()
+    if jit is not None:  # one call instead of ~30 numpy calls and two kernels
+        candidate, use, done = jit.selected_samples(
+            t, arm, centroid, candidate, win.centroids.sigma / _truncated_rms_ratio(params.window_sigmas), win.sigma,
+            geo.t_centre, _END_TRIM, params.min_samples_per_arm, params.max_width_ratio, params.outlier_sigmas)
+        if done:  # (not done: no narrow sample left; the numpy code below says what follows)
+            return candidate, use
+        candidate = win.good & win.clip.measurable
     for k in range(2):
         idx = np.flatnonzero((arm == k) & candidate)
         n_trim = min(_END_TRIM, max(idx.size - params.min_samples_per_arm, 0))
@@ -337,14 +360,7 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed,
     bad = wide.copy()
     bad[np.flatnonzero(narrow)[~first.kept]] = True
     reach = math.ceil(2.0 * median(win.sigma)) + 2
-    use = candidate & ~_spread(bad, arm, reach)
-    counts = (int(np.count_nonzero(use & (arm == 0))), int(np.count_nonzero(use & (arm == 1))))
-    check_arm_lengths(geo.direction, counts, located.cut_flags, params)
-    fit = fit_line(t[use], centroid[use], geo.t_centre, arm[use], True, params.outlier_sigmas)
-    kept = np.flatnonzero(use)[fit.kept]
-    kept_flags = np.zeros(t.size, bool)
-    kept_flags[kept] = True
-    return candidate, dataclasses.replace(fit, kept=kept_flags[candidate])
+    return candidate, candidate & ~_spread(bad, arm, reach)
 
 
 def _measure_line(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, direction: str,
