@@ -297,15 +297,25 @@ def smooth_groups(values: np.ndarray, groups: np.ndarray, labels: np.ndarray, si
     ``values``), others unchanged: a running median of ``size`` (odd) with "nearest" ends, or
     the group's median when it has fewer than ``size`` samples."""
     out = values.copy()
+    idx = np.empty(values.size, np.int64)
+    group = np.empty_like(values)
     for label in labels:
-        idx = np.flatnonzero(groups == label)
-        if idx.size == 0:
+        m = 0  # the group's samples, gathered by hand (numba's fancy indexing is slow on short arrays)
+        for i in range(values.size):
+            if groups[i] == label:
+                idx[m] = i
+                group[m] = values[i]
+                m += 1
+        if m == 0:
             continue
-        group = values[idx]
-        if idx.size < size:
-            out[idx] = _median_in_place(group)
+        if m < size:
+            typical = _median_in_place(group[:m])
+            for q in range(m):
+                out[idx[q]] = typical
         else:
-            out[idx] = running_median(group, size)
+            smoothed = running_median(group[:m], size)
+            for q in range(m):
+                out[idx[q]] = smoothed[q]
     return out
 
 
