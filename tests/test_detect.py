@@ -482,6 +482,37 @@ def test_order_statistics_are_numpys():
                 assert percentile(x, q) == float(np.percentile(x, q))
 
 
+def test_integer_median_is_numpys():
+    from linecal_env.vision.order_stats import integer_median
+
+    rng = np.random.default_rng(6)
+    for n in (1, 2, 3, 4, 11, 1000, 51001):
+        for top in (1, 2, 7, 1021):
+            x = rng.integers(0, top, n)
+            assert integer_median(x) == float(np.median(x))
+            assert integer_median(x.astype(np.float32).astype(np.intp)) == float(np.median(x.astype(np.float32)))
+
+
+def test_hough_lines_of_a_mask_cut_after_its_last_lit_pixel_are_the_same():
+    """hough_pair hands OpenCV the mask only up to its last lit row and column: each pixel votes
+    for rho from its own coordinates, the accumulator is only narrower, so lines and votes stay."""
+    rng = np.random.default_rng(8)
+    for _ in range(40):
+        h, w = (int(n) for n in rng.integers(60, 400, 2))
+        mask = np.zeros((h, w), np.uint8)
+        for _ in range(int(rng.integers(1, 4))):
+            ends = [tuple(int(c) for c in rng.integers(0, (w, h))) for _ in range(2)]
+            cv2.line(mask, ends[0], ends[1], 255, int(rng.integers(1, 6)))
+        mask[rng.random((h, w)) < 0.002] = 255
+        ys, xs = np.nonzero(mask)
+        cut = mask[: ys.max() + 1, : xs.max() + 1]
+        for step_deg, window in ((2.0, {}), (0.5, {"min_theta": 0.3, "max_theta": 0.4}),
+                                 (0.5, {"min_theta": 3.1, "max_theta": math.pi})):
+            full = cv2.HoughLinesWithAccumulator(mask, 1, math.radians(step_deg), 15, **window)
+            part = cv2.HoughLinesWithAccumulator(cut, 1, math.radians(step_deg), 15, **window)
+            assert (full is None and part is None) or np.array_equal(full, part)
+
+
 def test_work_arrays_reused_across_sizes_and_threads_give_the_same_results():
     """The coarse stage keeps its work arrays per thread and frame size: frames of another size in
     between, or detections in other threads at the same time, don't change a result."""

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from linecal_env.vision.line_fit import _MAD_TO_SIGMA, _TUKEY_C
+from linecal_env.vision.robust_constants import MAD_TO_SIGMA, TUKEY_C
 
 jit = numba.njit(cache=True, error_model="numpy", fastmath=False)
 # Small helpers are inlined into their callers (numba's IR): a call per row sum costs more
@@ -71,8 +71,8 @@ def _block_sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
 def _sum_f32(a: np.ndarray, lo: int, n: int) -> np.float32:
     """``a[lo:lo + n].sum()`` of a contiguous float32 array exactly as numpy adds it (pairwise
     summation: blocks of at most 128 values, longer runs halved at a multiple of 8 and the two
-    halves' sums added)."""
-    return _block_sum_f32(a, lo, n) if n <= _PW_BLOCK else _long_sum_f32(a, lo, n)
+    halves' sums added, onto the reduction's start 0.0, so that no sum is -0.0)."""
+    return np.float32(0.0) + (_block_sum_f32(a, lo, n) if n <= _PW_BLOCK else _long_sum_f32(a, lo, n))
 
 
 @jit
@@ -474,11 +474,11 @@ def fit_line(t: np.ndarray, m: np.ndarray, ref: float, segment: np.ndarray, robu
             sxm += x[i] * mc[i]
         offset, slope = _line_from_sums(sw, sx, sm, sxx, sxm)
         r = mc - (offset + slope * x)
-        scale = max(_MAD_TO_SIGMA * _abs_median(r), 1e-9)
+        scale = max(MAD_TO_SIGMA * _abs_median(r), 1e-9)
         reach = np.abs(x).max()
         for _ in range(max_iterations):
             sw = sx = sm = sxx = sxm = 0.0
-            inverse = 1.0 / (_TUKEY_C * scale)
+            inverse = 1.0 / (TUKEY_C * scale)
             for i in range(n):
                 z = r[i] * inverse
                 wi = max(1.0 - z * z, 0.0)
@@ -494,7 +494,7 @@ def fit_line(t: np.ndarray, m: np.ndarray, ref: float, segment: np.ndarray, robu
             r = mc - (offset + slope * x)
             if step < 1e-4 * scale:
                 break
-        scale = max(_MAD_TO_SIGMA * _abs_median(r), 1e-9)
+        scale = max(MAD_TO_SIGMA * _abs_median(r), 1e-9)
         kept = np.abs(r) <= outlier_sigmas * scale
     sw = sx = sm = sxx = sxm = 0.0
     for i in range(n):

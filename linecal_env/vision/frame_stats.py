@@ -12,8 +12,8 @@ import numpy as np
 
 from linecal_env.vision.image_io import saturation_level
 from linecal_env.vision.order_stats import integer_median, median
+from linecal_env.vision.robust_constants import MAD_TO_SIGMA
 
-_MAD_TO_SIGMA = 1.4826
 _NOISE_ROWS = 24  # rows sampled for the noise estimate
 
 
@@ -48,7 +48,7 @@ def frame_stats(image: np.ndarray, bit_depth: int | None = None) -> FrameStats:
     magnitude = np.abs(second)
     # From a uint8 frame, |second| is a whole number up to 1020: its median from a histogram.
     mad = integer_median(magnitude.astype(np.intp)) if image.dtype == np.uint8 else median(magnitude)
-    sigma_mad = _MAD_TO_SIGMA * mad / root6
+    sigma_mad = MAD_TO_SIGMA * mad / root6
     cut = max(5.0 * sigma_mad * root6, 4.0 * quantum)
     core = second[magnitude <= cut] if cut > 0 else second[:0]
     sigma = float(np.sqrt(np.mean(core.astype(np.float64) ** 2) / 6.0)) if core.size else sigma_mad

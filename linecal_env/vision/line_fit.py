@@ -15,9 +15,8 @@ import numpy as np
 
 from linecal_env.vision.compiled import kernels
 from linecal_env.vision.order_stats import median
+from linecal_env.vision.robust_constants import MAD_TO_SIGMA, TUKEY_C
 
-_TUKEY_C = 4.685  # biweight tuning constant: 95 % efficiency for Gaussian residuals
-_MAD_TO_SIGMA = 1.4826
 _MAX_LAG = 200  # correlation_time's longest lag, samples
 
 
@@ -54,7 +53,7 @@ def _line_from_sums(sums: np.ndarray) -> tuple[float, float]:
 
 def _robust_scale(r: np.ndarray) -> float:
     """Robust sigma of residuals about a fitted line (their median is ~0 by construction)."""
-    return _MAD_TO_SIGMA * median(np.abs(r))
+    return MAD_TO_SIGMA * median(np.abs(r))
 
 
 def correlation_time(residuals: np.ndarray, segment: np.ndarray, max_lag: int = _MAX_LAG) -> float:
@@ -132,7 +131,7 @@ def fit_line(
         scale = max(_robust_scale(r), 1e-9)
         reach = float(np.abs(x).max()) if x.size else 0.0
         for _ in range(max_iterations):
-            w = r * (1.0 / (_TUKEY_C * scale))
+            w = r * (1.0 / (TUKEY_C * scale))
             np.multiply(w, w, out=w)
             np.subtract(1.0, w, out=w)
             np.maximum(w, 0.0, out=w)
