@@ -152,3 +152,16 @@ def test_detect_help_imports_no_detector_and_the_gymnasium_ids_still_register():
                  "import gymnasium, linecal_env; print('LineCal-Real-v0' in gymnasium.registry)"):
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
         assert out.strip() == "True"
+
+
+def test_a_few_images_are_measured_without_numba(frames):
+    """numba's import and the compiled kernels' load (~0.7 s) would cost more than they save on a
+    few frames: the command measures them on the numpy path (the same numbers)."""
+    import subprocess
+    import sys
+
+    paths, _ = frames
+    code = ("import sys; from scheduler.cli import main; "
+            f"code = main(['detect', {paths['png']!r}, {paths['tif']!r}]); print(code, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "0 False"

@@ -23,9 +23,10 @@ Units: mm and rad; matrices are float64, C-contiguous.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from types import ModuleType
 from typing import Any, TypeVar
@@ -68,15 +69,22 @@ def on_reference_kinematics(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapped(*args, **kwargs):
-        global _kernels, _decided
-        before = (_kernels, _decided)
-        _kernels, _decided = None, True
-        try:
+        with numpy_path():
             return fn(*args, **kwargs)
-        finally:
-            _kernels, _decided = before
 
     return wrapped  # type: ignore[return-value]
+
+
+@contextlib.contextmanager
+def numpy_path() -> Iterator[None]:
+    """The numpy code inside the block (numba not imported for it), the switch as it was after."""
+    global _kernels, _decided
+    before = (_kernels, _decided)
+    _kernels, _decided = None, True
+    try:
+        yield
+    finally:
+        _kernels, _decided = before
 
 
 def _load() -> ModuleType | None:

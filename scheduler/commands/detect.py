@@ -9,6 +9,7 @@ included, with their reason). An image that can't be measured gets one line
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
@@ -26,6 +27,8 @@ EXIT_DETECTION_FAILED = 2
 #: Largest frame measured (pixels; the EO-5012 has 4.9 Mpx): detection holds several float
 #: copies of the frame, so the size is checked from the file's header before decoding.
 MAX_IMAGE_PIXELS = 40_000_000
+#: From this many images on, the detector's compiled kernels (numba) are worth their start-up.
+COMPILED_FROM_IMAGES = 200
 
 
 def check_image_header(path: str) -> None:
@@ -105,10 +108,25 @@ def run(args: argparse.Namespace) -> int:
     check_number(args.mm_per_px, "--mm-per-px", 0, 100, low_open=True, unit="mm/px")
     if args.centre is not None and not all(math.isfinite(c) and abs(c) <= 1e6 for c in args.centre):
         raise CliError(f"--centre: expected finite pixels U0,V0 within ±1e6, got {args.centre}")
+    from linecal_env.kinematics import jit as kinematics_jit
+
+    params = DetectSettings(method=args.method)
+    # For a few images numba's import and the kernels' load (~0.7 s) cost more than they save
+    # (~4 ms a 1280x960 frame): the numpy path then, which gives the same numbers.
+    few = len(args.images) < COMPILED_FROM_IMAGES
+    with kinematics_jit.numpy_path() if few else contextlib.nullcontext():
+        results, failed = _measure(args, params)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    return EXIT_DETECTION_FAILED if failed else 0
+
+
+def _measure(args: argparse.Namespace, params: DetectSettings) -> tuple[list[dict], int]:
+    """Every image of ``args`` measured (text lines printed as they come): the results, and how
+    many failed."""
     from linecal_env.vision.detect import detect_cross
     from linecal_env.vision.image_io import load_image
 
-    params = DetectSettings(method=args.method)
     results: list[dict] = []
     failed = 0
     for image_path in args.images:
@@ -130,6 +148,4 @@ def run(args: argparse.Namespace) -> int:
         results.append(result)
         if not args.json:
             print(_text_line(image_path, result))
-    if args.json:
-        print(json.dumps(results, indent=2))
-    return EXIT_DETECTION_FAILED if failed else 0
+    return results, failed
