@@ -1,23 +1,25 @@
-"""numba kernels behind the robust fine stage's hot loops (importing this module needs numba).
+"""numba kernels behind the detector's hot loops (importing this module needs numba).
 
-The numpy code stays the reference: :func:`~linecal_env.vision.line_fit.fit_line` and
-:func:`~linecal_env.vision.line_fit.correlation_time`,
-:func:`~linecal_env.vision.profiles.windowed_centroids` and the running median of
-:func:`~linecal_env.vision.profiles.smooth_along`. Those work on arrays of a few hundred
-samples, where numpy's per-call overhead, not the arithmetic, is the time; these kernels are the
-same formulas in loops (:func:`linecal_env.vision.compiled.kernels` says when they are used).
+The numpy code stays the reference (:mod:`~linecal_env.vision.line_fit`,
+:mod:`~linecal_env.vision.profiles`, :mod:`~linecal_env.vision.robust_method`, one count in
+:mod:`~linecal_env.vision.coarse`); each kernel names the function it stands for. The fine stage
+works on arrays of a few hundred samples, where numpy's per-call overhead, not the arithmetic, is
+the time; here the same formulas run in loops, a step in one call where numpy needs dozens.
+:func:`linecal_env.vision.compiled.kernels` says when they are used.
 
 How close to the numpy code:
 
-- :func:`running_median`: a median is one of the inputs (odd window), so bit for bit.
-- :func:`windowed_centroids`: float32 as the numpy code, every elementwise step in the same
-  order (``fastmath=False``: no fused multiply-add, no reassociation), and its row sums are
-  numpy's pairwise summation (:func:`_sum_f32`), so bit for bit. This matters: the windowed
-  centroids feed the window placement and the sample selection of the next pass, where a
-  float32 rounding difference (1e-7) grows to ~1e-6 px in the result.
-- :func:`fit_line` and :func:`correlation_time`: float64, the same steps and the same
-  decisions; the weighted sums are added in another order than numpy's (BLAS, pairwise), so
-  the results agree to rounding (~1e-15 relative).
+- Strips, their edge means, the thresholded weights and the windowed centroids are float32 as
+  the numpy code, every elementwise step in the same order (``fastmath=False``: no fused
+  multiply-add, no reassociation), and their row sums are numpy's pairwise summation
+  (:func:`_sum_f32`): bit for bit. This matters: the windowed centroids steer the next window
+  and the sample selection, where a float32 rounding difference (1e-7) grows to ~1e-6 px in
+  the result.
+- Medians, running medians, arm walks, spreads, selections and counts: bit for bit (a median of
+  values that hold both 0.0 and -0.0 may come out as either).
+- :func:`fit_line` and :func:`correlation_time`: float64, the same steps and decisions; the
+  sums are added in another order than numpy's (BLAS, pairwise), so the results agree to
+  rounding (~1e-15 relative).
 
 Units: px (positions, widths), image units (values); ``t``/``m`` as in line_fit.
 """
@@ -540,9 +542,9 @@ def selected_samples(t: np.ndarray, arm: np.ndarray, centroid: np.ndarray, candi
                      max_width_ratio: float, outlier_sigmas: float) -> tuple[np.ndarray, np.ndarray, bool]:
     """robust_method._selected_samples: (candidates, samples for the final fit, done).
 
-    ``candidate``: lit and measurable samples (copied); ``width``: each sample's measured
-    profile sigma, ``smoothed_width`` the smoothed one (px). Not done (and the numpy code to
-    take over) when no narrow sample is left for the first fit.
+    ``candidate``: the lit and measurable samples (not changed); ``width``: each sample's
+    measured profile sigma, ``smoothed_width`` the smoothed one (px). Not done (and the numpy
+    code to take over) when no narrow sample is left for the first fit.
     """
     candidate = candidate.copy()
     for label in range(2):  # the arm tips

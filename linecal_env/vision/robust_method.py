@@ -342,12 +342,11 @@ def _selected_samples(geo: _Geometry, located: _Located, win: _Windowed,
     candidate = win.good & win.clip.measurable
     jit = kernels()
     if jit is not None:  # one call instead of ~30 numpy calls and two kernels
-        candidate, use, done = jit.selected_samples(
+        trimmed, use, done = jit.selected_samples(
             t, arm, centroid, candidate, win.centroids.sigma / _truncated_rms_ratio(params.window_sigmas), win.sigma,
             geo.t_centre, _END_TRIM, params.min_samples_per_arm, params.max_width_ratio, params.outlier_sigmas)
         if done:  # (not done: no narrow sample left; the numpy code below says what follows)
-            return candidate, use
-        candidate = win.good & win.clip.measurable
+            return trimmed, use
     for k in range(2):
         idx = np.flatnonzero((arm == k) & candidate)
         n_trim = min(_END_TRIM, max(idx.size - params.min_samples_per_arm, 0))
