@@ -208,3 +208,13 @@ def test_detections_agree_with_the_numpy_path(method):
             else:
                 assert compiled[key] == value, key
     assert measured >= 6
+
+
+def test_scan_centroids_are_numpys():
+    rng = np.random.default_rng(9)
+    image = (rng.random((120, 160)) * 200).astype(np.uint8)
+    for direction in ("horizontal", "vertical"):
+        t = np.arange(0, 100, 2, dtype=np.int64)
+        centre = np.linspace(-3.0, 125.0, t.size)
+        for a, b in zip(*both(profiles.scan_centroids, image, direction, t, centre, 9)):
+            assert same_bits(a, b)

@@ -368,6 +368,18 @@ def thresholded_weights(values: np.ndarray, background: np.ndarray,
 
 
 @jit
+def scan_weights(image: np.ndarray, horizontal: bool, t: np.ndarray, centre: np.ndarray, half: int, n_edge: int,
+                 fraction: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """profiles.scan_centroids up to the weighted sum: :func:`gather_strips`, the edge background
+    and :func:`thresholded_weights` in one call: (first, inside, weight, peak, total)."""
+    first, values, inside = gather_strips(image, horizontal, t, centre, half)
+    low, high = edge_means(values, n_edge)
+    background = np.float32(0.5) * (low + high)  # profiles.edge_background
+    weight, peak, total = thresholded_weights(values, background, fraction)
+    return first, inside, weight, peak, total
+
+
+@jit
 def walk_arm(lit: np.ndarray, inside: np.ndarray, max_gap: int) -> tuple[int, bool]:
     """robust_method._walk_arm: samples of the arm from the centre, and whether a border stopped it."""
     n = lit.size

@@ -133,11 +133,32 @@ def thresholded_centroid(strips: Strips, background: np.ndarray,
         peak = excess.max(axis=1)
         weight = np.maximum(excess - np.float32(fraction) * peak[:, None], np.float32(0.0))
         total = weight.sum(axis=1)
+    return _weighted_centroid(strips.first, weight, total), peak.astype(np.float64)
+
+
+def _weighted_centroid(first: np.ndarray, weight: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """Centroid (px) of each strip's ``weight`` (n, k float32) whose sum is ``total``; a strip
+    without weight gets its middle."""
     safe = np.where(total > 0, total, np.float32(1.0))
-    offsets = np.arange(strips.values.shape[1], dtype=np.float32)
-    centre_of_strip = 0.5 * (strips.values.shape[1] - 1)
-    centroid = strips.first + np.where(total > 0, (weight @ offsets) / safe, centre_of_strip)
-    return centroid.astype(np.float64), peak.astype(np.float64)
+    offsets = np.arange(weight.shape[1], dtype=np.float32)
+    centre_of_strip = 0.5 * (weight.shape[1] - 1)
+    centroid = first + np.where(total > 0, (weight @ offsets) / safe, centre_of_strip)
+    return centroid.astype(np.float64)
+
+
+def scan_centroids(image: np.ndarray, direction: str, t: np.ndarray, centre: np.ndarray, half: int,
+                   n_edge: int = 3, fraction: float = 0.3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`thresholded_centroid` of the strips :func:`gather_strips` gives, over their
+    :func:`edge_background`: (centroid px, peak, inside) per strip. Compiled: one call for the
+    three (the strips themselves are not needed after)."""
+    jit = kernels()
+    if jit is None:
+        strips = gather_strips(image, direction, t, centre, half)
+        centroid, peak = thresholded_centroid(strips, edge_background(strips, n_edge), fraction)
+        return centroid, peak, strips.inside
+    first, inside, weight, peak, total = jit.scan_weights(image, direction == "horizontal", np.asarray(t, np.int64),
+                                                          np.asarray(centre, float), half, n_edge, fraction)
+    return _weighted_centroid(first, weight, total), peak.astype(np.float64), inside
 
 
 @dataclass(frozen=True)

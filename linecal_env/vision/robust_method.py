@@ -53,8 +53,8 @@ from linecal_env.vision.profiles import (
     edge_gradient,
     gather_strips,
     reaches_full_scale,
+    scan_centroids,
     smooth_arms,
-    thresholded_centroid,
     windowed_centroids,
 )
 from linecal_env.vision.results import CrossDetection
@@ -194,9 +194,8 @@ def _scan_arm(image: np.ndarray, geo: _Geometry, arm_index: int, half: int, reac
         empty = np.empty(0)
         return _ArmScan(t, empty, empty, np.empty(0, bool), True)
     predicted = geo.m_centre + geo.slope * (t - geo.t_centre)
-    strips = gather_strips(image, geo.direction, t, predicted, half + _EDGE_PIXELS)
-    centroid, peak = thresholded_centroid(strips, edge_background(strips))
-    return _ArmScan(t, centroid, peak, strips.inside, clipped)
+    centroid, peak, inside = scan_centroids(image, geo.direction, t, predicted, half + _EDGE_PIXELS)
+    return _ArmScan(t, centroid, peak, inside, clipped)
 
 
 def _follow_arm(scan: _ArmScan, sign: int, gate_level: float, params: DetectSettings) -> _Arm:
