@@ -12,7 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
+from linecal_env.vision.compiled import kernels
 from linecal_env.vision.order_stats import median
+
+ARM_SMOOTHING = 31  # samples of smooth_arms' running median
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,11 @@ def gather_strips(image: np.ndarray, direction: str, t: np.ndarray, centre: np.n
     are rows and strips run along columns. Pixels beyond the border are clamped to it and
     their strips flagged as not ``inside``.
     """
+    jit = kernels()
+    if jit is not None:  # one pass over the pixels, no index arrays
+        first, values, inside = jit.gather_strips(image, direction == "horizontal", np.asarray(t, np.int64),
+                                                  np.asarray(centre, float), half)
+        return Strips(t, first, values, inside)
     n_measured = image.shape[0] if direction == "horizontal" else image.shape[1]
     first = np.rint(centre).astype(np.int64) - half
     k = 2 * half + 1
@@ -62,9 +70,17 @@ def gather_strips(image: np.ndarray, direction: str, t: np.ndarray, centre: np.n
 def edge_background(strips: Strips, n_edge: int = 3) -> np.ndarray:
     """Background level at the middle of each strip: the mean of its ``n_edge`` outermost
     pixels on both sides (exact at the middle for a linear background)."""
-    v = strips.values
+    low, high = _edge_means(strips.values, n_edge)
+    return 0.5 * (low + high)
+
+
+def _edge_means(values: np.ndarray, n_edge: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of the first and of the last ``n_edge`` pixels of each strip (float32)."""
+    jit = kernels()
+    if jit is not None:
+        return jit.edge_means(np.ascontiguousarray(values, dtype=np.float32), n_edge)
     # sum / n is np.mean's arithmetic (a float32 sum, then one division) without its overhead
-    return 0.5 * (v[:, :n_edge].sum(axis=1) / n_edge + v[:, -n_edge:].sum(axis=1) / n_edge)
+    return values[:, :n_edge].sum(axis=1) / n_edge, values[:, -n_edge:].sum(axis=1) / n_edge
 
 
 def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int = 101,
@@ -81,9 +97,14 @@ def edge_gradient(strips: Strips, arm: np.ndarray, n_edge: int = 3, smooth: int 
     v = strips.values
     k = v.shape[1]
     spacing = (k - 1) - (n_edge - 1)
-    slope = (v[:, -n_edge:].sum(axis=1) / n_edge - v[:, :n_edge].sum(axis=1) / n_edge) / spacing
+    low, high = _edge_means(v, n_edge)
+    slope = (high - low) / spacing
     usable = np.ones(slope.size, bool)
-    if reaches_full_scale(v, saturation):
+    full_scale = reaches_full_scale(v, saturation)
+    jit = kernels()
+    if jit is not None and not full_scale:  # every strip measures its slope: each arm smoothed as it is
+        return jit.smooth_groups(slope, arm, np.unique(arm), smooth)
+    if full_scale:
         edges = np.concatenate([v[:, :n_edge], v[:, -n_edge:]], axis=1)
         usable = ~(edges >= np.float32(0.999 * float(saturation or 0.0))).any(axis=1)
     out = np.zeros_like(slope)
@@ -103,15 +124,41 @@ def thresholded_centroid(strips: Strips, background: np.ndarray,
 
     Coarse but hard to fool: used to find the line before the exact windowed centroid.
     """
-    excess = strips.values - background.astype(np.float32)[:, None]
-    peak = excess.max(axis=1)
-    weight = np.maximum(excess - np.float32(fraction) * peak[:, None], np.float32(0.0))
-    total = weight.sum(axis=1)
+    jit = kernels()
+    if jit is not None:
+        weight, peak, total = jit.thresholded_weights(np.ascontiguousarray(strips.values, dtype=np.float32),
+                                                      background.astype(np.float32), fraction)
+    else:
+        excess = strips.values - background.astype(np.float32)[:, None]
+        peak = excess.max(axis=1)
+        weight = np.maximum(excess - np.float32(fraction) * peak[:, None], np.float32(0.0))
+        total = weight.sum(axis=1)
+    return _weighted_centroid(strips.first, weight, total), peak.astype(np.float64)
+
+
+def _weighted_centroid(first: np.ndarray, weight: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """Centroid (px) of each strip's ``weight`` (n, k float32) whose sum is ``total``; a strip
+    without weight gets its middle."""
     safe = np.where(total > 0, total, np.float32(1.0))
-    offsets = np.arange(strips.values.shape[1], dtype=np.float32)
-    centre_of_strip = 0.5 * (strips.values.shape[1] - 1)
-    centroid = strips.first + np.where(total > 0, (weight @ offsets) / safe, centre_of_strip)
-    return centroid.astype(np.float64), peak.astype(np.float64)
+    offsets = np.arange(weight.shape[1], dtype=np.float32)
+    centre_of_strip = 0.5 * (weight.shape[1] - 1)
+    centroid = first + np.where(total > 0, (weight @ offsets) / safe, centre_of_strip)
+    return centroid.astype(np.float64)
+
+
+def scan_centroids(image: np.ndarray, direction: str, t: np.ndarray, centre: np.ndarray, half: int,
+                   n_edge: int = 3, fraction: float = 0.3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`thresholded_centroid` of the strips :func:`gather_strips` gives, over their
+    :func:`edge_background`: (centroid px, peak, inside) per strip. Compiled: one call for the
+    three (the strips themselves are not needed after)."""
+    jit = kernels()
+    if jit is None:
+        strips = gather_strips(image, direction, t, centre, half)
+        centroid, peak = thresholded_centroid(strips, edge_background(strips, n_edge), fraction)
+        return centroid, peak, strips.inside
+    first, inside, weight, peak, total = jit.scan_weights(image, direction == "horizontal", np.asarray(t, np.int64),
+                                                          np.asarray(centre, float), half, n_edge, fraction)
+    return _weighted_centroid(first, weight, total), peak.astype(np.float64), inside
 
 
 @dataclass(frozen=True)
@@ -137,6 +184,14 @@ def windowed_centroids(strips: Strips, background: np.ndarray, centre: np.ndarra
     ``centre`` (|d| < 100 px).
     """
     f32 = np.float32
+    jit = kernels()
+    if jit is not None and power == 1.0:  # the same floats, without ~20 numpy calls on (n, k) arrays
+        values = np.ascontiguousarray(strips.values, dtype=f32)
+        use_gradient = gradient is not None
+        grad = gradient.astype(f32) if gradient is not None else np.zeros(1, f32)
+        return WindowedCentroids(*jit.windowed_centroids(values, strips.first.astype(np.int64),
+                                                         np.asarray(centre, float), np.asarray(half_width, float),
+                                                         background.astype(f32), grad, use_gradient))
     k = strips.values.shape[1]
     offsets = np.arange(k, dtype=f32)
     d = (strips.first - centre).astype(f32)[:, None] + offsets[None, :]
@@ -228,16 +283,28 @@ def smooth_along(values: np.ndarray, size: int = 31) -> np.ndarray:
         return values
     if values.size < size:
         return np.full_like(values, median(values))
+    return _median_filter(values, size)
+
+
+def _median_filter(values: np.ndarray, size: int) -> np.ndarray:
+    """``scipy.ndimage.median_filter(values, size, mode="nearest")`` of a 1-D array, ``size``
+    odd (compiled when numba is on: the same numbers without scipy's per-call overhead)."""
+    jit = kernels()
+    if jit is not None:
+        return jit.running_median(np.ascontiguousarray(values), size)
     from scipy.ndimage import median_filter  # here: `linecal detect --help` starts without scipy
 
     return median_filter(values, size=size, mode="nearest")
 
 
-def smooth_arms(values: np.ndarray, arm: np.ndarray, size: int = 31) -> np.ndarray:
+def smooth_arms(values: np.ndarray, arm: np.ndarray, size: int = ARM_SMOOTHING) -> np.ndarray:
     """:func:`smooth_along` of each arm's samples (``arm``: 0/1 per sample), both arms in one
     filter call when each is one run of at least ``size`` samples, arm 0 first: laid end to end
     with ``size // 2`` copies of each one's end value between them, which is what the filter's
     "nearest" edges show it; the same numbers as one call per arm."""
+    jit = kernels()
+    if jit is not None:  # arm by arm, no joining needed
+        return jit.smooth_groups(values, arm, np.arange(2), size)
     first, second = np.flatnonzero(arm == 0), np.flatnonzero(arm == 1)
     runs = all(idx.size >= size and idx[-1] - idx[0] + 1 == idx.size for idx in (first, second))
     out = values.copy()
@@ -245,12 +312,10 @@ def smooth_arms(values: np.ndarray, arm: np.ndarray, size: int = 31) -> np.ndarr
         for idx in (first, second):
             out[idx] = smooth_along(values[idx], size)
         return out
-    from scipy.ndimage import median_filter
-
     half = size // 2
     a, b = values[first], values[second]
     joined = np.concatenate([a, np.full(half, a[-1]), np.full(half, b[0]), b])
-    smoothed = median_filter(joined, size=size, mode="nearest")
+    smoothed = _median_filter(joined, size)
     out[first] = smoothed[:a.size]
     out[second] = smoothed[a.size + 2 * half:]
     return out

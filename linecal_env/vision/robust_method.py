@@ -38,11 +38,13 @@ from linecal_env.vision.assemble import (
     saturated_share,
 )
 from linecal_env.vision.coarse import CoarseCross
+from linecal_env.vision.compiled import kernels
 from linecal_env.vision.frame_stats import FrameStats
 from linecal_env.vision.line_fit import FittedLine, fit_line
 from linecal_env.vision.order_stats import median, percentile
 from linecal_env.vision.params import DetectSettings
 from linecal_env.vision.profiles import (
+    ARM_SMOOTHING,
     Clipping,
     Strips,
     WindowedCentroids,
@@ -51,8 +53,8 @@ from linecal_env.vision.profiles import (
     edge_gradient,
     gather_strips,
     reaches_full_scale,
+    scan_centroids,
     smooth_arms,
-    thresholded_centroid,
     windowed_centroids,
 )
 from linecal_env.vision.results import CrossDetection
@@ -131,6 +133,9 @@ def _arm_positions(geo: _Geometry, sign: int, reach: float, step: int = 1) -> tu
 
 def _spread(flags: np.ndarray, arm: np.ndarray, reach: int) -> np.ndarray:
     """``flags`` widened by ``reach`` samples either way, within each arm (samples in order)."""
+    jit = kernels()
+    if jit is not None:
+        return jit.spread(flags, arm, reach)
     out = np.zeros_like(flags)
     kernel = np.ones(2 * reach + 1, np.int32)
     for k in range(2):
@@ -146,6 +151,9 @@ def _walk_arm(lit: np.ndarray, inside: np.ndarray, max_gap: int) -> tuple[int, b
     The arm ends before the first run of ``max_gap`` unlit samples or the first strip that
     sticks out of the image.
     """
+    jit = kernels()
+    if jit is not None:
+        return jit.walk_arm(lit, inside, max_gap)
     n = lit.size
     stop_gap = n
     if n >= max_gap:
@@ -186,9 +194,8 @@ def _scan_arm(image: np.ndarray, geo: _Geometry, arm_index: int, half: int, reac
         empty = np.empty(0)
         return _ArmScan(t, empty, empty, np.empty(0, bool), True)
     predicted = geo.m_centre + geo.slope * (t - geo.t_centre)
-    strips = gather_strips(image, geo.direction, t, predicted, half + _EDGE_PIXELS)
-    centroid, peak = thresholded_centroid(strips, edge_background(strips))
-    return _ArmScan(t, centroid, peak, strips.inside, clipped)
+    centroid, peak, inside = scan_centroids(image, geo.direction, t, predicted, half + _EDGE_PIXELS)
+    return _ArmScan(t, centroid, peak, inside, clipped)
 
 
 def _follow_arm(scan: _ArmScan, sign: int, gate_level: float, params: DetectSettings) -> _Arm:
@@ -253,6 +260,19 @@ class _Windowed:
     clip: Clipping  # cores at full scale, and whether each still has both flanks in its window
 
 
+def _smoothed_widths(measured: np.ndarray, usable: np.ndarray, fallback: float, arm: np.ndarray) -> np.ndarray:
+    """Profile sigmas (px) along the arms for the next window: the ``measured`` ones of the
+    ``usable`` samples, the others filled with their median (``fallback`` if there is none),
+    smoothed along each arm, at least 0.5 px."""
+    jit = kernels()
+    if jit is not None:
+        return jit.smoothed_widths(measured, usable, fallback, arm, ARM_SMOOTHING)
+    measured = np.where(usable, measured, np.nan)
+    valid = measured[~np.isnan(measured)]
+    typical = median(valid) if valid.size else fallback
+    return np.maximum(smooth_arms(np.where(np.isnan(measured), typical, measured), arm), 0.5)
+
+
 def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, located: _Located,
                      params: DetectSettings) -> _Windowed:
     """Step 2: background-subtracted centroids in windows that follow the line and its width.
@@ -285,10 +305,7 @@ def _windowed_passes(image: np.ndarray, stats: FrameStats, geo: _Geometry, locat
         else:
             clip = Clipping.none(t.size)
         usable = good & clip.measurable  # a plateau without both flanks steers neither widths nor lines
-        measured = np.where(usable, result.sigma / rms_ratio, np.nan)
-        valid = measured[~np.isnan(measured)]
-        typical = median(valid) if valid.size else geo.sigma_axis
-        sigma = np.maximum(smooth_arms(np.where(np.isnan(measured), typical, measured), arm), 0.5)
+        sigma = _smoothed_widths(result.sigma / rms_ratio, usable, geo.sigma_axis, arm)
         if window_pass < _WINDOW_PASSES - 1 and usable.sum() >= 2:
             fit = fit_line(t[usable], result.centroid[usable], geo.t_centre, arm[usable], True, params.outlier_sigmas,
                            estimate_correlation=False, max_iterations=4)
@@ -306,7 +323,29 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed,
     """
     t, arm, centroid = located.t, located.arm, win.centroids.centroid
     check_clipping(geo.direction, arm[win.good], win.clip.unflanked[win.good], params)
+    candidate, use = _selected_samples(geo, located, win, params)
+    counts = (int(np.count_nonzero(use & (arm == 0))), int(np.count_nonzero(use & (arm == 1))))
+    check_arm_lengths(geo.direction, counts, located.cut_flags, params)
+    fit = fit_line(t[use], centroid[use], geo.t_centre, arm[use], True, params.outlier_sigmas)
+    kept = np.flatnonzero(use)[fit.kept]
+    kept_flags = np.zeros(t.size, bool)
+    kept_flags[kept] = True
+    return candidate, dataclasses.replace(fit, kept=kept_flags[candidate])
+
+
+def _selected_samples(geo: _Geometry, located: _Located, win: _Windowed,
+                      params: DetectSettings) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_final_fit`'s samples: the candidates (lit, measurable, arm tips dropped) and
+    those of them for the final fit (masks over ``located.t``)."""
+    t, arm, centroid = located.t, located.arm, win.centroids.centroid
     candidate = win.good & win.clip.measurable
+    jit = kernels()
+    if jit is not None:  # one call instead of ~30 numpy calls and two kernels
+        trimmed, use, done = jit.selected_samples(
+            t, arm, centroid, candidate, win.centroids.sigma / _truncated_rms_ratio(params.window_sigmas), win.sigma,
+            geo.t_centre, _END_TRIM, params.min_samples_per_arm, params.max_width_ratio, params.outlier_sigmas)
+        if done:  # (not done: no narrow sample left; the numpy code below says what follows)
+            return trimmed, use
     for k in range(2):
         idx = np.flatnonzero((arm == k) & candidate)
         n_trim = min(_END_TRIM, max(idx.size - params.min_samples_per_arm, 0))
@@ -319,14 +358,7 @@ def _final_fit(geo: _Geometry, located: _Located, win: _Windowed,
     bad = wide.copy()
     bad[np.flatnonzero(narrow)[~first.kept]] = True
     reach = math.ceil(2.0 * median(win.sigma)) + 2
-    use = candidate & ~_spread(bad, arm, reach)
-    counts = (int(np.count_nonzero(use & (arm == 0))), int(np.count_nonzero(use & (arm == 1))))
-    check_arm_lengths(geo.direction, counts, located.cut_flags, params)
-    fit = fit_line(t[use], centroid[use], geo.t_centre, arm[use], True, params.outlier_sigmas)
-    kept = np.flatnonzero(use)[fit.kept]
-    kept_flags = np.zeros(t.size, bool)
-    kept_flags[kept] = True
-    return candidate, dataclasses.replace(fit, kept=kept_flags[candidate])
+    return candidate, candidate & ~_spread(bad, arm, reach)
 
 
 def _measure_line(image: np.ndarray, stats: FrameStats, coarse: CoarseCross, direction: str,
