@@ -45,10 +45,10 @@ readings: analytic
 window: {start: "19:00", end: "06:30"}
 clock: simulated
 start_time: "2026-12-14T18:55"
-# Two frames a reading, from the fusion's stop rule: a third would cut the fit's predicted
-# variance by 9.9 % and cost 10.4 % more robot time per pose (docs/identification.md, "The frames
-# the fit needs"); frames count once the cross stands still after each stop (measured settle).
-fusion: {min_frames: 2, target_std_ratio: 0.71}
+# Three frames a reading, from the fusion's stop rule: after the cell's fixed 1 s settle a third
+# frame cuts the fit's predicted variance by 9.9 % for 8.1 % more robot time per pose, a fourth by
+# 6.8 % for 7.5 % (docs/identification.md, "The frames the fit needs").
+fusion: {min_frames: 3, target_std_ratio: 0.58}
 retries: {point: 2, nominal: 3}
 suspenders: {max_gate_rejection: 0.5, pause_s: 60, max_pauses_per_point: 5, on_robot_fault: stop}
 # identification.params omitted: every parameter is asked for; what the data cannot see (the base
