@@ -110,8 +110,8 @@ class FusionSettings(StrictModel):
     that still rings by ~2.5 per-frame sigmas between two frames is held back); None (the
     default): every frame counts, the backend's fixed settle decides alone. Opt-in: on random
     MH180 cells the complete night's estimates came out 1.21–1.23 RMS z with it, 0.81–0.97 with
-    the fixed settle on the same cells (docs/BENCHMARKS.md, "The complete design on 30 random
-    cells"), for 8 % less robot time.
+    the fixed settle on the same cells (docs/BENCHMARKS.md, "Ten more cells, and the measured
+    settle against the fixed one"), for 8 % less robot time.
     """
 
     min_frames: int = Field(3, ge=1)

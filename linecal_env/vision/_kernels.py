@@ -198,6 +198,30 @@ def windowed_centroids(values: np.ndarray, first: np.ndarray, centre: np.ndarray
 
 
 @jit
+def _first_not_below(a: np.ndarray, lo: int, hi: int, value: float) -> int:
+    """The first index in [lo, hi) of sorted ``a`` whose value is >= ``value`` (hi if none)."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@jit
+def _first_above(a: np.ndarray, lo: int, hi: int, value: float) -> int:
+    """The first index in [lo, hi) of sorted ``a`` whose value is > ``value`` (hi if none)."""
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] > value:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@jit
 def running_median(values: np.ndarray, size: int) -> np.ndarray:
     """scipy.ndimage.median_filter(values, size, mode="nearest") of a 1-D array, ``size`` odd:
     a window kept sorted, one value out and one in per step."""
@@ -212,36 +236,15 @@ def running_median(values: np.ndarray, size: int) -> np.ndarray:
     for i in range(1, n):
         leaving = values[min(max(i - 1 - half, 0), n - 1)]
         entering = values[min(i + half, n - 1)]
-        # any copy of ``leaving`` will do (equal values are interchangeable): a binary search
-        lo, hi = 0, size - 1
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if window[mid] < leaving:
-                lo = mid + 1
-            else:
-                hi = mid
-        pos = lo
+        # any copy of ``leaving`` will do (equal values are interchangeable)
+        pos = _first_not_below(window, 0, size - 1, leaving)
         # ``entering`` takes the place of ``leaving``: the values between shift by one
         if entering > window[pos]:
-            lo, hi = pos + 1, size  # the first value >= entering after pos
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if window[mid] < entering:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            place = lo - 1
+            place = _first_not_below(window, pos + 1, size, entering) - 1
             for j in range(pos, place):
                 window[j] = window[j + 1]
         else:
-            lo, hi = 0, pos  # the first value > entering before pos
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if window[mid] > entering:
-                    hi = mid
-                else:
-                    lo = mid + 1
-            place = lo
+            place = _first_above(window, 0, pos, entering)
             for j in range(pos, place, -1):
                 window[j] = window[j - 1]
         window[place] = entering
