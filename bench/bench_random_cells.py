@@ -26,7 +26,11 @@ Per cell (``OUT/results.json``):
   figures (RMS of ``relative_distance_mm`` and ``relative_rotation_deg``: before, after, perfect
   model) and their ratios validated/predicted; also ``(after² − perfect²)^½ / predicted``, the
   part of the validated error the kinematic model leaves (the prediction excludes the cell's
-  backlash and repeatability, which the perfect model shows).
+  backlash and repeatability, which the perfect model shows);
+- with ``--approach DEG`` (default: a night's back stop, 0.25°) the validation again with every
+  joint arriving from DEG below, as the night's poses do (``linecal validate --approach``): its
+  relative distance against ``relative_distance_mm_rms_same_side``, the prediction without the
+  backlash the night's joint zeros carry on that side (``distance_same_side`` in the ratios).
 
 The printed Markdown summary (also ``OUT/summary.md``): per robot and overall, the RMS z per
 parameter and over all parameters, the validated/predicted ratios (median, min, max) and the
@@ -56,6 +60,7 @@ from machine_info import machine
 
 from drivers.sim.cell_config import controller_robot, load_cell_config
 from drivers.sim.random_cell import BASE_CELLS, LineDesign, write_random_cell
+from linecal_env.backend import BACKLASH_APPROACH_DEG
 from linecal_env.calibration.validation import AFTER, BEFORE, PERFECT
 from linecal_env.config_base import read_yaml
 from linecal_env.kinematic_errors import ANGULAR_PARAMETERS, LASER_NAMES, PARAMETER_NAMES, KinematicErrors
@@ -73,6 +78,10 @@ FIGURES: dict[str, tuple[str, str]] = {
     "distance": ("relative_distance_mm", "relative_distance_mm_rms"),
     "rotation": ("relative_rotation_deg", "relative_rotation_deg_rms"),
 }
+#: The prediction ``validate --approach`` is compared with: the backlash on the joint zeros left out.
+SAME_SIDE_KEY = "relative_distance_mm_rms_same_side"
+#: Validated relative distance RMS the complete calibration must reach (issue 25.3), mm.
+GOAL_DISTANCE_MM = 0.05
 #: Largest difference (deg, mm) between the night's robot.yaml and the cell's nominal table still called "the same".
 SAME_MODEL_TOL = 1e-9
 
@@ -91,6 +100,7 @@ class CellJob:
     validate_seed: int = 0
     timeout_s: float = 3600.0
     search: int = 0  # > 0: the box goes where `linecal plan --search N` puts it
+    approach_deg: float = BACKLASH_APPROACH_DEG  # > 0: validate also approached from below (deg)
 
 
 @dataclass
@@ -111,6 +121,7 @@ class CellOutcome:
     held: list[str] = field(default_factory=list)
     predicted: dict[str, Any] = field(default_factory=dict)
     validated: dict[str, dict[str, float]] = field(default_factory=dict)
+    validated_approached: dict[str, dict[str, float]] = field(default_factory=dict)  # --approach: same side
     ratios: dict[str, float | None] = field(default_factory=dict)
     rms_residual: float | None = None
     poses: int | None = None
@@ -155,14 +166,23 @@ def run_cell(job: CellJob) -> CellOutcome:
         out.campaign = dict(result.get("campaign") or {})
         stage = "validate"
         t0 = time.perf_counter()
-        report_file = job.folder / "validate.json"
-        _linecal(["validate", "--cell", str(cell_path), "--result", str(night), "--poses", str(job.poses),
-                  "--seed", str(job.validate_seed), "--json", str(report_file)], job.folder / "validate.log",
-                 job.timeout_s)
+        validate = ["validate", "--cell", str(cell_path), "--result", str(night), "--poses", str(job.poses),
+                    "--seed", str(job.validate_seed), "--json"]
+        _linecal([*validate, str(job.folder / "validate.json")], job.folder / "validate.log", job.timeout_s)
+        if job.approach_deg > 0:
+            _linecal([*validate, str(job.folder / "validate-approach.json"), "--approach", f"{job.approach_deg:g}"],
+                     job.folder / "validate-approach.log", job.timeout_s)
         out.seconds["validate"] = time.perf_counter() - t0
         stage = "metrics"
-        out.validated = validated_figures(json.loads(report_file.read_text()))
+        out.validated = validated_figures(json.loads((job.folder / "validate.json").read_text()))
         out.ratios = accuracy_ratios(out.predicted, out.validated)
+        if job.approach_deg > 0:
+            approached = json.loads((job.folder / "validate-approach.json").read_text())
+            out.validated_approached = validated_figures(approached)
+            after = out.validated_approached.get("after", {}).get("distance", math.nan)
+            same_side = _number(out.predicted.get(SAME_SIDE_KEY))
+            out.ratios["distance_same_side"] = (after / same_side if math.isfinite(after) and same_side > 0
+                                                else None)
         out.ok = True
     except Exception as exc:  # a failed cell is reported, never ends the benchmark
         out.stage, out.error = stage, f"{type(exc).__name__}: {exc}"
@@ -384,6 +404,22 @@ def summary_markdown(outcomes: list[CellOutcome], header: str) -> str:
                 lines.append(f"| {figure} RMS | {np.nanmedian(pred):.4g} | {np.nanmedian(after):.4g} | "
                              f"{np.nanmedian(perfect):.4g} | {_spread([o.ratios.get(key) for o in ok])} | "
                              f"{_spread([o.ratios.get(key + '_kinematic') for o in ok])} |")
+            approached = [o for o in ok if o.validated_approached]
+            if approached:
+                after = [o.validated_approached.get("after", {}).get("distance", math.nan) for o in approached]
+                perfect = [o.validated_approached.get("perfect", {}).get("distance", math.nan) for o in approached]
+                pred = [_number(o.predicted.get(SAME_SIDE_KEY)) for o in approached]
+                lines.append(f"| relative_distance_mm RMS, approached from below (predicted: same side) | "
+                             f"{np.nanmedian(pred):.4g} | {np.nanmedian(after):.4g} "
+                             f"[{np.nanmin(after):.4g}, {np.nanmax(after):.4g}]; "
+                             f"{sum(a <= GOAL_DISTANCE_MM for a in after)} of {len(after)} <= {GOAL_DISTANCE_MM} | "
+                             f"{np.nanmedian(perfect):.4g} | "
+                             f"{_spread([o.ratios.get('distance_same_side') for o in approached])} | |")
+            hours = [o.campaign["robot_time_s"] / 3600 for o in ok
+                     if isinstance(o.campaign.get("robot_time_s"), (int, float))]
+            if hours:
+                lines += ["", f"robot time per night: median {np.median(hours):.2f} h [{min(hours):.2f}, "
+                          f"{max(hours):.2f}]"]
             seen = sorted({k for o in ok for k in o.predicted})
             lines += ["", "predicted_accuracy fields seen: " + ", ".join(seen)]
             others = {k: [o.predicted[k] for o in ok if isinstance(o.predicted.get(k), (int, float))]
@@ -440,6 +476,9 @@ def main() -> None:
     parser.add_argument("--search-placement", type=int, default=0, metavar="N",
                         help="place each cell's box where `linecal plan --search N` puts it (the user's path to the "
                         "complete calibration) instead of the random placement (default 0: random)")
+    parser.add_argument("--approach", type=float, default=BACKLASH_APPROACH_DEG, metavar="DEG",
+                        help="validate also with every joint approaching from DEG below, as the night's poses do "
+                        f"(default {BACKLASH_APPROACH_DEG:g}; 0: plain moves only)")
     args = parser.parse_args()
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     unknown = [r for r in robots if r not in BASE_CELLS]
@@ -451,7 +490,8 @@ def main() -> None:
     lines = line_designs(run_config)
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = [CellJob(robot, args.seed + k, args.out / "cells" / f"{robot}-{args.seed + k:04d}", run_config, lines,
-                    args.readings, args.poses, args.validate_seed, args.timeout, args.search_placement)
+                    args.readings, args.poses, args.validate_seed, args.timeout, args.search_placement,
+                    args.approach)
             for k in range(args.cells) for robot in robots]  # robots alternate: a stopped run still has both
     for job in jobs:
         job.folder.mkdir(parents=True, exist_ok=True)

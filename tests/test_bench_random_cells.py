@@ -87,3 +87,19 @@ def test_ratios_and_summary(bench):
     assert "2 [2, 2]" in text and "new_field" in text
     assert "fanuc_s420if seed 2 (night): RuntimeError: linecal run exited 4" in text
     assert np.isnan(bench._rms([]))
+
+
+def test_summary_of_the_approached_validation(bench):
+    predicted = {"relative_distance_mm_rms": 0.2, "relative_distance_mm_rms_same_side": 0.04,
+                 "relative_rotation_deg_rms": 0.1}
+    cells = [bench.CellOutcome("motoman_mh180", seed, "x", ok=True, predicted=predicted,
+                               validated={"after": {"distance": 0.18, "rotation": 0.1},
+                                          "perfect": {"distance": 0.1, "rotation": 0.01}},
+                               validated_approached={"after": {"distance": after}, "perfect": {"distance": 0.013}},
+                               ratios={"distance_same_side": after / 0.04},
+                               campaign={"robot_time_s": hours * 3600})
+             for seed, after, hours in ((1, 0.03, 5.5), (2, 0.06, 6.0))]
+    text = bench.summary_markdown(cells, "header")
+    assert "approached from below (predicted: same side) | 0.04 | 0.045 [0.03, 0.06]; 1 of 2 <= 0.05 |" in text
+    assert "| 1.12 [0.75, 1.5] |" in text
+    assert "robot time per night: median 5.75 h [5.50, 6.00]" in text
