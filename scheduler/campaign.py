@@ -276,6 +276,10 @@ class Campaign:
                     break
                 if isinstance(cfg.sets, int) and self.store.count_sets("done") >= cfg.sets:
                     break
+                if (reached := self._goal_reached()) is not None:
+                    reason = reached
+                    self.event("goal", reached)
+                    break
                 if not window.is_open(self.now()):
                     if cfg.sets == "until_window_closes" and ran_in_window:
                         reason = "window closed"
@@ -309,6 +313,27 @@ class Campaign:
             stopped_reason=reason,
             results=self.store.results(),
         )
+
+    def _goal_reached(self) -> str | None:
+        """Why the night stops before its planned sets: the run config's ``goal`` met by the joint fit
+        of every finished set (result.json), else None. A result file written under another goal
+        (the goal is no part of the data: a resumed night may change it) is rewritten first."""
+        from linecal_env.calibration.result_file import RESULT_FILE, CampaignInfo
+
+        done = {int(s["id"]) for s in self.store.sets() if s["status"] == "done"}
+        path = self.store.path.parent / RESULT_FILE
+        try:
+            result = json.loads(path.read_text())
+            info = CampaignInfo.from_json(result["campaign"], str(path))
+        except (OSError, ValueError, KeyError, TypeError):
+            return None  # no result of these sets yet: go on
+        if not done or set(info.finished) != done:
+            return None
+        goal = self.config.goal
+        reached = None if goal is None else goal.reached(result.get("predicted_accuracy") or {}, len(info.sets))
+        if (reached is None) != (info.goal_reached is None):
+            self._write_night_result(max(done))
+        return reached
 
     def _total_points(self) -> int:
         n_sets = self.config.sets if isinstance(self.config.sets, int) else 1

@@ -33,7 +33,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -127,6 +127,11 @@ def write_night_result(
         outcome = NightOutcome.build(fit, fit_source(used, across), robot,
                                      f"{ROBOT_FILE}: the model the campaign ran with",
                                      across, night_records(store), info, identified, strict=True)
+        reached = (None if config.goal is None
+                   else config.goal.reached(outcome.to_json().get("predicted_accuracy") or {}, len(used)))
+        if reached is not None:  # the night ends here: complete with fewer sets than planned
+            info = replace(info, goal_reached=reached)
+            outcome = replace(outcome, campaign=info)
         payload = {**fit, **outcome.to_json()}
     except (ValueError, np.linalg.LinAlgError) as exc:
         error = str(exc)

@@ -9,6 +9,7 @@ Example (``configs/runs/demo-sim.yaml``)::
         # optional poses off the line (linecal_env.off_line): the length scale a line lacks
         # off_line: {offsets: "ring:22x16:16", at_points: all}
     sets: 3                        # or "until_window_closes"
+    goal: {relative_distance_mm: 0.04}   # optional: stop repeating sets once the night predicts it
     policy: jacobian               # thesis | jacobian | learned | an entry point | module:Class
     threshold_px: 3
     readings: rendered             # or analytic
@@ -279,11 +280,42 @@ class IdentificationSettings(StrictModel):
         return ParameterPriors.from_config(self.priors)
 
 
+class GoalSettings(StrictModel):
+    """Stop repeating sets once the night's result predicts this accuracy (``sets`` stays the ceiling).
+
+    The figure is ``result.json``'s predicted relative distance RMS after correction (mm, 1σ) for
+    poses approached from below as the night's are (``relative_distance_mm_rms_same_side``: the
+    figure more sets improve; the joints' lost motion, in the plain figure, no set removes), or
+    with ``same_side: false`` the plain ``relative_distance_mm_rms``. Checked after every finished
+    set, from the joint fit of every consistent set so far, and never before ``min_sets`` (the
+    per-set χ² test needs two sets to compare).
+    """
+
+    relative_distance_mm: float = Field(gt=0, le=100)
+    same_side: bool = True
+    min_sets: int = Field(2, ge=1, le=MAX_SETS)
+
+    @property
+    def result_key(self) -> str:
+        """The ``predicted_accuracy`` key of result.json the goal is compared with."""
+        return "relative_distance_mm_rms_same_side" if self.same_side else "relative_distance_mm_rms"
+
+    def reached(self, predicted: dict, sets: int) -> str | None:
+        """Why the goal is reached by a result's ``predicted_accuracy`` after ``sets`` sets, else None."""
+        value = predicted.get(self.result_key)
+        if sets < self.min_sets or not isinstance(value, (int, float)) or not value <= self.relative_distance_mm:
+            return None
+        side = " (poses approached from below)" if self.same_side else ""
+        return (f"goal reached: predicted relative distance {value:.3f} mm RMS{side} <= "
+                f"{self.relative_distance_mm:g} mm after {sets} sets")
+
+
 class RunConfig(StrictModel):
     name: str
     backend: BackendSettings
     lines: list[LineSettings] = Field(min_length=1)
     sets: int | Literal["until_window_closes"] = 3
+    goal: GoalSettings | None = None
     policy: str = "jacobian"  # built-in name, linecal.policies entry point or module:Class
     policy_model: str | None = None  # learned policy: path of a saved model (None: the shipped one)
     # the env's own settings (linecal_env.env.EnvSettings), with its defaults
@@ -374,7 +406,8 @@ class RunConfig(StrictModel):
         campaigns begun before it existed keep their digest and resume. A real backend enters
         with its driver's name as its kind (``fanuc_rmi``, what the kind was before ``real``), so
         a campaign begun with ``kind: fanuc_rmi`` resumes with ``kind: real``."""
-        exclude = {"output", "window", "sets"} | ({"exposure"} if self.exposure == ExposureSettings() else set())
+        exclude = {"output", "window", "sets", "goal"}  # the goal only says when to stop repeating sets
+        exclude |= {"exposure"} if self.exposure == ExposureSettings() else set()
         payload = self.model_dump(exclude=exclude)
         if self.backend.kind == "real":
             payload["backend"]["kind"] = self.backend.driver or self._hardware_driver(root) or "real"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+import json
 import os
 import re
 import signal
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
+from linecal_env.calibration import load_result_json
 from linecal_env.shipped import shipped_config
 from scheduler.campaign import Campaign
 from scheduler.cli import main
@@ -248,3 +250,25 @@ def test_rendered_night_pauses_while_a_fault_lasts_and_resumes(tmp_path, fault):
         assert state["cleared_at"] > state["blocked_at"]
         assert summary.sets_done == 1
         assert sorted(p["point"] for p in store.poses()) == [0, 1, 2]
+
+
+def test_a_goal_ends_the_night_once_its_prediction_is_met_and_a_stricter_one_resumes_it(tmp_path, capsys):
+    path = write_config(tmp_path, sets=3, goal={"relative_distance_mm": 50.0, "min_sets": 2})
+    assert main(["run", str(path), "--no-progress", "--no-report"]) == 0
+    out = tmp_path / "out"
+    result = json.loads((out / "result.json").read_text())
+    campaign_block = result["campaign"]
+    predicted = result["predicted_accuracy"]["relative_distance_mm_rms_same_side"]
+    assert campaign_block["sets"] == [1, 2] and campaign_block["sets_planned"] == 3
+    assert campaign_block["goal_reached"] == (f"goal reached: predicted relative distance {predicted:.3f} mm RMS "
+                                              "(poses approached from below) <= 50 mm after 2 sets")
+    assert load_result_json(out / "result.json").campaign.complete  # export takes it as a finished night
+    assert "goal reached" in capsys.readouterr().out
+    # a stricter goal (not part of the data: the same campaign resumes) runs the planned third set
+    write_config(tmp_path, sets=3, goal={"relative_distance_mm": 1e-6, "min_sets": 2})
+    assert main(["run", str(path), "--no-progress", "--no-report"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["campaign"]["sets"] == [1, 2, 3] and result["campaign"]["goal_reached"] is None
+    with CampaignStore(out / "campaign.sqlite") as store:
+        assert store.count_sets("done") == 3
+        assert [e["kind"] for e in store.events()].count("goal") == 1

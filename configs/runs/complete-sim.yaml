@@ -1,12 +1,15 @@
 # The complete calibration on the embedded PyBullet cell (simulated clock): every parameter, the
-# lengths included. Three sets x one 1.1 m line x four rolls x 12 points, every point followed by
-# 16 poses off the line on a 20 x 15 mm ring across the beam (48 poses on the line and 768 off it
-# per set, 2448 in all): 1.46 h of robot time on the cell's clock with both cameras triggered
-# together, the settle measured and two frames a reading (1.9 h after a fixed 1 s settle with four,
-# 2.5 h reading the cameras one after the other; docs/BENCHMARKS.md, issues 26.1, 26.2/26.4). Analytic
-# camera readings: rendered frames would take ~20 min of compute for these poses (0.5 s a pose at
-# 1280x960); analytic ones finish in about three minutes on 2 cores, the night's fit of all three
-# sets and the report included. Backlash, repeatability and vibration bursts stay on.
+# lengths included. Sets of one 1.1 m line x four rolls x 12 points, every point followed by 16
+# poses off the line on a 20 x 15 mm ring across the beam (48 poses on the line and 768 off it per
+# set): 0.56 h of robot time a set on the cell's clock with both cameras triggered together, the
+# fixed 1 s settle and three frames a reading (docs/BENCHMARKS.md, issues 26.1, 26.4). The night
+# repeats sets until the joint fit of every set so far predicts 0.04 mm relative distance RMS for
+# poses approached from below as the night's are (`goal`; the noise part of the prediction falls
+# as 1/sqrt(sets)), at most 14 sets (7.9 h): on the default cell about ten sets, 5.7 h. For a
+# night of at most 3 h take `sets: 3` and drop the goal (1.7 h; 0.06 mm on the default cell).
+# Analytic camera readings: rendered frames would take hours of compute for these poses (0.5 s a
+# pose at 1280x960); analytic ones take about two minutes a set on 2 cores, the joint fit after
+# every set and the report included. Backlash, repeatability and vibration bursts stay on.
 #
 # The poses off the line are read in calibrated millimetres and give the fit the length scale a
 # line lacks (docs/identification.md, "Lengths from poses off the line"); each roll's ring is
@@ -38,7 +41,8 @@ lines:
     spacing_mm: -100
     rolls: [0, 90, 180, 270]
     off_line: {offsets: "ring:20x15:16", at_points: all}
-sets: 3
+sets: 14
+goal: {relative_distance_mm: 0.04}
 policy: jacobian
 threshold_px: 3
 readings: analytic

@@ -75,6 +75,8 @@ class CampaignInfo:
     ``settle_s``: the median measured settle of the stored readings (s from the stop to the
     first fused frame; None where the backend's fixed settle decided). None in files written
     before they were recorded.
+    ``goal_reached``: why the night stopped before ``sets_planned`` (the run config's ``goal``,
+    met by this result's predicted accuracy); such a night is complete with fewer sets.
     """
 
     name: str
@@ -89,6 +91,7 @@ class CampaignInfo:
     poses_by_jogs: tuple[int, int, int] | None = None
     frames_per_reading: float | None = None
     settle_s: float | None = None
+    goal_reached: str | None = None
 
     @property
     def finished(self) -> tuple[int, ...]:
@@ -97,8 +100,9 @@ class CampaignInfo:
 
     @property
     def missing(self) -> int:
-        """Planned sets not finished yet (0 for ``until_window_closes``); a rejected set is finished."""
-        return 0 if self.sets_planned is None else max(0, self.sets_planned - len(self.finished))
+        """Planned sets not finished yet (0 for ``until_window_closes`` or a reached goal); a rejected set
+        is finished."""
+        return 0 if self.sets_planned is None or self.goal_reached else max(0, self.sets_planned - len(self.finished))
 
     @property
     def complete(self) -> bool:
@@ -109,6 +113,7 @@ class CampaignInfo:
         aborted sets are named after it (``; rejected by the per-set χ² test, left out: set 2``)."""
         planned = ("until the window closed" if self.sets_planned is None
                    else f"{len(self.finished)} of {self.sets_planned} planned")
+        planned += f"; {self.goal_reached}" if self.goal_reached else ""
         rejected = (f"; rejected by the per-set χ² test, left out: {_plural('set', self.rejected)} "
                     f"{_ids(self.rejected)}"
                     if self.rejected else "")
@@ -189,8 +194,11 @@ class CampaignInfo:
                 raise ResultFileError(f"{where}.poses_by_jogs: expected {{\"0\": n, \"1\": n, \"2+\": n}} (whole "
                                       f"numbers >= 0) or null, got {by_jogs!r}")
             counts = (by_jogs["0"], by_jogs["1"], by_jogs["2+"])
+        goal = block.get("goal_reached")
+        if goal is not None and not isinstance(goal, str):
+            raise ResultFileError(f"{where}.goal_reached: expected text or null, got {goal!r}")
         return cls(str(block.get("name", "")), planned, lists["sets"], lists["aborted"], poses,
-                   lists["rejected"], reasons, **times, poses_by_jogs=counts)
+                   lists["rejected"], reasons, **times, poses_by_jogs=counts, goal_reached=goal or None)
 
     def to_json(self) -> dict[str, Any]:
         return {"name": self.name, "sets_planned": self.sets_planned, "sets": list(self.sets),
@@ -199,7 +207,8 @@ class CampaignInfo:
                 "poses": self.poses, "robot_time_s": self.robot_time_s,
                 "robot_time_per_pose_s": self.robot_time_per_pose_s,
                 "poses_by_jogs": None if self.poses_by_jogs is None else dict(zip(JOG_COUNTS, self.poses_by_jogs)),
-                "frames_per_reading": self.frames_per_reading, "settle_s": self.settle_s}
+                "frames_per_reading": self.frames_per_reading, "settle_s": self.settle_s,
+                "goal_reached": self.goal_reached}
 
 
 def _ids(ids: tuple[int, ...] | list[int]) -> str:

@@ -44,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def exit_code(stopped_reason: str, config: RunConfig) -> int:
     """The exit code of a night that ended for ``stopped_reason`` (see :mod:`scheduler.exit_codes`)."""
-    if stopped_reason == "done":
+    if stopped_reason == "done" or stopped_reason.startswith("goal reached"):
         return exit_codes.OK
     if stopped_reason == "window closed" and config.sets == "until_window_closes":
         return exit_codes.OK
