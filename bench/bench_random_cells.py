@@ -140,18 +140,18 @@ def run_cell(job: CellJob) -> CellOutcome:
         cell = read_yaml(cell_path)
         out.errors = dict(cell["errors"])
         out.seconds["cell"] = time.perf_counter() - t0
+        night = job.folder / "night"
+        run_file = write_run_config(job.run_config, cell_path, night, job.readings, job.folder / "run.yaml")
         if job.search:
             stage = "plan"
             t0 = time.perf_counter()
-            out.planned = plan_placement(job, cell_path)
+            out.planned = plan_placement(job, run_file)
             cell["box"]["nominal_joints_deg"] = out.planned["best_joints_deg"]
             cell_path.write_text(yaml.safe_dump(cell, sort_keys=False, default_flow_style=None))
             out.seconds["plan"] = time.perf_counter() - t0
         out.nominal_joints_deg = list(cell["box"]["nominal_joints_deg"])
         stage = "night"
-        night = job.folder / "night"
         shutil.rmtree(night, ignore_errors=True)  # a fresh night, never a resumed old one
-        run_file = write_run_config(job.run_config, cell_path, night, job.readings, job.folder / "run.yaml")
         t0 = time.perf_counter()
         _linecal(["run", str(run_file), "--no-progress"], job.folder / "night.log", job.timeout_s)
         out.seconds["night"] = time.perf_counter() - t0
@@ -189,24 +189,12 @@ def run_cell(job: CellJob) -> CellOutcome:
     return out
 
 
-def plan_placement(job: CellJob, cell_path: Path) -> dict[str, Any]:
-    """``linecal plan --cell CELL --search N`` for the run config's first line, sets, parameters and
-    camera scale: the placement the user would put the box at (its ``placement_search`` block)."""
-    config, _ = load_run_config(job.run_config)
-    line = config.lines[0]
-    args = ["plan", "--cell", str(cell_path), "--points", str(line.points), "--spacing", f"{line.spacing_mm:g}",
-            "--rolls", ",".join(f"{r:g}" for r in line.rolls), "--sets", str(config.sets),
-            "--search", str(job.search), "--seed", str(job.seed)]
-    if line.off_line is not None:
-        at = line.off_line.at_points
-        args += ["--offsets", line.off_line.offsets, "--offset-points",
-                 ",".join(map(str, at)) if isinstance(at, list) else str(at)]
-    if config.identification.params is not None:
-        args += ["--params", ",".join(config.identification.params)]
-    if config.identification.reading_scale_ppm is not None:
-        args += ["--noise", f"reading_scale_ppm={config.identification.reading_scale_ppm:g}"]
+def plan_placement(job: CellJob, run_file: Path) -> dict[str, Any]:
+    """``linecal plan --run-config RUN --search N``: the placement the user would put the box at for
+    the night the run config runs on the random cell (its ``placement_search`` block)."""
     plan_file = job.folder / "plan.json"
-    _linecal([*args, "--json", str(plan_file)], job.folder / "plan.log", job.timeout_s)
+    _linecal(["plan", "--run-config", str(run_file), "--search", str(job.search), "--seed", str(job.seed),
+              "--no-progress", "--json", str(plan_file)], job.folder / "plan.log", job.timeout_s)
     return dict(json.loads(plan_file.read_text())["placement_search"])
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -113,7 +114,7 @@ def test_result_files_after_the_first_set_and_after_the_last(nights):
     assert settle is None or 0.0 < settle <= 1.25  # the cell's fixed 1 s settle is the ceiling (and a frame time)
     assert partial["campaign"] == {"name": "night-result", "sets_planned": 2, "sets": [1], "aborted": [],
                                    "rejected": [],
-                                   "rejected_reasons": {}, "poses": 8}
+                                   "rejected_reasons": {}, "poses": 8, "goal_reached": None}
     assert load_csv(nights["partial"] / "poses.csv").sets == [1]
     finished = json.loads((nights["finished"] / "result.json").read_text())
     assert finished["campaign"]["sets"] == [1, 2] and finished["poses"] == 16
@@ -355,6 +356,12 @@ def test_the_campaign_block_round_trips_rejected_sets():
         CampaignInfo.from_json({**info.to_json(), "rejected_reasons": {"5": "x"}}, "r.json")
     with pytest.raises(ResultFileError, match="rejected"):
         CampaignInfo.from_json({**info.to_json(), "rejected": ["2"]}, "r.json")
+    # a night its goal ended early is complete with fewer sets than planned
+    stopped = replace(short, goal_reached="goal reached: predicted relative distance 0.039 mm RMS")
+    again = CampaignInfo.from_json(json.loads(json.dumps(stopped.to_json())), "r.json")
+    assert again == stopped and again.complete and "(3 of 4 planned; goal reached: predicted" in again.describe()
+    with pytest.raises(ResultFileError, match="goal_reached"):
+        CampaignInfo.from_json({**info.to_json(), "goal_reached": 5}, "r.json")
 
 
 def test_one_outcome_the_summary_and_the_report_show_result_jsons_figures(tmp_path, monkeypatch, capsys):

@@ -295,6 +295,9 @@ def test_search_designs_the_placement_and_the_line_it_prints_plans(tmp_path, cap
     (["--robot", "motoman_mh180", "--search", "1", "--seed", "0", "--points", "4", "--rolls", "0,180"],
      ("--search", "no usable placement among the 1 drawn", "nominal pose 1", "--seed")),
     (["--cell", "default", "--tool", "0,0,100"], ("--tool", "6")),
+    (["--run-config", "{demo}", "--points", "12"], ("--points", "--run-config gives the design")),
+    (["--run-config", "{tmp}/missing.yaml"], ("--run-config", "missing.yaml")),
+    (["--cell", "default", "--goal", "0"], ("--goal", "mm")),
     (["--cell", "default", "--noise", "bogus=1"], ("--noise", "bogus")),
     (["--robot", "motoman_mh180", "--nominal-joints", "-20,30,-5,20,-35,0", "--rolls", "0,90,180,270"],
      ("--nominal-joints", "not reachable", "--tool")),
@@ -302,7 +305,8 @@ def test_search_designs_the_placement_and_the_line_it_prints_plans(tmp_path, cap
 def test_bad_input_is_one_line_and_exit_2(argv, expect, tmp_path, capsys):
     (tmp_path / "bad.yaml").write_text((shipped_config("cells", "default")).read_text().replace(
         "tool: {xyz: [0, 0, 100], wpr: [90, 0, 0]}", "tool: {xyz: [0, 0], wpr: [90, 0, 0]}"))
-    code, out, err = _plan([a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
+    demo = str(shipped_config("runs", "demo-sim"))
+    code, out, err = _plan([a.replace("{tmp}", str(tmp_path)).replace("{demo}", demo) for a in argv], capsys)
     assert code == 2, err
     assert "Traceback" not in err
     line = _error_lines(err)[-1]
@@ -327,3 +331,76 @@ def test_the_docs_plan_section_names_the_options():
     section = doc.split("## Planning", 1)[1].split("\n## ", 1)[0]
     for text in ("--cell", "--hardware", "--sets", "nominal_joints_deg", "--tool"):
         assert text in section, text
+
+
+def test_the_pose_cycle_is_the_simulated_cells_clock():
+    """Robot time as plan counts it: the cell's own clock for the same approaches and frames."""
+    overrides = {"readings": {"mode": "analytic"}, "cameras": {"simultaneous": True}}
+    cycle = load_cell_data("default", overrides=overrides).pose_cycle
+    assert cycle is not None and cycle.simultaneous
+    cell = PyBulletCell("default", overrides=overrides)
+    try:
+        q0 = cell.nominal_joints
+        joints = q0 + np.radians([[0, 0, 0, 0, 0, 0], [1, -2, 0.5, 3, -1, 2], [-0.5, 1, 1, -2, 0.4, 0]])
+        back = math.radians(0.25)
+        cell.approach_joints(joints[0], back)
+        t0 = cell.time
+        for q in joints:
+            cell.approach_joints(q, back)
+            for _ in range(3):
+                cell.capture_pair()
+        elapsed = cell.time - t0
+    finally:
+        cell.close()
+    want = cycle.pose_seconds(joints, back, 3)
+    # the first pose: the model starts at its back stop, the cell stood at the pose itself
+    first = cycle.timing.duration(joints[0], joints[0] - back, cycle.speed_percent) - cycle.timing.duration(
+        joints[0] - back, joints[0] - back, cycle.speed_percent)
+    assert elapsed == pytest.approx(want.sum() + first, rel=1e-9)
+
+
+def test_a_run_config_plans_its_night_its_robot_time_and_the_sets_its_goal_needs(tmp_path, capsys):
+    run = tmp_path / "run.yaml"
+    demo = shipped_config("runs", "demo-sim").read_text().replace("../cells/default.yaml",
+                                                                  str(shipped_config("cells", "default")))
+    run.write_text(demo)
+    config, _ = load_run_config(run)
+    line = config.lines[0]
+    out, explicit = tmp_path / "plan.json", tmp_path / "explicit.json"
+    code, printed, err = _plan(["--run-config", str(run), "--json", str(out)], capsys)
+    assert code == 0, err
+    # the same design given option by option (the cell with the run config's overrides)
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(shipped_config("cells", "default").read_text().replace("# simultaneous: true", "simultaneous: true")
+                    .replace("mode: rendered", f"mode: {config.readings}"))
+    code, _, err = _plan(["--cell", str(cell), "--points", str(line.points), "--spacing", f"{line.spacing_mm:g}",
+                          "--rolls", ",".join(f"{r:g}" for r in line.rolls), "--frames", str(config.fusion.min_frames),
+                          "--sets", str(config.sets), "--params", ",".join(config.identification.params or ["all"]),
+                          "--json", str(explicit)], capsys)
+    assert code == 0, err
+    doc, ref = json.loads(out.read_text()), json.loads(explicit.read_text())
+    assert doc["predicted"] == ref["predicted"] and doc["joint_fit"] == ref["joint_fit"]
+    assert doc["robot_time"] == ref["robot_time"] and doc["robot_time"]["text"] in printed
+    assert doc["robot_time"]["simultaneous"] and doc["robot_time"]["sets"] == config.sets
+    assert 1.0 < doc["robot_time"]["pose_median_s"] < 5.0
+    # a goal between what one set and three sets predict: two or three sets, the fewest that reach it
+    same_side = "relative_distance_mm_rms_same_side"
+    one, three = doc["predicted_accuracy"][same_side], doc["joint_fit"]["predicted_accuracy"][same_side]
+    assert three < one
+    target = round(0.5 * (one + three), 4)
+    run.write_text(demo + f"goal: {{relative_distance_mm: {target}}}\n")
+    code, printed, err = _plan(["--run-config", str(run), "--json", str(out)], capsys)
+    assert code == 0, err
+    goal = json.loads(out.read_text())["goal"]
+    assert goal["goal_mm"] == target and goal["predicted_mm"] <= target and goal["sets"] in (2, 3)
+    assert goal["robot_time_s"] == pytest.approx(goal["sets"] * doc["robot_time"]["set_s"])
+    assert goal["text"] in printed
+    code, _, err = _plan(["--run-config", str(run), "--sets", str(goal["sets"] - 1), "--json", str(out)], capsys)
+    fewer = json.loads(out.read_text())
+    assert code == 0, err
+    assert (fewer["joint_fit"] if goal["sets"] > 2 else fewer)["predicted_accuracy"][same_side] > target
+    # the demo holds the lengths: no number of sets removes what they cost
+    code, printed, err = _plan(["--run-config", str(run), "--goal", "0.01", "--json", str(out)], capsys)
+    assert code == 0, err
+    goal = json.loads(out.read_text())["goal"]
+    assert goal["sets"] is None and "not reached with 100 sets" in printed

@@ -72,3 +72,35 @@ class MotionTiming:
             # Reaches full speed: accelerate, cruise, brake; else accelerate and brake.
             t = max(t, distance / v + brake_s if distance >= cruise_from else 2.0 * math.sqrt(distance / a))
         return t + self.overhead_s
+
+
+@dataclass(frozen=True)
+class PoseCycle:
+    """The robot time of a night's stored poses on a simulated cell (s), as the cell's clock counts it.
+
+    Each pose is approached through its back stop ``back_rad`` below (two joint moves of
+    ``timing`` at ``speed_percent``), then the fixed ``settle_s``, then the reading's frames:
+    ``frame_s`` (exposure and transfer) per frame of both cameras when they are triggered together
+    (``simultaneous``), twice that when they take their frames one after the other. Adjustment
+    jogs, a roll's nominal reading beyond ``frames``, pauses and retries are not in it: a night
+    spends more (docs/BENCHMARKS.md compares the two).
+    """
+
+    timing: MotionTiming
+    speed_percent: float
+    settle_s: float
+    frame_s: float
+    simultaneous: bool
+
+    def pose_seconds(self, joints: np.ndarray, back_rad: float, frames: int) -> np.ndarray:
+        """Seconds (N,) of each of ``joints`` (N, 6) rad, visited in that order (the first from its back stop)."""
+        joints = np.asarray(joints, dtype=float)
+        reading = self.settle_s + frames * self.frame_s * (1 if self.simultaneous else 2)
+        out = np.empty(len(joints))
+        previous = joints[0] - back_rad if len(joints) else np.zeros(6)
+        for k, q in enumerate(joints):
+            stop = q - back_rad  # the back stop; q itself without one
+            moves = self.timing.duration(previous, stop, self.speed_percent) if back_rad > 0 else 0.0
+            out[k] = moves + self.timing.duration(stop if back_rad > 0 else previous, q, self.speed_percent) + reading
+            previous = q
+        return out

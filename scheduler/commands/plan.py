@@ -12,6 +12,7 @@
                  --noise screen_mm=0.002,cross_angle_deg=0.003,joint_deg=0.0005,reading_scale_ppm=10
     linecal plan --cell default --points 12 --rolls 0,90,180,270 --offsets ring:20x15:16 \\
                  --noise reading_scale_ppm=10 --sets 3 --search 40 --seed 0
+    linecal plan --run-config configs/runs/complete-sim.yaml --search 40
 
 ``--nominal-joints J1..J6``: the line as a run config walks it — from the pose the box was
 placed at (deg: a run config line's ``nominal_joints_deg``, else the cell's or the hardware's
@@ -62,6 +63,19 @@ where a roll would drop more than half the off-line pattern at 2σ ranked last. 
 best beside the config's own placement (or ``--nominal-joints``), the config line to paste, and
 then the plan at the best placement; ``--json`` adds a ``placement_search`` block.
 
+``--run-config RUN.yaml`` plans the night that run config runs: its cell (with
+``backend.cell_overrides`` and its ``readings``) or hardware config, its first line (points,
+spacing, rolls, off-line pattern, ``nominal_joints_deg``), ``identification.params`` and
+``reading_scale_ppm``, its fusion's frames, its ``sets`` and its ``goal``; ``--sets``,
+``--goal`` and ``--search`` may still be given, the rest of the design comes from the file.
+
+Robot time (simulated cells): each planned pose approached through the night's back stop at
+the cell's speed, its settle and the reading's frames (:class:`drivers.sim.clock.PoseCycle`),
+per pose, per set and for the sets planned; a night's jogs and nominal readings add to it.
+``--goal MM``: the fewest sets (up to :data:`MAX_GOAL_SETS`) whose joint fit predicts MM of
+relative distance RMS for poses approached from below (the run config's ``goal``), and their
+robot time; or what stays above the goal however many sets.
+
 Every refusal is bad input: one line naming the option or the config's file and key, exit 2.
 """
 
@@ -72,7 +86,7 @@ import json
 import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -104,6 +118,9 @@ from scheduler.commands.options import (
 )
 from scheduler.errors import CliError
 
+if TYPE_CHECKING:
+    from drivers.sim.clock import PoseCycle
+
 SCENARIOS = ("thesis",)
 BOX_MARGIN_MM = 300.0  # default box: this far beyond the end of the line
 MAX_POINTS = 500  # poses per roll (a run config's line has at most as many)
@@ -116,6 +133,15 @@ DEFAULT_SCREEN_SEPARATION_MM = 150.0
 DEFAULT_NOMINAL_BOX_MM = 500.0  # --nominal-joints: the shipped cells' box, 500 mm beyond the nominal pose
 #: NoiseModel fields that are priors of calibration inputs, not measurement noise: N sets
 #: repeat the measurements, never the target the cameras were calibrated with.
+#: Most sets ``--goal`` looks through: beyond them the noise part has gone and the rest never will.
+MAX_GOAL_SETS = 100
+#: The design options ``--run-config`` takes from the file: (argparse dest, option, its default).
+RUN_CONFIG_DESIGN = (("cell", "--cell", None), ("hardware", "--hardware", None), ("robot", "--robot", None),
+                     ("tool", "--tool", None), ("line", "--line", None), ("scenario", "--scenario", None),
+                     ("nominal_joints", "--nominal-joints", None), ("points", "--points", None),
+                     ("spacing", "--spacing", -100.0), ("offsets", "--offsets", None),
+                     ("offset_points", "--offset-points", "all"), ("rolls", "--rolls", "0"),
+                     ("params", "--params", "all"), ("frames", "--frames", None))
 SET_INDEPENDENT_NOISE = ("reading_scale_rel", "reading_scale_camera_rel")
 _TOOL_EXAMPLE = "0,0,100,90,0,0"
 _JOINTS_EXAMPLE = "10,25,-5,20,-35,0"
@@ -202,6 +228,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "identification.params to plan its night)")
     parser.add_argument("--sets", type=int, default=1, metavar="N",
                         help="also predict N independent sets of the design fitted jointly, beside one set (default 1)")
+    parser.add_argument("--run-config", type=Path, metavar="RUN.yaml",
+                        help="plan the night of a run config: its cell or hardware, first line, off-line pattern, "
+                        "parameters, frames, sets and goal (--sets, --goal, --search may still be given)")
+    parser.add_argument("--goal", type=float, metavar="MM",
+                        help="the fewest sets that predict MM relative distance RMS for poses approached from below "
+                        "(a run config's goal), with their robot time")
     parser.add_argument("--frames", type=int, metavar="N",
                         help="frames each camera fuses into a reading (a run config's fusion: demo-sim and "
                         "complete-sim take 2; default: the default fusion's 4)")
@@ -241,7 +273,8 @@ class CellData:
     hardware config); ``workspace``: the box the tool origin must stay in (a hardware's
     ``safety.workspace``, base frame, mm; None: none). The last two judge a searched placement.
     ``move_step_rad`` (6,): a hardware's ``safety.max_move_joint_step_deg`` (None: none), within
-    which the rolls' branches are chosen as ``linecal run`` chooses them.
+    which the rolls' branches are chosen as ``linecal run`` chooses them. ``pose_cycle``: a
+    simulated cell's timing of a stored pose (None: a real cell's is not modelled).
     """
 
     label: str
@@ -257,6 +290,7 @@ class CellData:
     workspace: Workspace | None = None
     camera_repeatability: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     move_step_rad: np.ndarray | None = None
+    pose_cycle: PoseCycle | None = None  # a simulated cell's robot time per pose
 
     def branch_noise(self) -> NoiseModel:
         """The noise the campaign chooses the rolls' IK branches with: the per-frame figures."""
@@ -275,14 +309,17 @@ def _bad_config(option: str, exc: Exception) -> CliError:
     return CliError(f"{option}: {exc}", exit_codes.BAD_INPUT)
 
 
-def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | None = None) -> CellData:
+def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | None = None,
+                   overrides: dict[str, Any] | None = None) -> CellData:
     """A simulated cell's robot, tool, nominal pose, box and repeatabilities, as
     :class:`drivers.sim.pybullet_cell.PyBulletCell` builds them (without PyBullet);
-    ``robot_text`` / ``tool`` replace its ``robot.name`` / ``robot.tool``."""
+    ``robot_text`` / ``tool`` replace its ``robot.name`` / ``robot.tool``; ``overrides``: a run
+    config's ``backend.cell_overrides``."""
     from drivers.sim.cell_config import ConfigError, controller_robot, load_cell_config, nominal_and_home
+    from drivers.sim.clock import MotionTiming, PoseCycle
 
     try:
-        config = load_cell_config(Path(name) if Path(name).suffix else name)
+        config = load_cell_config(Path(name) if Path(name).suffix else name, overrides)
     except (ConfigError, OSError) as exc:
         raise _bad_config("--cell", exc) from None
     where = config.source_path or name
@@ -306,8 +343,11 @@ def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | 
         nominal, _ = nominal_and_home(config, robot)
     except ConfigError as exc:  # --nominal-joints may still give one
         nominal, key = None, str(exc)
-    cameras = config.cameras
+    cameras, motion = config.cameras, config.motion
     scale = cameras.scale_mm_per_px
+    timing = MotionTiming(robot.joint_speeds, math.radians(motion.acceleration_deg_s2), motion.move_overhead_s)
+    cycle = PoseCycle(timing, motion.speed_percent, motion.settle_time_s, cameras.exposure_s + cameras.transfer_s,
+                      cameras.simultaneous)
     return CellData(
         label=f"cell {config.name} ({where})",
         robot=robot,
@@ -320,6 +360,7 @@ def load_cell_data(name: str, robot_text: str | None = None, tool: np.ndarray | 
         screen_half_mm=(0.5 * cameras.width * scale, 0.5 * cameras.height * scale),
         nominal_key=key,
         base_height_mm=config.base_height_mm,
+        pose_cycle=cycle,
     )
 
 
@@ -408,10 +449,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
+    overrides = _take_run_config(args) if args.run_config is not None else None
+    check_number(args.goal, "--goal", 0, 100, low_open=True, unit="mm")
     tool = None if args.tool is None else _tool_matrix(args.tool)
     cell: CellData | None = None
     if args.cell is not None:
-        cell = load_cell_data(args.cell, args.robot, tool)
+        cell = load_cell_data(args.cell, args.robot, tool, overrides)
     elif args.hardware is not None:
         cell = load_hardware_data(args.hardware, args.robot, tool)
     option = "--cell" if args.cell is not None else "--hardware"
@@ -564,7 +607,108 @@ def _run_nominal_joints(args: argparse.Namespace, robot: RobotModel, cell: CellD
         raise CliError(f"--nominal-joints: {exc}; try {hint}another --nominal-joints, --points, --spacing or "
                        "--offsets") from None
     extra = {} if found is None else {"placement_search": _search_json(found, args, cell)}
-    return _report(robot, results, args, names, noise, planned, notes, spread, extra)
+    return _report(robot, results, args, names, noise, planned, notes, spread, extra, cell)
+
+
+# -- --run-config, robot time, --goal ------------------------------------------------------------
+def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
+    """Fill ``args``' design from ``--run-config`` (see the module's docstring); returns the cell
+    overrides the night runs its cell with (None for a hardware config)."""
+    from linecal_env.config_base import ConfigError
+    from scheduler.run_config import load_run_config, resolve
+
+    for dest, option, default in RUN_CONFIG_DESIGN:
+        if getattr(args, dest) != default:
+            raise CliError(f"{option}: --run-config gives the design (cell, line, rolls, offsets, parameters, frames); "
+                           f"drop {option} or change the run config")
+    try:
+        config, base = load_run_config(args.run_config)
+    except ConfigError as exc:
+        raise CliError(f"--run-config: {exc}") from None
+    line = config.lines[0]
+    overrides: dict[str, Any] | None = None
+    if config.backend.kind == "sim":
+        args.cell = str(resolve(base, config.backend.cell_path))
+        overrides = {**config.backend.cell_overrides}
+        overrides["readings"] = {**overrides.get("readings", {}), "mode": config.readings}
+    else:
+        args.hardware = str(resolve(base, config.backend.hardware_path))
+    if line.nominal_joints_deg is not None:
+        args.nominal_joints = ",".join(f"{v!r}" for v in line.nominal_joints_deg)
+    args.points, args.spacing = line.points, line.spacing_mm
+    args.rolls = ",".join(f"{r!r}" for r in line.rolls)
+    if line.off_line is not None:
+        at = line.off_line.at_points
+        args.offsets = line.off_line.offsets
+        args.offset_points = ",".join(map(str, at)) if isinstance(at, list) else str(at)
+    if config.identification.params is not None:
+        args.params = ",".join(config.identification.params)
+    args.frames = config.fusion.min_frames
+    ident = config.identification
+    scale = [f"{key}={value!r}" for key, value in (("reading_scale_ppm", ident.reading_scale_ppm),
+                                                    ("reading_scale_camera_ppm", ident.reading_scale_camera_ppm))
+             if value is not None]
+    args.noise = ",".join([*scale, *([args.noise] if args.noise else [])])
+    if args.sets == 1 and isinstance(config.sets, int):
+        args.sets = config.sets
+    if args.goal is None and config.goal is not None:
+        if not config.goal.same_side:
+            raise CliError(f"--run-config: {args.run_config}: goal.same_side: false is not planned (the plain "
+                           "figure keeps the joints' lost motion); plan with same_side: true")
+        args.goal = config.goal.relative_distance_mm
+    return overrides
+
+
+def _robot_time(cell: CellData | None, design: PlanResult, args: argparse.Namespace) -> dict[str, Any] | None:
+    """Robot time of the planned poses on a simulated cell (s; None elsewhere), one set and ``--sets``."""
+    if cell is None or cell.pose_cycle is None or design.data is None:
+        return None
+    from linecal_env.backend import BACKLASH_APPROACH_DEG
+
+    cycle = cell.pose_cycle
+    frames = args.frames or round(FusionSettings().stated_std_ratio ** -2)  # the default fusion's, as fit_noise
+    seconds = cycle.pose_seconds(design.data.joints, math.radians(BACKLASH_APPROACH_DEG), frames)
+    per_set = float(seconds.sum())
+    cameras = "both cameras together" if cycle.simultaneous else "the cameras one after the other"
+    sets = f"; {args.sets} sets {args.sets * per_set / 3600:.2f} h" if args.sets > 1 else ""
+    text = (f"robot time: {np.median(seconds):.2f} s a pose (median), {per_set / 3600:.2f} h a set of "
+            f"{len(seconds)} poses{sets} (each pose approached from {BACKLASH_APPROACH_DEG:g} deg below at "
+            f"{cycle.speed_percent:g} % speed, {cycle.timing.overhead_s:g} s a move, {cycle.settle_s:g} s settle, "
+            f"{frames} frames of {cycle.frame_s:g} s, {cameras}; a night's jogs and nominal readings add to it)")
+    return {"text": text, "pose_median_s": float(np.median(seconds)), "set_s": per_set, "sets": args.sets,
+            "frames": frames, "simultaneous": cycle.simultaneous}
+
+
+def _sets_for_goal(robot: RobotModel, design: PlanResult, names: tuple[str, ...], noise: NoiseModel, goal_mm: float,
+                   time_block: dict[str, Any] | None) -> dict[str, Any]:
+    """The fewest sets of ``design`` whose joint fit predicts ``goal_mm`` for poses approached from
+    below (``same_side_distance_mm``), by bisection over 1..MAX_GOAL_SETS (the figure falls with the sets)."""
+
+    def figure(sets: int) -> float:
+        r = design if sets == 1 else predict_sets(robot, design, names, noise, sets)
+        return planned_accuracy(robot, r).same_side_distance_mm
+
+    low, high = 1, MAX_GOAL_SETS
+    at_high = figure(high)
+    hours = (lambda n: f", {n * time_block['set_s'] / 3600:.2f} h of robot time") if time_block else (lambda n: "")
+    if at_high > goal_mm:
+        text = (f"goal {goal_mm:g} mm (poses approached from below): not reached with {MAX_GOAL_SETS} sets "
+                f"({at_high:.3f} mm): what more sets do not remove (the parameters held or not asked for, the "
+                "calibration priors) stays above it; change the design (linecal plan --search, --offsets)")
+        return {"goal_mm": goal_mm, "sets": None, "predicted_mm": at_high, "text": text}
+    value = figure(low)
+    if value > goal_mm:
+        while high - low > 1:  # figure(low) > goal >= figure(high)
+            mid = (low + high) // 2
+            if figure(mid) <= goal_mm:
+                high = mid
+            else:
+                low = mid
+        low, value = high, figure(high)
+    text = (f"goal {goal_mm:g} mm (poses approached from below): {low} set{'s' if low > 1 else ''} "
+            f"(predicted {value:.3f} mm{hours(low)})")
+    return {"goal_mm": goal_mm, "sets": low, "predicted_mm": value,
+            "robot_time_s": None if time_block is None else low * time_block["set_s"], "text": text}
 
 
 # -- --search: the box placement ------------------------------------------------------------------
@@ -722,7 +866,8 @@ def predict_sets(robot: RobotModel, one: PlanResult, names: tuple[str, ...], noi
 
 def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespace, names: tuple[str, ...],
             noise: NoiseModel, planned: dict[str, np.ndarray], notes: list[str],
-            spread: list[RollSpread] | None = None, extra: dict[str, Any] | None = None) -> int:
+            spread: list[RollSpread] | None = None, extra: dict[str, Any] | None = None,
+            cell: CellData | None = None) -> int:
     """Print ``notes``, the design (beside the on-line one when it has off-line poses, and
     beside N sets with --sets N), the planned joints of point 0 per roll, where each roll's
     nominal reading may land (``spread``) and how much of the pattern that leaves; write the JSON
@@ -747,14 +892,22 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
                            ("on the line, 1 set", f"on the line, {sets} sets", "with off-line, 1 set",
                             f"with off-line, {sets} sets")))
     accuracy = planned_accuracy(robot, final) if final.names else None  # printed and in the JSON
-    for label, r in (("", final), (f", {sets} sets", joint[-1] if joint else None)):
-        if r is not None and r.names:
-            acc = accuracy if r is final and accuracy is not None else planned_accuracy(robot, r)
+    joint_accuracy = planned_accuracy(robot, joint[-1]) if joint and joint[-1].names else None
+    for label, acc in (("", accuracy), (f", {sets} sets", joint_accuracy)):
+        if acc is not None:
             print(f"predicted relative accuracy after correction{label}: distance "
                   f"{acc.distance_mm:.3f} mm RMS, rotation "
                   f"{acc.rotation_deg:.4f} deg (1 sigma; the noise alone {acc.distance_noise_mm:.3f} "
                   "mm; largest unseen: "
-                  + ", ".join(f"{n} {v:.3f} mm" for n, v in list(acc.held_cost_mm.items())[:3]) + ")")
+                  + (", ".join(f"{n} {v:.3f} mm" for n, v in unseen[:3]) if (unseen := [
+                      (n, v) for n, v in acc.held_cost_mm.items() if v >= 0.0005]) else "none") + ")")
+    time_block = _robot_time(cell, final, args)
+    if time_block is not None:
+        print(time_block["text"])
+    goal_block = None
+    if args.goal is not None and final.names:
+        goal_block = _sets_for_goal(robot, final, names, noise, args.goal, time_block)
+        print(goal_block["text"])
     if spread:
         print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "
               "lengths 0.3 mm, the laser 0.5 mm / 0.3°; the box set up at the nominal pose), and the off-line pattern "
@@ -766,6 +919,8 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         payload["predicted_accuracy"] = accuracy.to_json()
     if joint:
         payload["joint_fit"] = {"sets": sets, **joint[-1].to_json()}
+        if joint_accuracy is not None:
+            payload["joint_fit"]["predicted_accuracy"] = joint_accuracy.to_json()
     if len(results) > 1:
         payload["on_line"] = results[0].to_json()
         if joint:
@@ -774,6 +929,10 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         payload["planned_joints_deg"] = {r: q.tolist() for r, q in planned.items()}
     if spread:
         payload["nominal_reading"] = [roll.to_json() for roll in spread]
+    if time_block is not None:
+        payload["robot_time"] = time_block
+    if goal_block is not None:
+        payload["goal"] = goal_block
     payload.update(extra or {})
     if args.json is not None:
         write_text_atomically(args.json, json.dumps(payload, indent=2, allow_nan=False) + "\n")
