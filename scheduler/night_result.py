@@ -74,11 +74,13 @@ class NightResult:
     campaign: CampaignInfo
     result: dict[str, Any] | None
     error: str = ""
+    goal: str = ""  # with a run config's goal: where the prediction stands against it
 
     def describe(self) -> str:
         files = ", ".join(n for n in (POSES_FILE, ROBOT_FILE, RESULT_FILE if self.result is not None else "") if n)
         tail = f"; no {RESULT_FILE}: {self.error}" if self.result is None else ""
-        return f"{self.campaign.describe()} -> {files} in {self.folder}{tail}"
+        goal = f"; {self.goal}" if self.goal else ""
+        return f"{self.campaign.describe()} -> {files} in {self.folder}{tail}{goal}"
 
 
 def write_night_result(
@@ -120,18 +122,21 @@ def write_night_result(
     noise_arg = noise_text(noise)
     files: dict[Path, str | bytes] = {poses_path: csv_text, robot_path: robot_text}
     payload: dict[str, Any] | None = None
-    error = ""
+    error = goal_text = ""
     try:
         fit, robot, identified = night_calibration(config, csv_text, robot_text, noise_arg, str(poses_path))
         # the night's outcome, built once: its corrections and predicted accuracy are every reader's
         outcome = NightOutcome.build(fit, fit_source(used, across), robot,
                                      f"{ROBOT_FILE}: the model the campaign ran with",
                                      across, night_records(store), info, identified, strict=True)
-        reached = (None if config.goal is None
-                   else config.goal.reached(outcome.to_json().get("predicted_accuracy") or {}, len(used)))
-        if reached is not None:  # the night ends here: complete with fewer sets than planned
-            info = replace(info, goal_reached=reached)
-            outcome = replace(outcome, campaign=info)
+        if config.goal is not None:
+            predicted = outcome.to_json().get("predicted_accuracy") or {}
+            reached = config.goal.reached(predicted, len(used))
+            if reached is not None:  # the night ends here: complete with fewer sets than planned
+                info = replace(info, goal_reached=reached)
+                outcome = replace(outcome, campaign=info)
+            else:
+                goal_text = config.goal.progress(predicted, len(used))
         payload = {**fit, **outcome.to_json()}
     except (ValueError, np.linalg.LinAlgError) as exc:
         error = str(exc)
@@ -144,7 +149,7 @@ def write_night_result(
         payload = json.loads(json.dumps(payload, allow_nan=False, default=_json_default))
         files[result_path] = json.dumps(payload, indent=2, allow_nan=False) + "\n"
     write_files_atomically(files)
-    return NightResult(folder, info, payload, error)
+    return NightResult(folder, info, payload, error, goal_text)
 
 
 def night_calibration(config: RunConfig, csv_text: str, robot_text: str, noise_arg: str, source: str,

@@ -305,9 +305,21 @@ class GoalSettings(StrictModel):
         value = predicted.get(self.result_key)
         if sets < self.min_sets or not isinstance(value, (int, float)) or not value <= self.relative_distance_mm:
             return None
+        return f"goal reached: {self._figure(value)} <= {self.relative_distance_mm:g} mm after {sets} sets"
+
+    def progress(self, predicted: dict, sets: int) -> str:
+        """Where a result that has not reached the goal stands, for the night's log."""
+        value = predicted.get(self.result_key)
+        if not isinstance(value, (int, float)):
+            return f"goal {self.relative_distance_mm:g} mm: no predicted relative distance after {sets} set(s)"
+        if value <= self.relative_distance_mm:
+            return (f"{self._figure(value)} meets the goal of {self.relative_distance_mm:g} mm; the night takes "
+                    f"{self.min_sets} sets at least (goal.min_sets)")
+        return f"goal {self.relative_distance_mm:g} mm not reached after {sets} set(s): {self._figure(value)}"
+
+    def _figure(self, value: float) -> str:
         side = " (poses approached from below)" if self.same_side else ""
-        return (f"goal reached: predicted relative distance {value:.3f} mm RMS{side} <= "
-                f"{self.relative_distance_mm:g} mm after {sets} sets")
+        return f"predicted relative distance {value:.3f} mm RMS{side}"
 
 
 class RunConfig(StrictModel):

@@ -271,4 +271,8 @@ def test_a_goal_ends_the_night_once_its_prediction_is_met_and_a_stricter_one_res
     assert result["campaign"]["sets"] == [1, 2, 3] and result["campaign"]["goal_reached"] is None
     with CampaignStore(out / "campaign.sqlite") as store:
         assert store.count_sets("done") == 3
-        assert [e["kind"] for e in store.events()].count("goal") == 1
+        events = store.events()
+        assert [e["kind"] for e in events].count("goal") == 1
+        logged = [e["message"] for e in events if e["kind"] == "night_result"]
+        assert "meets the goal of 50 mm; the night takes 2 sets at least (goal.min_sets)" in logged[0]
+        assert "goal 1e-06 mm not reached after 3 set(s): predicted relative distance" in logged[-1]
