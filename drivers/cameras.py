@@ -14,7 +14,9 @@ uint16), and whose ``time`` is the wall clock (s, ``time.time()``) at the end of
   device chosen by serial number, exposure and gain set manually (auto modes off: an
   auto-exposure that changes between frames would move the detected cross), Mono8 or
   Mono12 (GenICam SFNC feature names ``ExposureAuto``, ``ExposureTime`` µs, ``GainAuto``,
-  ``Gain`` dB, ``PixelFormat``).
+  ``Gain`` dB, ``PixelFormat``); free-running, or exposed on a software trigger
+  (``trigger="software"``: SFNC ``TriggerSelector``/``TriggerMode``/``TriggerSource`` set
+  at open, ``TriggerSoftware`` executed by each grab).
 - :class:`ReplayCamera`: a folder of PNG/TIFF files in sorted order, to re-analyse a night
   offline; at the end it raises :class:`ReplayExhausted` (or loops, if asked).
 - :class:`HttpPngCamera`: one lossless PNG snapshot per HTTP GET (the protocol of
@@ -36,9 +38,14 @@ then ``retrieve()`` both (the frames of one instant, as close as software gets w
 trigger line); two HTTP cameras of one :mod:`drivers.frame_server` whose cell triggers both
 cameras together ask it for a pair (``GET /cameras/pair``; a frame server whose cell does not
 serves no pair: its cameras are read one after the other), HTTP cameras of two servers are read
-at once in two threads. GenICam cameras are not paired yet (a software or
-hardware trigger on both would need ``TriggerMode``/``TriggerSource`` set up at open): they
-are read one after the other.
+at once in two threads. Two GenICam cameras opened with ``trigger="software"`` (the hardware
+config's ``trigger: software``) are triggered back to back (``TriggerSoftware`` on the first,
+then on the second: their exposures start within two GenTL calls of each other, typically
+under a millisecond on USB3 or GigE), then both buffers are fetched; free-running GenICam
+cameras (the default) are read one after the other. A hardware trigger line wired to both
+cameras would start them within microseconds, but LineCal does not configure one (set
+``TriggerSource = Line…`` in the camera maker's tool and keep ``trigger: free_run`` if you
+wire one).
 
 Failures carry the campaign's :class:`~linecal_env.failures.Failure` values: a camera that
 cannot be reached (an HTTP frame server that refuses or drops the connection too) is
@@ -328,15 +335,29 @@ def _import_harvesters():
         ) from None
 
 
+#: How a GenICam camera starts its exposures: ``free_run`` (its own frame clock, GenICam
+#: settings left as they are) or ``software`` (one exposure per ``TriggerSoftware`` command).
+GenICamTrigger = Literal["free_run", "software"]
+#: Most buffers dropped before a trigger (the producer's queue holds a handful of buffers).
+_MAX_LATE_BUFFERS = 64
+
+
 class GenICamCamera(Camera):
-    """A GenICam camera through a GenTL producer (``cti``), selected by ``serial_number``."""
+    """A GenICam camera through a GenTL producer (``cti``), selected by ``serial_number``.
+
+    ``trigger="software"`` switches the camera to triggered acquisition at open: each
+    :meth:`grab` then executes ``TriggerSoftware`` and fetches that exposure's buffer, and two
+    such cameras pair (:meth:`pair_grabber`)."""
 
     def __init__(self, camera: int, cti: str | Path, *, serial_number: str | None = None,
                  exposure_us: float = 10000.0, gain_db: float = 0.0,
-                 pixel_format: Literal["Mono8", "Mono12"] = "Mono8", timeout_s: float = 2.0):
+                 pixel_format: Literal["Mono8", "Mono12"] = "Mono8", timeout_s: float = 2.0,
+                 trigger: GenICamTrigger = "free_run"):
         super().__init__(camera)
         if pixel_format not in ("Mono8", "Mono12"):
             raise ValueError(f"camera {camera}: pixel_format must be Mono8 or Mono12, got {pixel_format!r}")
+        if trigger not in ("free_run", "software"):
+            raise ValueError(f"camera {camera}: trigger must be free_run or software, got {trigger!r}")
         if exposure_us <= 0:
             raise ValueError(f"camera {camera}: exposure_us must be positive, got {exposure_us}")
         self.cti = Path(cti)
@@ -345,13 +366,19 @@ class GenICamCamera(Camera):
         self.gain_db = gain_db
         self.pixel_format = pixel_format
         self.timeout_s = timeout_s
+        self.trigger: GenICamTrigger = trigger
         self._harvester: Any = None  # harvesters objects once open (untyped library)
         self._acquirer: Any = None
+        # A trigger whose buffer was not fetched (timeout, failed fetch): its frame may still
+        # arrive and must not be taken as a later trigger's.
+        self._unfetched_trigger = False
 
     @property
     def description(self) -> str:
         sn = self.serial_number or "first device"
-        return f"GenICam {sn} via {self.cti.name} ({self.pixel_format}, {self.exposure_us:g} us, {self.gain_db:g} dB)"
+        triggered = ", software trigger" if self.trigger == "software" else ""
+        return (f"GenICam {sn} via {self.cti.name} ({self.pixel_format}, {self.exposure_us:g} us, "
+                f"{self.gain_db:g} dB{triggered})")
 
     def open(self) -> None:
         if self._acquirer is not None:
@@ -388,6 +415,7 @@ class GenICamCamera(Camera):
             harvester.reset()
             raise CameraUnavailableError(f"camera {self.camera}: cannot open {self.description}: {exc}") from None
         self._harvester, self._acquirer = harvester, acquirer
+        self._unfetched_trigger = False  # a new acquisition: no buffer of an earlier one
 
     def _configure(self, nodes) -> None:
         # Auto modes off first: otherwise the camera overrides the manual values.
@@ -396,6 +424,16 @@ class GenICamCamera(Camera):
         nodes.GainAuto.value = "Off"
         nodes.Gain.value = float(self.gain_db)
         nodes.PixelFormat.value = self.pixel_format
+        if self.trigger == "software":
+            # GenICam SFNC, Acquisition Control: the selector first (TriggerMode and TriggerSource
+            # apply to the selected trigger), then the mode, then the source; each exposure is then
+            # started by the TriggerSoftware command (as in Harvesters' own tutorial test,
+            # genicam/harvesters src/harvesters/test/test_tutorials.py). Set before start(): many
+            # cameras lock the trigger features while acquiring.
+            selector = nodes.TriggerSelector
+            selector.value = _frame_trigger_selector(selector)
+            nodes.TriggerMode.value = "On"
+            nodes.TriggerSource.value = "Software"
 
     def exposure_s(self) -> float:
         return self.exposure_us * 1e-6
@@ -418,29 +456,119 @@ class GenICamCamera(Camera):
         return self.exposure_s()
 
     def grab(self) -> CameraFrame:
+        """One new frame: free-running, the next buffer the camera delivers; triggered, the
+        buffer of one ``TriggerSoftware`` executed now (an exposure that starts after the call)."""
         self.open()
+        if self.trigger == "software":
+            self._drop_late_buffers()
+            self._execute_trigger()
+        return self._fetch()
+
+    def _fetch(self, during: str = "") -> CameraFrame:
+        """The next buffer as a frame (``timeout_s`` for it); ``during`` ends the failure's message."""
         try:
             with self._acquirer.fetch(timeout=self.timeout_s) as buffer:
                 component = buffer.payload.components[0]
                 image = np.array(component.data, copy=True).reshape(component.height, component.width)
         except Exception as exc:
             if "timeout" in type(exc).__name__.lower():
-                raise CameraTimeoutError(f"camera {self.camera}: no frame in {self.timeout_s:g} s") from None
-            raise CameraUnavailableError(f"camera {self.camera}: acquisition failed: {exc}") from None
+                raise CameraTimeoutError(f"camera {self.camera}: no frame in {self.timeout_s:g} s{during}") from None
+            raise CameraUnavailableError(f"camera {self.camera}: acquisition failed: {exc}{during}") from None
+        self._unfetched_trigger = False
         dtype = np.uint8 if self.pixel_format == "Mono8" else np.uint16
         return CameraFrame(camera=self.camera, time=time.time(), image=image.astype(dtype, copy=False),
                            info={"source": self.description, "serial_number": self.serial_number})
+
+    def _execute_trigger(self) -> None:
+        """Start one exposure now (SFNC ``TriggerSoftware`` command); CameraUnavailableError if
+        the camera refuses it (not in software trigger mode, link gone)."""
+        self._unfetched_trigger = True  # set first: a command that fails half way may still expose
+        try:
+            self._acquirer.remote_device.node_map.TriggerSoftware.execute()
+        except Exception as exc:  # GenApi raises its own types (e.g. AccessException)
+            raise CameraUnavailableError(f"camera {self.camera}: TriggerSoftware failed: {exc}") from None
+
+    def _drop_late_buffers(self) -> None:
+        """Queue back any buffer already delivered after a trigger whose fetch failed: that
+        frame came late and shows an earlier moment (an earlier pose of the arm), so it must not
+        be taken as the next trigger's frame. Nothing to do after a fetched trigger."""
+        if not self._unfetched_trigger:
+            return
+        try:
+            for _ in range(_MAX_LATE_BUFFERS):
+                buffer = self._acquirer.try_fetch(timeout=0.0)  # None at once when nothing is queued
+                if buffer is None:
+                    break
+                buffer.queue()
+                log.info("camera %d: dropped a frame of an earlier software trigger that came late", self.camera)
+        except Exception as exc:
+            raise CameraUnavailableError(f"camera {self.camera}: acquisition failed: {exc}") from None
+        self._unfetched_trigger = False
+
+    def pair_grabber(self, other: Camera) -> PairGrabber | None:
+        """Another GenICam camera pairs when both are software-triggered: ``TriggerSoftware``
+        on this one then on ``other``, back to back, then both buffers fetched (each with its
+        own ``timeout_s``). Free-running cameras have no common start: None."""
+        if not isinstance(other, GenICamCamera) or not (self.trigger == other.trigger == "software"):
+            return None
+        return lambda: _grab_genicam_pair(self, other)
 
     def close(self) -> None:
         if self._acquirer is not None:
             try:
                 self._acquirer.stop()
+                if self.trigger == "software":
+                    self._restore_free_run()
             finally:
                 self._acquirer.destroy()
                 self._acquirer = None
         if self._harvester is not None:
             self._harvester.reset()
             self._harvester = None
+
+    def _restore_free_run(self) -> None:
+        """``TriggerMode = Off`` after the acquisition stopped: the camera keeps its settings
+        until powered off, and a camera left waiting for triggers would give no frame to the
+        next program (or a ``trigger: free_run`` config) that opens it."""
+        try:
+            self._acquirer.remote_device.node_map.TriggerMode.value = "Off"
+        except Exception as exc:  # the link may be gone: the next software-trigger open sets it again
+            log.warning("camera %d: could not switch TriggerMode back to Off: %s", self.camera, exc)
+
+
+def _frame_trigger_selector(node: Any) -> str:
+    """The ``TriggerSelector`` entry of the trigger that starts a frame's exposure: SFNC's
+    ``FrameStart``, or ``ExposureStart`` on a camera that lists only that one (IDS peak's
+    uEye/uEye+ cameras: their manual's software trigger selects ``ExposureStart``). A camera
+    that states no entries gets ``FrameStart``."""
+    try:
+        entries = {str(entry) for entry in node.symbolics}
+    except Exception:  # not an enumeration node that lists its entries: the SFNC name
+        return "FrameStart"
+    if "FrameStart" not in entries and "ExposureStart" in entries:
+        return "ExposureStart"
+    return "FrameStart"
+
+
+def _grab_genicam_pair(first: GenICamCamera, second: GenICamCamera) -> tuple[CameraFrame, CameraFrame]:
+    """One exposure of both software-triggered cameras: both triggered back to back (any late
+    buffer dropped before either trigger, so nothing sits between the two commands), then both
+    buffers fetched. A failure names its camera; a buffer left unfetched is dropped before that
+    camera's next trigger."""
+    first.open()
+    second.open()
+    first._drop_late_buffers()
+    second._drop_late_buffers()
+    first._execute_trigger()
+    second._execute_trigger()
+    during = " (both cameras triggered together)"
+    frame1 = first._fetch(during)
+    frame2 = second._fetch(during)
+    now = time.time()  # one instant's exposure: one time, as the OpenCV pair's
+    for frame in (frame1, frame2):
+        frame.time = now
+        frame.info["paired"] = True
+    return frame1, frame2
 
 
 class ReplayCamera(Camera):

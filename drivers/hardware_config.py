@@ -118,6 +118,9 @@ class GenICamCameraSettings(_CameraBase):
     gain_db: float = Field(default=0.0, ge=0)
     pixel_format: Literal["Mono8", "Mono12"] = "Mono8"
     timeout_s: float = Field(default=2.0, gt=0)
+    # free_run: the camera's own frame clock (nothing about triggers is set); software: each
+    # frame exposed on a TriggerSoftware command, and two such cameras expose together
+    trigger: Literal["free_run", "software"] = "free_run"
 
 
 class ReplayCameraSettings(_CameraBase):
@@ -315,7 +318,8 @@ def build_camera(hw: LoadedHardware, slot: int) -> Camera:
                             exposure_units=c.exposure_units, timeout_s=c.timeout_s)
     if isinstance(c, GenICamCameraSettings):
         return GenICamCamera(slot, hw.resolve(c.cti), serial_number=c.serial_number, exposure_us=c.exposure_us,
-                             gain_db=c.gain_db, pixel_format=c.pixel_format, timeout_s=c.timeout_s)
+                             gain_db=c.gain_db, pixel_format=c.pixel_format, timeout_s=c.timeout_s,
+                             trigger=c.trigger)
     if isinstance(c, HttpCameraSettings):
         return HttpPngCamera(slot, c.url, timeout_s=c.timeout_s)
     return ReplayCamera(slot, hw.resolve(c.folder), pattern=c.pattern, loop=c.loop)

@@ -108,37 +108,69 @@ def test_opencv_device_that_does_not_open(tmp_path):
 
 # -- GenICam through a stand-in Harvesters ------------------------------------------------
 class _Node:
-    def __init__(self, log, name):
-        self._log, self._name = log, name
+    """One GenICam feature of a fake device: ``value`` (recorded in the device's events when
+    set), ``symbolics`` where the device states an enumeration's entries, ``execute()`` for a
+    command (TriggerSoftware exposes one frame while triggered and acquiring)."""
+
+    def __init__(self, node_map, name):
+        self._map, self._name = node_map, name
 
     @property
     def value(self):
-        return self._log.get(self._name)
+        return self._map.values.get(self._name)
 
     @value.setter
     def value(self, v):
-        self._log[self._name] = v
+        self._map.values[self._name] = v
+        self._map.fake.events.append((self._map.serial, self._name, v))
+
+    @property
+    def symbolics(self):
+        if self._name not in self._map.symbolics:
+            raise AttributeError(f"{self._name} lists no entries")
+        return self._map.symbolics[self._name]
+
+    def execute(self):
+        self._map.fake.events.append((self._map.serial, self._name, "execute"))
+        if self._name == "TriggerSoftware":
+            if (self._map.values.get("TriggerMode"), self._map.values.get("TriggerSource")) != ("On", "Software"):
+                raise RuntimeError("AccessException: TriggerSoftware is not writable (no software trigger)")
+            self._map.acquirer.expose()
 
 
 class _NodeMap:
-    def __init__(self):
-        object.__setattr__(self, "values", {})
-        object.__setattr__(self, "order", [])
+    """A fake device's features (kept across opens, as a camera keeps its settings)."""
+
+    def __init__(self, fake, serial, symbolics=None):
+        self.fake, self.serial = fake, serial
+        self.values, self.order = {}, []
+        self.symbolics = symbolics or {}
+        self.acquirer = None
 
     def __getattr__(self, name):
         self.order.append(name)
-        return _Node(self.values, name)
+        return _Node(self, name)
 
 
 class _Buffer:
-    def __init__(self, data, w, h):
+    """A fetched buffer; ``image[0, 0]`` is the number of the exposure (0: a free-run frame)."""
+
+    def __init__(self, number, w=8, h=6):
+        data = (np.arange(w * h) * 70).astype(np.uint16)  # 12-bit values in 16-bit words
+        data[0] = number
+        self.number = number
         component = types.SimpleNamespace(data=data, width=w, height=h)
         self.payload = types.SimpleNamespace(components=[component])
+        self.queued = False
+
+    def queue(self):
+        self.queued = True
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
+        self.queue()
         return False
 
 
@@ -147,35 +179,67 @@ class TimeoutException(Exception):
 
 
 class _Acquirer:
-    def __init__(self, fake):
-        self.fake = fake
-        self.remote_device = types.SimpleNamespace(node_map=fake.node_map)
+    """A fake ImageAcquirer: free-running it always has a frame; triggered (TriggerMode On)
+    it has a buffer only for a TriggerSoftware executed while started, so a grab that forgot
+    the trigger times out."""
+
+    def __init__(self, fake, node_map):
+        self.fake, self.node_map = fake, node_map
+        node_map.acquirer = self
+        self.remote_device = types.SimpleNamespace(node_map=node_map)
         self.started = self.destroyed = False
+        self.delivered = []  # exposure numbers whose buffers wait in the queue
+
+    def _log(self, what):
+        self.fake.events.append((self.node_map.serial, what))
 
     def start(self):
+        self._log("start")
         self.started = True
+        self.delivered.clear()
 
     def stop(self):
+        self._log("stop")
         self.started = False
 
     def destroy(self):
         self.destroyed = True
 
+    def expose(self):
+        if self.started:  # a trigger while not acquiring is ignored, as by a real camera
+            self.fake.exposures += 1
+            self.delivered.append(self.fake.exposures)
+
     def fetch(self, timeout):
-        if self.fake.timeout:
-            raise TimeoutException("no buffer")
-        w, h = 8, 6
-        data = (np.arange(w * h) * 70).astype(np.uint16)  # 12-bit values in 16-bit words
-        return _Buffer(data, w, h)
+        self._log("fetch")
+        serial = self.node_map.serial
+        if self.fake.timeout or serial in self.fake.late:
+            raise TimeoutException("no buffer")  # a late buffer stays queued
+        if self.node_map.values.get("TriggerMode") == "On":
+            if not self.delivered:
+                raise TimeoutException("no buffer: no exposure was triggered")
+            return _Buffer(self.delivered.pop(0))
+        return _Buffer(0)
+
+    def try_fetch(self, *, timeout=0.0):
+        self._log("try_fetch")
+        return _Buffer(self.delivered.pop(0)) if self.delivered else None
 
 
 class FakeHarvesters:
-    """Just the Harvesters >= 1.4 surface GenICamCamera uses."""
+    """Just the Harvesters >= 1.4 surface GenICamCamera uses; one node map per device
+    (``node_maps``, by serial number), ``node_map``/``acquirer``: the last opened device's;
+    ``events``: (serial, feature, value) sets, (serial, command, "execute") and (serial,
+    acquirer call) in the order they happened."""
 
     def __init__(self, serials):
         self.serials = serials
-        self.node_map = _NodeMap()
+        self.node_maps = {}
+        self.node_map = None
+        self.acquirer = None
         self.files, self.created, self.timeout, self.reset_called = [], [], False, False
+        self.late = set()  # serials whose buffers come only after the fetch timed out
+        self.events, self.exposures = [], 0
         fake = self
 
         class Harvester:
@@ -191,7 +255,9 @@ class FakeHarvesters:
 
             def create(self, key):
                 fake.created.append(key)
-                fake.acquirer = _Acquirer(fake)
+                serial = fake.serials[0] if key == 0 else key["serial_number"]
+                fake.node_map = fake.node_maps.setdefault(serial, _NodeMap(fake, serial))
+                fake.acquirer = _Acquirer(fake, fake.node_map)
                 return fake.acquirer
 
             def reset(self):
@@ -199,6 +265,10 @@ class FakeHarvesters:
 
         self.module = types.ModuleType("harvesters.core")
         self.module.Harvester = Harvester
+
+    def of(self, serial, *kinds):
+        """The events of one device, only those whose second item is in ``kinds`` if given."""
+        return [e[1:] for e in self.events if e[0] == serial and (not kinds or e[1] in kinds)]
 
 
 @pytest.fixture
@@ -262,6 +332,158 @@ def test_genicam_missing_producer_file(fake_harvesters, tmp_path):
 def test_genicam_rejects_other_pixel_formats(cti):
     with pytest.raises(ValueError, match="Mono8 or Mono12"):
         GenICamCamera(1, cti, pixel_format="BayerRG8")
+
+
+# -- GenICam software trigger and pairs ----------------------------------------------------
+SN1, SN2 = "4104000001", "4104000002"
+SETTINGS = ("ExposureAuto", "ExposureTime", "GainAuto", "Gain", "PixelFormat")
+TRIGGER_NODES = ("TriggerSelector", "TriggerMode", "TriggerSource")
+
+
+def test_genicam_free_run_sets_no_trigger_node_and_does_not_pair(fake_harvesters, cti):
+    one, two = GenICamCamera(1, cti, serial_number=SN1), GenICamCamera(2, cti, serial_number=SN2)
+    assert one.grab().image[0, 0] == 0 and two.grab().image[0, 0] == 0
+    one.close()
+    two.close()
+    for serial in (SN1, SN2):
+        assert [e[0] for e in fake_harvesters.of(serial)] == [*SETTINGS, "start", "fetch", "stop"]
+        assert not any(name.startswith("Trigger") for name in fake_harvesters.node_maps[serial].order)
+    assert one.pair_grabber(two) is None  # no common start: read one after the other
+    software = GenICamCamera(2, cti, serial_number=SN2, trigger="software")
+    assert one.pair_grabber(software) is None and software.pair_grabber(one) is None
+    assert software.pair_grabber(ReplayCamera(1, cti.parent)) is None
+    assert "software trigger" in software.description and "trigger" not in one.description
+    with pytest.raises(ValueError, match="free_run or software"):
+        GenICamCamera(1, cti, trigger="hardware")  # type: ignore[arg-type]
+
+
+def test_genicam_software_trigger_is_set_up_after_the_settings_and_before_start(fake_harvesters, cti):
+    camera = GenICamCamera(1, cti, serial_number=SN1, exposure_us=20000, trigger="software")
+    camera.open()
+    assert fake_harvesters.of(SN1) == [
+        ("ExposureAuto", "Off"), ("ExposureTime", 20000.0), ("GainAuto", "Off"), ("Gain", 0.0),
+        ("PixelFormat", "Mono8"),
+        ("TriggerSelector", "FrameStart"), ("TriggerMode", "On"), ("TriggerSource", "Software"),
+        ("start",)]
+    camera.close()
+    # the camera keeps its settings: left waiting for triggers, the next free-run open would get no frame
+    assert fake_harvesters.of(SN1)[-2:] == [("stop",), ("TriggerMode", "Off")]
+
+
+def test_genicam_software_grab_triggers_then_fetches(fake_harvesters, cti):
+    camera = GenICamCamera(1, cti, serial_number=SN1, trigger="software", timeout_s=0.1)
+    frames = [camera.grab() for _ in range(2)]
+    assert [int(f.image[0, 0]) for f in frames] == [1, 2]  # each the exposure of its own trigger
+    assert fake_harvesters.of(SN1, "TriggerSoftware", "fetch") == [
+        ("TriggerSoftware", "execute"), ("fetch",), ("TriggerSoftware", "execute"), ("fetch",)]
+    camera._execute_trigger = lambda: None  # type: ignore[method-assign]  # a grab without its trigger
+    with pytest.raises(CameraTimeoutError, match="camera 1: no frame in 0.1 s"):
+        camera.grab()
+    camera.close()
+
+
+def test_genicam_trigger_selector_is_exposure_start_on_a_camera_without_frame_start(fake_harvesters, cti):
+    """IDS peak cameras (the EO-5012's uEye) list ExposureStart, not SFNC's FrameStart."""
+    fake_harvesters.node_maps[SN1] = _NodeMap(fake_harvesters, SN1,
+                                              {"TriggerSelector": ("ExposureStart", "ExposureEnd")})
+    camera = GenICamCamera(1, cti, serial_number=SN1, trigger="software")
+    assert camera.grab().image[0, 0] == 1
+    assert fake_harvesters.node_maps[SN1].values["TriggerSelector"] == "ExposureStart"
+    camera.close()
+
+
+def test_genicam_refused_trigger_is_camera_unavailable(fake_harvesters, cti):
+    camera = GenICamCamera(2, cti, serial_number=SN2, trigger="software")
+    camera.open()
+    fake_harvesters.node_maps[SN2].values["TriggerMode"] = "Off"  # reset behind LineCal's back
+    with pytest.raises(CameraUnavailableError, match="camera 2: TriggerSoftware failed: AccessException"):
+        camera.grab()
+    camera.close()
+
+
+@pytest.fixture
+def software_pair(fake_harvesters, cti):
+    one = GenICamCamera(1, cti, serial_number=SN1, trigger="software", timeout_s=0.1)
+    two = GenICamCamera(2, cti, serial_number=SN2, trigger="software", timeout_s=0.1)
+    yield one, two
+    one.close()
+    two.close()
+
+
+def test_two_software_triggered_genicam_cameras_trigger_both_before_fetching_either(fake_harvesters, software_pair):
+    one, two = software_pair
+    grab = one.pair_grabber(two)
+    assert grab is not None
+    first, second = grab()
+    calls = [e for e in fake_harvesters.events if e[1] in ("TriggerSoftware", "fetch")]
+    assert calls == [(SN1, "TriggerSoftware", "execute"), (SN2, "TriggerSoftware", "execute"),
+                     (SN1, "fetch"), (SN2, "fetch")]
+    assert (first.camera, second.camera) == (1, 2) and first.time == second.time
+    assert first.info["paired"] and second.info["paired"] and first.info["serial_number"] == SN1
+    assert (int(first.image[0, 0]), int(second.image[0, 0])) == (1, 2)
+
+
+@pytest.mark.parametrize("late, slot", [(SN1, 1), (SN2, 2)])
+def test_a_timeout_in_the_genicam_pair_names_its_camera_and_its_late_frame_is_dropped(
+        fake_harvesters, software_pair, late, slot):
+    one, two = software_pair
+    grab = one.pair_grabber(two)
+    assert grab is not None
+    fake_harvesters.late = {late}
+    with pytest.raises(CameraTimeoutError, match=rf"camera {slot}: no frame in 0.1 s \(both cameras triggered"):
+        grab()
+    fake_harvesters.late = set()
+    before = len(fake_harvesters.events)
+    first, second = grab()  # exposures 3 and 4: the late buffers of 1 and 2 are not taken for them
+    assert (int(first.image[0, 0]), int(second.image[0, 0])) == (3, 4)
+    calls = [e[:2] for e in fake_harvesters.events[before:]]
+    assert calls.index((SN2, "TriggerSoftware")) == calls.index((SN1, "TriggerSoftware")) + 1  # back to back
+    assert calls.index((late, "try_fetch")) < calls.index((SN1, "TriggerSoftware"))
+
+
+def _genicam_hardware(tmp_path, trigger_lines):
+    (tmp_path / "producer.cti").write_bytes(b"")
+    path = tmp_path / "hw.yaml"
+    path.write_text("robot:\n  driver: fanuc_rmi\n  host: 127.0.0.1\n  model: fanuc_s420if\ncameras:\n"
+                    f"  - kind: genicam\n    cti: producer.cti\n    serial_number: '{SN1}'\n{trigger_lines[0]}"
+                    f"  - kind: genicam\n    cti: producer.cti\n    serial_number: '{SN2}'\n{trigger_lines[1]}")
+    return path
+
+
+def test_a_hardware_config_of_two_software_triggered_genicam_cameras_pairs_them(tmp_path):
+    from drivers.hardware_config import build_backend, build_camera, load_hardware_config
+    from drivers.real_backend import RealBackend
+    from linecal_env.backend import paired_capture
+
+    hw = load_hardware_config(_genicam_hardware(tmp_path, ["    trigger: software\n"] * 2))
+    camera = build_camera(hw, 2)
+    assert isinstance(camera, GenICamCamera) and camera.trigger == "software" and camera.serial_number == SN2
+    backend = build_backend(hw)  # not connected: pairing is known from the config
+    try:
+        assert isinstance(backend.inner, RealBackend) and backend.inner.pairs_cameras()
+        assert paired_capture(backend) is not None
+    finally:
+        backend.close()
+    hw = load_hardware_config(_genicam_hardware(tmp_path, ["    trigger: software\n", ""]))
+    assert hw.config.cameras[1].trigger == "free_run"  # the default: today's free-running camera
+    backend = build_backend(hw)
+    try:
+        assert not backend.inner.pairs_cameras() and paired_capture(backend) is None
+    finally:
+        backend.close()
+
+
+def test_a_bad_genicam_trigger_is_one_line_naming_file_line_and_key(tmp_path):
+    from drivers.hardware_config import load_hardware_config
+    from linecal_env.config_base import ConfigError
+
+    path = _genicam_hardware(tmp_path, ["", "    trigger: hardware   # a trigger line\n"])
+    with pytest.raises(ConfigError) as info:
+        load_hardware_config(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message == (f"{path}:12: cameras.1.trigger: Input should be 'free_run' or 'software', "
+                       "got 'hardware'")
 
 
 # -- exposure control -------------------------------------------------------------------------

@@ -21,12 +21,15 @@ cameras:                      # slot 1: screen 1 (direct); slot 2: screen 2 (mir
     exposure_us: 20000
     gain_db: 0
     pixel_format: Mono12
+    # trigger: software        # on both cameras: exposed together, a reading's frame pair in one
+    #                          # frame time (default free_run: one camera after the other)
   - kind: genicam
     cti: /opt/ids-peak/lib/x86_64-linux-gnu/ids_u3vgentl.cti
     serial_number: "4104000002"
     exposure_us: 20000
     gain_db: 0
     pixel_format: Mono12
+    # trigger: software
 # The cell's own data (a night refuses to start without box and both calibrations; doctor lists
 # what is missing). Calibrate each camera with the printed target (docs/targets/):
 #   linecal cameras calibrate THIS.yaml --camera 1 target_1_*.png   (writes cameras[0].calibration)
