@@ -182,6 +182,7 @@ def _accuracy_line(block: Any) -> str:
     noise = block.get("relative_distance_mm_rms_noise_only")
     if noise is not None:
         text += f"; the noise alone {noise:.3f} mm"
+    text += _q90(block, "relative_distance_mm_q90")
     costs = largest_unseen(block, 3)
     if costs:
         text += "; largest unseen: " + ", ".join(f"{n} {v:.3f} mm" for n, v in costs)
@@ -192,7 +193,7 @@ def _accuracy_line(block: Any) -> str:
     same_side = block.get("relative_distance_mm_rms_same_side")
     if same_side is not None:
         text += (f"; {same_side:.3f} mm where every joint approaches its poses from below, as the night's did "
-                 "(the backlash then stays on one side)")
+                 f"(the backlash then stays on one side{_q90(block, 'relative_distance_mm_q90_same_side')})")
     zeros = block.get("joint_zero_only_distance_mm_rms")
     if zeros is not None:
         text += f"; only the joint zeros entered: {zeros:.3f} mm"
@@ -205,6 +206,12 @@ def _accuracy_line(block: Any) -> str:
     for what, names in advice.items():
         text += f"\n  {', '.join(names)}: {what}"
     return text
+
+
+def _q90(block: dict, key: str) -> str:
+    """``; 90 % of nights like this one: <= 0.062 mm`` when the result has the figure, else ''."""
+    value = block.get(key)
+    return f"; 90 % of nights like this one: <= {value:.3f} mm" if isinstance(value, (int, float)) else ""
 
 
 def unseen_advice(name: str) -> str:

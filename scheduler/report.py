@@ -455,14 +455,20 @@ def _headline(summary: dict) -> str:
             f'<div class="big">{_n(acc["relative_distance_mm_rms"], 3)} mm RMS</div><div '
             'class="info">between pose pairs, '
             f'what linecal validate measures; rotation {_n(acc["relative_rotation_deg_rms"], 3)}° RMS; absolute '
-            f'{_n(acc["absolute_position_mm_rms"], 2)} mm RMS</div></div>'
+            f'{_n(acc["absolute_position_mm_rms"], 2)} mm RMS'
+            + (f'; 90 % of nights like this one: &le; {_n(acc["relative_distance_mm_q90"], 3)} mm'
+               if acc.get("relative_distance_mm_q90") is not None else "")
+            + '</div></div>'
         )
         if acc.get("relative_distance_mm_rms_same_side") is not None:
             kpis.append(
                 f'<div class="card"><div>predicted relative distance error, poses approached from below</div>'
                 f'<div class="big">{_n(acc["relative_distance_mm_rms_same_side"], 3)} mm RMS</div><div class="info">'
                 'every joint arriving from below, as the night\'s did: the backlash stays on one side '
-                '(linecal validate --approach)</div></div>'
+                '(linecal validate --approach)'
+                + (f'; 90 % of nights like this one: &le; {_n(acc["relative_distance_mm_q90_same_side"], 3)} mm'
+                   if acc.get("relative_distance_mm_q90_same_side") is not None else "")
+                + '</div></div>'
             )
         if acc.get("joint_zero_only_distance_mm_rms") is not None:
             kpis.append(

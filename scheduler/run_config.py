@@ -283,43 +283,48 @@ class IdentificationSettings(StrictModel):
 class GoalSettings(StrictModel):
     """Stop repeating sets once the night's result predicts this accuracy (``sets`` stays the ceiling).
 
-    The figure is ``result.json``'s predicted relative distance RMS after correction (mm, 1σ) for
-    poses approached from below as the night's are (``relative_distance_mm_rms_same_side``: the
-    figure more sets improve; the joints' lost motion, in the plain figure, no set removes), or
-    with ``same_side: false`` the plain ``relative_distance_mm_rms``. Checked after every finished
-    set, from the joint fit of every consistent set so far, and never before ``min_sets`` (the
-    per-set χ² test needs two sets to compare).
+    The figure is ``result.json``'s predicted relative distance after correction (mm) for poses
+    approached from below as the night's are (``same_side: true``, the default: the figure more
+    sets improve; the joints' lost motion, in the plain figure, no set removes), either its RMS
+    (``figure: rms``, ``relative_distance_mm_rms_same_side``) or what 90 % of nights with that
+    prediction stay within (``figure: q90``, ``relative_distance_mm_q90_same_side``: one night's
+    error is one draw of the estimates' errors and scatters about the RMS, 0.3–1.6× of it on the
+    complete design). Checked after every finished set, from the joint fit of every consistent set
+    so far, and never before ``min_sets`` (the per-set χ² test needs two sets to compare).
     """
 
     relative_distance_mm: float = Field(gt=0, le=100)
+    figure: Literal["rms", "q90"] = "rms"
     same_side: bool = True
     min_sets: int = Field(2, ge=1, le=MAX_SETS)
 
     @property
     def result_key(self) -> str:
         """The ``predicted_accuracy`` key of result.json the goal is compared with."""
-        return "relative_distance_mm_rms_same_side" if self.same_side else "relative_distance_mm_rms"
+        return f"relative_distance_mm_{self.figure}" + ("_same_side" if self.same_side else "")
 
     def reached(self, predicted: dict, sets: int) -> str | None:
         """Why the goal is reached by a result's ``predicted_accuracy`` after ``sets`` sets, else None."""
         value = predicted.get(self.result_key)
         if sets < self.min_sets or not isinstance(value, (int, float)) or not value <= self.relative_distance_mm:
             return None
-        return f"goal reached: {self._figure(value)} <= {self.relative_distance_mm:g} mm after {sets} sets"
+        return f"goal reached: {self.describe(value)} <= {self.relative_distance_mm:g} mm after {sets} sets"
 
     def progress(self, predicted: dict, sets: int) -> str:
         """Where a result that has not reached the goal stands, for the night's log."""
         value = predicted.get(self.result_key)
         if not isinstance(value, (int, float)):
-            return f"goal {self.relative_distance_mm:g} mm: no predicted relative distance after {sets} set(s)"
+            return f"goal {self.relative_distance_mm:g} mm: no {self.result_key} in the result after {sets} set(s)"
         if value <= self.relative_distance_mm:
-            return (f"{self._figure(value)} meets the goal of {self.relative_distance_mm:g} mm; the night takes "
+            return (f"{self.describe(value)} meets the goal of {self.relative_distance_mm:g} mm; the night takes "
                     f"{self.min_sets} sets at least (goal.min_sets)")
-        return f"goal {self.relative_distance_mm:g} mm not reached after {sets} set(s): {self._figure(value)}"
+        return f"goal {self.relative_distance_mm:g} mm not reached after {sets} set(s): {self.describe(value)}"
 
-    def _figure(self, value: float) -> str:
+    def describe(self, value: float) -> str:
+        """``predicted relative distance 0.039 mm RMS (poses approached from below)`` or its q90 form."""
         side = " (poses approached from below)" if self.same_side else ""
-        return f"predicted relative distance {value:.3f} mm RMS{side}"
+        what = "RMS" if self.figure == "rms" else "for 90 % of nights"
+        return f"predicted relative distance {value:.3f} mm {what}{side}"
 
 
 class RunConfig(StrictModel):

@@ -14,7 +14,7 @@ import yaml
 from linecal_env import load_robot
 from linecal_env.calibration import accuracy_figures, load_result_json
 from linecal_env.calibration.accuracy import choose_pairs
-from linecal_env.calibration.predicted_accuracy import predicted_accuracy
+from linecal_env.calibration.predicted_accuracy import predicted_accuracy, rms_quantile
 from linecal_env.calibration.result_file import ResultFileError, load_result
 from linecal_env.calibration.validation import sample_workspace
 from linecal_env.identification.dataset import load_csv
@@ -243,6 +243,21 @@ def test_predicted_accuracy_matches_monte_carlo_of_the_covariance(nights):
         rotation_sq.append(np.mean(fig.relative_rotation_deg**2))
     assert np.sqrt(np.mean(distance_sq)) == pytest.approx(predicted.distance_mm, rel=0.15)
     assert np.sqrt(np.mean(rotation_sq)) == pytest.approx(predicted.rotation_deg, rel=0.15)
+    # one night is one draw: 90 % of the draws' RMS stay within the q90 figure
+    assert np.quantile(np.sqrt(distance_sq), 0.9) == pytest.approx(predicted.distance_mm_q90, rel=0.2)
+    assert predicted.distance_mm_q90 > predicted.distance_mm
+
+
+def test_the_rms_quantile_is_the_quantile_of_the_rms_of_one_draw():
+    rng = np.random.default_rng(5)
+    g = rng.normal(size=(300, 6)) * [1.0, 0.5, 0.2, 0.1, 0.05, 0.01]  # a few directions dominate
+    root = rng.normal(size=(6, 6))
+    cov = root @ root.T * 1e-4
+    x = rng.multivariate_normal(np.zeros(6), cov, 40_000)
+    figures = np.sqrt(np.mean((x @ g.T) ** 2, axis=1))
+    for q in (0.1, 0.5, 0.9):
+        assert rms_quantile(g, cov, q) == pytest.approx(np.quantile(figures, q), rel=0.02), q
+    assert np.isnan(rms_quantile(np.zeros((0, 6)), cov, 0.9))
 
 
 def test_the_campaign_report_and_a_missing_robot_are_one_line_each(nights, tmp_path, capsys):

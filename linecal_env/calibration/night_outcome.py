@@ -289,6 +289,8 @@ def accuracy_from_json(doc: dict[str, Any]) -> PredictedAccuracy:
         absolute_position_mm=f("absolute_position_mm_rms"), absolute_orientation_deg=f("absolute_orientation_deg_rms"),
         joint_zero_only_distance_mm=f("joint_zero_only_distance_mm_rms"), held_cost_mm=costs("held_cost_mm_rms"),
         same_side_distance_mm=f("relative_distance_mm_rms_same_side"),
+        distance_mm_q90=f("relative_distance_mm_q90"),
+        same_side_distance_mm_q90=f("relative_distance_mm_q90_same_side"),
         correction_sigma_mm=f("correction_uncertainty_mm_rms"), tcp_cost_mm=costs("tcp_cost_mm_rms"),
     )
 

@@ -64,6 +64,9 @@ MEANING = (
     "estimated, its prior alone, net of "
     "what the estimates absorb of it; tcp_cost_*: what dd6 (in a TCP taught on the arm, not in the figures) "
     "costs a TCP taken from a drawing; "
+    "*_q90: the figure 90 % of nights with this prediction stay within (one night's error is one draw of "
+    "the estimates' errors, whose effect on the pairs has few degrees of freedom: its RMS scatters from night to "
+    "night); "
     "correction_*: how much the correction changes the same pairs (RMS), correction_uncertainty: the "
     "estimates' own 1-sigma on them (what applying risks); backlash, repeatability and "
     "deflection come on top"
@@ -88,6 +91,11 @@ class PredictedAccuracy:
     random design. ``parameters``: the estimates, ``considered``: the parameters held or not
     estimated whose priors went in.
     ``correction_distance_mm`` / ``correction_rotation_deg``: what the correction changes.
+    ``distance_mm_q90`` / ``same_side_distance_mm_q90``: the relative distance RMS that 90 % of
+    nights with this prediction stay within (:func:`rms_quantile`): the figures above are RMS over
+    the estimates' error distribution, one night's errors are one draw of it, and their effect on
+    the pairs has only a few degrees of freedom (1–6 on the complete design), so one night
+    validates anywhere from about 0.3× to 1.6× the RMS figure.
     """
 
     distance_mm: float
@@ -107,6 +115,8 @@ class PredictedAccuracy:
     held_cost_mm: dict[str, float] = field(default_factory=dict)
     correction_sigma_mm: float = math.nan
     tcp_cost_mm: dict[str, float] = field(default_factory=dict)
+    distance_mm_q90: float = math.nan
+    same_side_distance_mm_q90: float = math.nan
 
     @property
     def worth_applying(self) -> bool:
@@ -128,6 +138,8 @@ class PredictedAccuracy:
             "absolute_orientation_deg_rms": _finite(self.absolute_orientation_deg),
             "joint_zero_only_distance_mm_rms": _finite(self.joint_zero_only_distance_mm),
             "relative_distance_mm_rms_same_side": _finite(self.same_side_distance_mm),
+            "relative_distance_mm_q90": _finite(self.distance_mm_q90),
+            "relative_distance_mm_q90_same_side": _finite(self.same_side_distance_mm_q90),
             "held_cost_mm_rms": {k: _finite(v) for k, v in self.held_cost_mm.items()},
             "tcp_cost_mm_rms": {k: _finite(v) for k, v in self.tcp_cost_mm.items()},
             "poses": self.poses,
@@ -140,6 +152,11 @@ class PredictedAccuracy:
             "correction_uncertainty_mm_rms": _finite(self.correction_sigma_mm),
             "meaning": MEANING,
         }
+
+
+#: The share of nights the ``*_q90`` figures hold for, and the draws that estimate it (±0.5 % of it).
+NIGHT_QUANTILE = 0.9
+QUANTILE_DRAWS = 20_000
 
 
 def tool_sensitivity(model: RobotModel, q: np.ndarray, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -226,7 +243,26 @@ def predicted_accuracy(
         held_cost_mm=dict(sorted(cost.items(), key=lambda kv: -kv[1])),
         correction_sigma_mm=_rms(pair.distance_var(estimates)),
         tcp_cost_mm=tcp_cost,
+        distance_mm_q90=rms_quantile(pair.g, cov, NIGHT_QUANTILE, seed),
+        same_side_distance_mm_q90=rms_quantile(pair.g, same_side, NIGHT_QUANTILE, seed),
     )
+
+
+def rms_quantile(g: np.ndarray, cov: np.ndarray, quantile: float, seed: int = DEFAULT_SEED,
+                 draws: int = QUANTILE_DRAWS) -> float:
+    """The ``quantile`` of ``sqrt(mean over pairs of (g x)²)`` for errors ``x ~ N(0, cov)`` (mm).
+
+    ``g`` (M, K): the pairs' distance per unit parameter. The mean square is ``xᵀ A x`` with
+    ``A = gᵀg / M``: with ``cov = L Lᵀ`` it is ``Σ λᵢ zᵢ²`` for the eigenvalues λ of ``Lᵀ A L`` and
+    independent standard normal z (a weighted χ²), drawn ``draws`` times with ``seed``.
+    """
+    if not len(g):
+        return math.nan
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    lam = np.clip(np.linalg.eigvalsh(L.T @ (g.T @ g / len(g)) @ L), 0.0, None)
+    samples = np.random.default_rng(seed).chisquare(1.0, (draws, len(lam))) @ lam
+    return float(np.sqrt(np.quantile(samples, quantile)))
 
 
 @dataclass(frozen=True)

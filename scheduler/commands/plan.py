@@ -234,6 +234,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--goal", type=float, metavar="MM",
                         help="the fewest sets that predict MM relative distance RMS for poses approached from below "
                         "(a run config's goal), with their robot time")
+    parser.add_argument("--goal-figure", choices=("rms", "q90"), default=None,
+                        help="--goal on the predicted RMS (default) or on what 90 %% of nights stay within "
+                        "(a run config's goal.figure)")
     parser.add_argument("--frames", type=int, metavar="N",
                         help="frames each camera fuses into a reading (a run config's fusion: demo-sim and "
                         "complete-sim take 2; default: the default fusion's 4)")
@@ -656,6 +659,8 @@ def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
             raise CliError(f"--run-config: {args.run_config}: goal.same_side: false is not planned (the plain "
                            "figure keeps the joints' lost motion); plan with same_side: true")
         args.goal = config.goal.relative_distance_mm
+        if args.goal_figure is None:
+            args.goal_figure = config.goal.figure
     return overrides
 
 
@@ -680,22 +685,24 @@ def _robot_time(cell: CellData | None, design: PlanResult, args: argparse.Namesp
 
 
 def _sets_for_goal(robot: RobotModel, design: PlanResult, names: tuple[str, ...], noise: NoiseModel, goal_mm: float,
-                   time_block: dict[str, Any] | None) -> dict[str, Any]:
+                   kind: str, time_block: dict[str, Any] | None) -> dict[str, Any]:
     """The fewest sets of ``design`` whose joint fit predicts ``goal_mm`` for poses approached from
-    below (``same_side_distance_mm``), by bisection over 1..MAX_GOAL_SETS (the figure falls with the sets)."""
+    below (``kind`` rms: ``same_side_distance_mm``; q90: ``same_side_distance_mm_q90``), by bisection
+    over 1..MAX_GOAL_SETS (the figure falls with the sets)."""
 
     def figure(sets: int) -> float:
-        r = design if sets == 1 else predict_sets(robot, design, names, noise, sets)
-        return planned_accuracy(robot, r).same_side_distance_mm
+        acc = planned_accuracy(robot, design if sets == 1 else predict_sets(robot, design, names, noise, sets))
+        return acc.same_side_distance_mm if kind == "rms" else acc.same_side_distance_mm_q90
 
     low, high = 1, MAX_GOAL_SETS
     at_high = figure(high)
     hours = (lambda n: f", {n * time_block['set_s'] / 3600:.2f} h of robot time") if time_block else (lambda n: "")
+    what = "poses approached from below" + ("" if kind == "rms" else ", 90 % of nights")
     if at_high > goal_mm:
-        text = (f"goal {goal_mm:g} mm (poses approached from below): not reached with {MAX_GOAL_SETS} sets "
+        text = (f"goal {goal_mm:g} mm ({what}): not reached with {MAX_GOAL_SETS} sets "
                 f"({at_high:.3f} mm): what more sets do not remove (the parameters held or not asked for, the "
                 "calibration priors) stays above it; change the design (linecal plan --search, --offsets)")
-        return {"goal_mm": goal_mm, "sets": None, "predicted_mm": at_high, "text": text}
+        return {"goal_mm": goal_mm, "figure": kind, "sets": None, "predicted_mm": at_high, "text": text}
     value = figure(low)
     if value > goal_mm:
         while high - low > 1:  # figure(low) > goal >= figure(high)
@@ -705,9 +712,9 @@ def _sets_for_goal(robot: RobotModel, design: PlanResult, names: tuple[str, ...]
             else:
                 low = mid
         low, value = high, figure(high)
-    text = (f"goal {goal_mm:g} mm (poses approached from below): {low} set{'s' if low > 1 else ''} "
+    text = (f"goal {goal_mm:g} mm ({what}): {low} set{'s' if low > 1 else ''} "
             f"(predicted {value:.3f} mm{hours(low)})")
-    return {"goal_mm": goal_mm, "sets": low, "predicted_mm": value,
+    return {"goal_mm": goal_mm, "figure": kind, "sets": low, "predicted_mm": value,
             "robot_time_s": None if time_block is None else low * time_block["set_s"], "text": text}
 
 
@@ -898,7 +905,9 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
             print(f"predicted relative accuracy after correction{label}: distance "
                   f"{acc.distance_mm:.3f} mm RMS, rotation "
                   f"{acc.rotation_deg:.4f} deg (1 sigma; the noise alone {acc.distance_noise_mm:.3f} "
-                  "mm; largest unseen: "
+                  f"mm; 90 % of nights: <= {acc.distance_mm_q90:.3f} mm, approached from below "
+                  f"{acc.same_side_distance_mm:.3f} mm RMS, 90 % <= {acc.same_side_distance_mm_q90:.3f} mm; "
+                  "largest unseen: "
                   + (", ".join(f"{n} {v:.3f} mm" for n, v in unseen[:3]) if (unseen := [
                       (n, v) for n, v in acc.held_cost_mm.items() if v >= 0.0005]) else "none") + ")")
     time_block = _robot_time(cell, final, args)
@@ -906,7 +915,7 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         print(time_block["text"])
     goal_block = None
     if args.goal is not None and final.names:
-        goal_block = _sets_for_goal(robot, final, names, noise, args.goal, time_block)
+        goal_block = _sets_for_goal(robot, final, names, noise, args.goal, args.goal_figure or "rms", time_block)
         print(goal_block["text"])
     if spread:
         print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "

@@ -143,6 +143,7 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
         block = {}
     key = "relative_distance_mm_rms_same_side" if same_side else "relative_distance_mm_rms"
     predicted = block.get(key)
+    q90 = block.get("relative_distance_mm_q90_same_side" if same_side else "relative_distance_mm_q90")
     if not taught and isinstance(predicted, (int, float)):  # the prediction is for a taught TCP
         costs = [v for v in (block.get("tcp_cost_mm_rms") or {}).values() if isinstance(v, (int, float))]
         predicted = math.hypot(predicted, *costs)
@@ -153,8 +154,10 @@ def prediction_lines(result_path: Path, report: ValidationReport, identified: Id
         side = " for poses approached from below" if same_side else ""
         floor = ("repeatability; the backlash on one side, in the model's zeros" if same_side
                  else "backlash, repeatability")
+        spread = (f"; 90 % of nights like this one within {q90:.3f} mm" if isinstance(q90, (int, float)) and taught
+                  else "")
         lines.append(f"the result predicted relative distance {predicted:.3f} mm RMS{side} (1 sigma, "
-                     "kinematics only); measured "
+                     f"kinematics only{spread}); measured "
                      f"after: {after:.3f} mm ({after / predicted:.2f}x), of which the perfect model's floor ({floor}) "
                      f"{perfect:.3f} mm; the kinematic part, (after² − floor²)^½: {kinematic:.3f} mm "
                      f"({kinematic / predicted:.2f}x the prediction)")
