@@ -404,3 +404,21 @@ def test_a_run_config_plans_its_night_its_robot_time_and_the_sets_its_goal_needs
     assert code == 0, err
     goal = json.loads(out.read_text())["goal"]
     assert goal["sets"] is None and "not reached with 100 sets" in printed
+
+
+def test_with_a_goal_the_placement_search_ranks_by_the_goals_figure(demo_campaign_plan):
+    import argparse
+
+    from linecal_env.calibration.predicted_accuracy import planned_accuracy
+    from scheduler.commands.plan import _objective, _score_name
+
+    ref = demo_campaign_plan
+    result = predict_line_plan(ref["robot"], ref["plan"], ref["box"], ref["noise"], ref["names"])
+    acc = planned_accuracy(ref["robot"], result)
+    for goal, figure, expected, words in ((None, None, acc.distance_mm, "RMS after correction, mm (1 sigma)"),
+                                          (0.05, "rms", acc.same_side_distance_mm, "RMS after correction, poses"),
+                                          (0.05, "q90", acc.same_side_distance_mm_q90, "for 90 % of nights")):
+        args = argparse.Namespace(goal=goal, goal_figure=figure)
+        assert _objective(args)(ref["robot"], result) == pytest.approx(expected, rel=1e-12)
+        assert words in _score_name(args)
+    assert acc.same_side_distance_mm < acc.distance_mm < acc.distance_mm_q90

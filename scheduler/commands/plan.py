@@ -84,6 +84,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -100,7 +101,7 @@ from linecal_env.line_plan import LinePlan
 from linecal_env.nominal_spread import RollSpread, nominal_spread
 from linecal_env.off_line import DEFAULT_HALF_FIELD_MM, SCREEN_MARGIN_MM, OffLineError, OffLinePoses, ScreenField
 from linecal_env.placement import LineDesign, Workspace
-from linecal_env.placement_search import PlacementScore, PlacementSearch, search_placements
+from linecal_env.placement_search import PlacementScore, PlacementSearch, relative_distance_mm, search_placements
 from linecal_env.robot_model import RobotModel
 from linecal_env.rotations import matrix_to_pose, pose_to_matrix
 from linecal_env.thesis_scenario import TABLE_4_1_LINE
@@ -754,7 +755,8 @@ def _search(args: argparse.Namespace, robot: RobotModel, cell: CellData | None, 
             robot, design, box, score_noise, args.search, 0 if args.seed is None else args.seed,
             branch_noise=branch_noise, reference=reference,
             base_height_mm=None if cell is None else cell.base_height_mm,
-            workspace=None if cell is None else cell.workspace, field=field, on_trial=bar.update)
+            workspace=None if cell is None else cell.workspace, field=field, on_trial=bar.update,
+            objective=_objective(args))
     except ConfigError as exc:  # joint ranges too small to draw from
         raise CliError(f"--search: {exc}") from None
     finally:
@@ -764,6 +766,30 @@ def _search(args: argparse.Namespace, robot: RobotModel, cell: CellData | None, 
         raise CliError(f"--search: no usable placement among the {found.trials} drawn ({refused}); give a larger "
                        "--search or another --seed")
     return found
+
+
+def _objective(args: argparse.Namespace) -> Callable[[RobotModel, PlanResult], float]:
+    """What ``--search`` ranks placements by: with a goal, the figure the goal is on (poses approached
+    from below, RMS or q90: what more sets improve); else the plain relative distance RMS."""
+    if args.goal is None:
+        return relative_distance_mm
+    q90 = args.goal_figure == "q90"
+
+    def same_side(robot: RobotModel, result: PlanResult) -> float:
+        if not result.names:
+            return float("inf")
+        acc = planned_accuracy(robot, result)
+        return float(acc.same_side_distance_mm_q90 if q90 else acc.same_side_distance_mm)
+
+    return same_side
+
+
+def _score_name(args: argparse.Namespace) -> str:
+    """The search's score in words (:func:`_objective`)."""
+    if args.goal is None:
+        return "predicted relative distance RMS after correction, mm (1 sigma)"
+    what = "for 90 % of nights" if args.goal_figure == "q90" else "RMS"
+    return f"predicted relative distance {what} after correction, poses approached from below (the goal's), mm"
 
 
 def _floor_note(cell: CellData | None) -> str:
@@ -791,7 +817,7 @@ def _describe_search(found: PlacementSearch, args: argparse.Namespace, cell: Cel
         if found.screening else ""
     lines = [f"placement search: {found.trials} nominal pose{'s' if found.trials > 1 else ''} drawn (seed "
              f"{args.seed or 0}), {found.valid} usable{refused}; {_floor_note(cell)}",
-             f"  scored by the predicted relative distance after correction (mm RMS{sets}){screened}:",
+             f"  scored by the {_score_name(args)}{sets}{screened}:",
              f"  best: {_score_text(best)}"]
     given = "--nominal-joints" if args.nominal_joints is not None else "the config's placement"
     if found.reference is not None:
@@ -817,7 +843,7 @@ def _search_json(found: PlacementSearch, args: argparse.Namespace, cell: CellDat
     assert best is not None
     return {
         "trials": found.trials, "seed": args.seed or 0, "valid": found.valid, "rejected": found.rejected,
-        "score": "predicted relative distance RMS after correction, mm (1 sigma)" + (
+        "score": _score_name(args) + (
             f", {args.sets} sets fitted jointly" if args.sets > 1 else ""),
         "screening": found.screening or "the design itself", "floor": _floor_note(cell),
         "best_joints_deg": best.joints_deg, "best_score_mm": best.score, "best_dropped_fraction": best.dropped_fraction,
