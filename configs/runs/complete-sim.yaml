@@ -25,10 +25,12 @@
 # after correction, against 0.283 mm at the cell's own placement, whose line barely turns J1), and
 # says where the nominal readings may land for an arm with the default priors' errors: 4-10 mm
 # (1σ) off the centres at rolls 90-270, so at 2σ a third of the ring shrinks and up to a third
-# drops at the worst roll. What remains after correction (predicted 0.17 mm, measured 0.16 mm
-# with the cell's 0.10 mm floor of backlash and repeatability) is mostly the joints' backlash:
-# every pose is approached from one side, so each joint zero is known only to ±half its lost
-# motion (0.005 deg: 0.15 mm at this reach); the noise alone leaves 0.07 mm.
+# drops at the worst roll; `linecal plan --run-config configs/runs/complete-sim.yaml --search 40`,
+# which ranks placements by the goal's figure, keeps it. After the 11 sets its goal took on the default cell (6.3 h) the
+# relative distance RMS is 0.17 mm with plain moves (predicted 0.16 mm; the cell's floor of
+# backlash and repeatability 0.10 mm: every pose is approached from one side, so each joint zero is
+# known only to ±half its lost motion) and 0.028 mm for poses approached from below as the night's
+# (predicted 0.039 mm; `linecal validate --approach 0.25`).
 name: complete-sim
 backend:
   kind: sim
