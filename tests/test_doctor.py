@@ -209,3 +209,19 @@ def test_shipped_examples_are_valid(name):
     else:  # the shipped MH180 has no pulses_per_degree: building says what to add
         with pytest.raises(ConfigError, match="pulses_per_degree"):
             build_backend(hw)
+
+
+def test_a_run_config_is_checked_through_its_hardware_config(linecal, rmi, frames, tmp_path, capsys):
+    hardware = write_config(tmp_path / "hw.yaml", fanuc_robot(rmi.connect_port), replay(frames, "cam1", "cam2"))
+    run = tmp_path / "night.yaml"
+    run.write_text(yaml.safe_dump({"name": "night", "backend": {"kind": "real", "hardware": "hw.yaml"},
+                                   "lines": [{"points": 4, "nominal_joints_deg": [5, 15, -5, 10, -30, 20]}],
+                                   "clock": "wall", "output": "out"}))
+    assert linecal(["doctor", str(run)]) == 0
+    out = capsys.readouterr().out
+    assert f"run config {run}: checking its hardware config" in out and f"hardware config: {hardware}" in out
+    assert "all checks passed" in out
+    # the simulator's run config has no hardware to check: one line saying what does
+    assert linecal(["doctor", str(shipped_config("runs", "complete-sim"))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a run config of the simulated cell" in err[0] and "linecal plan --run-config" in err[0]

@@ -49,14 +49,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "doctor", help="check the robot controller and cameras of a hardware config (no motion)"
     )
-    parser.add_argument("config", help="hardware YAML file (see configs/hardware/)")
+    parser.add_argument("config", help="hardware YAML file (see configs/hardware/), or a run config driving one")
     parser.add_argument("--skip-cameras", action="store_true", help="check the robot only")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    config = _hardware_of_run_config(args.config)
     try:
-        hw, invalid = inspect_hardware_config(args.config)
+        hw, invalid = inspect_hardware_config(config)
     except ConfigError as exc:
         raise CliError(str(exc), code=2) from None
     findings = Findings()
@@ -84,6 +85,33 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print("all checks passed")
     return 0
+
+
+def _hardware_of_run_config(path: str) -> str:
+    """``path``, or the hardware config a run config at ``path`` drives (printed); a run config of
+    the simulator is refused with what checks it instead."""
+    from pathlib import Path
+
+    from linecal_env.config_base import read_yaml
+    from scheduler.run_config import load_run_config, resolve
+
+    try:
+        data = read_yaml(Path(path))
+    except (ConfigError, OSError):
+        return path  # inspect_hardware_config says what is wrong with it
+    if not (isinstance(data, dict) and "lines" in data and "backend" in data):
+        return path
+    try:
+        config, base = load_run_config(path)
+    except ConfigError as exc:
+        raise CliError(str(exc), code=2) from None
+    if config.backend.kind == "sim":
+        raise CliError(f"{path}: a run config of the simulated cell: linecal doctor checks a real cell's hardware "
+                       f"config (configs/hardware/*.yaml); `linecal plan --run-config {path}` checks the night's "
+                       "design", code=2)
+    hardware = str(resolve(base, config.backend.hardware_path))
+    print(f"run config {Path(path)}: checking its hardware config (backend.hardware)")
+    return hardware
 
 
 def _check_cell_data(hw: LoadedHardware, findings: Findings) -> None:
