@@ -98,7 +98,7 @@ def test_run_writes_the_nights_result_and_says_what_to_do(night):
     assert doc["campaign"].pop("frames_per_reading") >= 4.0
     assert doc["campaign"].pop("settle_s") is None
     assert doc["campaign"] == {"name": "journey", "sets_planned": 2, "sets": [1, 2], "aborted": [], "rejected": [],
-                               "rejected_reasons": {}, "poses": 96}
+                               "rejected_reasons": {}, "poses": 96, "goal_reached": None}
     assert "robot time" in run.stdout
     assert doc["poses"] == 96 and doc["robot"] == "motoman_mh180"
     text = run.stdout
