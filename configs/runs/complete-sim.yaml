@@ -5,8 +5,9 @@
 # fixed 1 s settle and three frames a reading (docs/BENCHMARKS.md, issues 26.1, 26.4). The night
 # repeats sets until the joint fit of every set so far predicts 0.04 mm relative distance RMS for
 # poses approached from below as the night's are (`goal`; the noise part of the prediction falls
-# as 1/sqrt(sets)), at most 14 sets (7.9 h): on the default cell about ten sets, 5.7 h. For a
-# night of at most 3 h take `sets: 3` and drop the goal (1.7 h; 0.06 mm on the default cell).
+# as 1/sqrt(sets)), at most 12 sets (0.52-0.62 h a set measured: 7.4 h at most); on the default
+# cell 11 sets, 6.3 h. For a night of at most 3 h take `sets: 3` and drop the goal (1.7 h; 0.06
+# mm on the default cell).
 # Analytic camera readings: rendered frames would take hours of compute for these poses (0.5 s a
 # pose at 1280x960); analytic ones take about two minutes a set on 2 cores, the joint fit after
 # every set and the report included. Backlash, repeatability and vibration bursts stay on.
@@ -43,7 +44,7 @@ lines:
     spacing_mm: -100
     rolls: [0, 90, 180, 270]
     off_line: {offsets: "ring:20x15:16", at_points: all}
-sets: 14
+sets: 12
 goal: {relative_distance_mm: 0.04}
 policy: jacobian
 threshold_px: 3
