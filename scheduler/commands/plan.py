@@ -660,6 +660,7 @@ def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
             raise CliError(f"--run-config: {args.run_config}: goal.same_side: false is not planned (the plain "
                            "figure keeps the joints' lost motion); plan with same_side: true")
         args.goal = config.goal.relative_distance_mm
+        args.goal_min_sets = config.goal.min_sets
         if args.goal_figure is None:
             args.goal_figure = config.goal.figure
     return overrides
@@ -686,10 +687,14 @@ def _robot_time(cell: CellData | None, design: PlanResult, args: argparse.Namesp
 
 
 def _sets_for_goal(robot: RobotModel, design: PlanResult, names: tuple[str, ...], noise: NoiseModel, goal_mm: float,
-                   kind: str, time_block: dict[str, Any] | None) -> dict[str, Any]:
+                   kind: str, time_block: dict[str, Any] | None, min_sets: int | None = None) -> dict[str, Any]:
     """The fewest sets of ``design`` whose joint fit predicts ``goal_mm`` for poses approached from
     below (``kind`` rms: ``same_side_distance_mm``; q90: ``same_side_distance_mm_q90``), by bisection
-    over 1..MAX_GOAL_SETS (the figure falls with the sets)."""
+    over 1..MAX_GOAL_SETS (the figure falls with the sets), and never fewer than a night with the goal
+    takes (``min_sets``; default the run config's ``goal.min_sets`` default)."""
+    from scheduler.run_config import GoalSettings
+
+    floor = GoalSettings.model_fields["min_sets"].default if min_sets is None else min_sets
 
     def figure(sets: int) -> float:
         acc = planned_accuracy(robot, design if sets == 1 else predict_sets(robot, design, names, noise, sets))
@@ -713,6 +718,8 @@ def _sets_for_goal(robot: RobotModel, design: PlanResult, names: tuple[str, ...]
             else:
                 low = mid
         low, value = high, figure(high)
+    if low < floor:
+        low, value = floor, figure(floor)
     text = (f"goal {goal_mm:g} mm ({what}): {low} set{'s' if low > 1 else ''} "
             f"(predicted {value:.3f} mm{hours(low)})")
     return {"goal_mm": goal_mm, "figure": kind, "sets": low, "predicted_mm": value,
@@ -941,7 +948,8 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
         print(time_block["text"])
     goal_block = None
     if args.goal is not None and final.names:
-        goal_block = _sets_for_goal(robot, final, names, noise, args.goal, args.goal_figure or "rms", time_block)
+        goal_block = _sets_for_goal(robot, final, names, noise, args.goal, args.goal_figure or "rms", time_block,
+                                    getattr(args, "goal_min_sets", None))
         print(goal_block["text"])
     if spread:
         print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "
