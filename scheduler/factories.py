@@ -31,8 +31,7 @@ def backend_factory(config: RunConfig, base: Path) -> Callable[[], Backend]:
         from drivers.sim.pybullet_cell import PyBulletCell
 
         cell = resolve(base, config.backend.cell_path)
-        overrides = {**config.backend.cell_overrides}
-        overrides["readings"] = {**overrides.get("readings", {}), "mode": config.readings}
+        overrides = config.sim_cell_overrides()
         return lambda: PyBulletCell(cell, overrides=overrides)
     from drivers.hardware_config import load_hardware_config, open_backend
 

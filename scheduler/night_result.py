@@ -130,7 +130,7 @@ def write_night_result(
                                      f"{ROBOT_FILE}: the model the campaign ran with",
                                      across, night_records(store), info, identified, strict=True)
         if config.goal is not None:
-            predicted = outcome.to_json().get("predicted_accuracy") or {}
+            predicted = {} if outcome.accuracy is None else outcome.accuracy.to_json()
             reached = config.goal.reached(predicted, len(used))
             if reached is not None:  # the night ends here: complete with fewer sets than planned
                 info = replace(info, goal_reached=reached)

@@ -389,6 +389,13 @@ class RunConfig(StrictModel):
             return TimeWindow.parse("00:00", "00:00")
         return TimeWindow.parse(self.window.start, self.window.end)
 
+    def sim_cell_overrides(self) -> dict:
+        """The simulated cell's config overrides the night runs with: ``backend.cell_overrides`` and
+        ``readings`` as the cell's readings mode (the run config's ``readings`` wins)."""
+        overrides = {**self.backend.cell_overrides}
+        overrides["readings"] = {**overrides.get("readings", {}), "mode": self.readings}
+        return overrides
+
     def digest(self, base: str | Path | None = None) -> str:
         """Hash of the settings that define the data (not the output folder, window or sets).
 

@@ -259,7 +259,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, metavar="S", help="--search: seed of the draws (default 0)")
     parser.add_argument("--no-progress", action="store_true", help="--search: no progress bar on stderr")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the prediction as JSON (degrees, mm)")
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=run, goal_min_sets=None)  # --run-config: its goal.min_sets
 
 
 # -- what a cell or hardware config says --------------------------------------------------------
@@ -633,8 +633,7 @@ def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
     overrides: dict[str, Any] | None = None
     if config.backend.kind == "sim":
         args.cell = str(resolve(base, config.backend.cell_path))
-        overrides = {**config.backend.cell_overrides}
-        overrides["readings"] = {**overrides.get("readings", {}), "mode": config.readings}
+        overrides = config.sim_cell_overrides()
     else:
         args.hardware = str(resolve(base, config.backend.hardware_path))
     if line.nominal_joints_deg is not None:
@@ -647,7 +646,7 @@ def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
         args.offset_points = ",".join(map(str, at)) if isinstance(at, list) else str(at)
     if config.identification.params is not None:
         args.params = ",".join(config.identification.params)
-    args.frames = config.fusion.min_frames
+    args.frames = config.fusion.frames_per_reading
     ident = config.identification
     scale = [f"{key}={value!r}" for key, value in (("reading_scale_ppm", ident.reading_scale_ppm),
                                                     ("reading_scale_camera_ppm", ident.reading_scale_camera_ppm))
@@ -673,7 +672,7 @@ def _robot_time(cell: CellData | None, design: PlanResult, args: argparse.Namesp
     from linecal_env.backend import BACKLASH_APPROACH_DEG
 
     cycle = cell.pose_cycle
-    frames = args.frames or round(FusionSettings().stated_std_ratio ** -2)  # the default fusion's, as fit_noise
+    frames = args.frames or FusionSettings().frames_per_reading  # the default fusion's, as fit_noise
     seconds = cycle.pose_seconds(design.data.joints, math.radians(BACKLASH_APPROACH_DEG), frames)
     per_set = float(seconds.sum())
     cameras = "both cameras together" if cycle.simultaneous else "the cameras one after the other"
@@ -949,7 +948,7 @@ def _report(robot: RobotModel, results: list[PlanResult], args: argparse.Namespa
     goal_block = None
     if args.goal is not None and final.names:
         goal_block = _sets_for_goal(robot, final, names, noise, args.goal, args.goal_figure or "rms", time_block,
-                                    getattr(args, "goal_min_sets", None))
+                                    args.goal_min_sets)
         print(goal_block["text"])
     if spread:
         print("nominal reading per roll for arms with the default priors' errors (1σ: joint zeros 0.3°, twists 0.02°, "
