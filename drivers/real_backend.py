@@ -68,6 +68,7 @@ class RealBackend(Backend):
         self._repeatability = reading_repeatability or DEFAULT_READING_REPEATABILITY
         self._joint_repeatability = float(joint_repeatability_rad)
         self.info: ControllerInfo | None = None
+        self._blend = False  # BlendedBackStop: a reader's choice
         self._pair = self.cameras[0].pair_grabber(self.cameras[1])  # both cameras at once, if they can
 
     # -- link ----------------------------------------------------------------------------
@@ -108,6 +109,23 @@ class RealBackend(Backend):
     def move_joints(self, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float)
         self.driver.move_joints(q)
+        self._check_reached(q)
+
+    # -- BlendedBackStop, where the driver's protocol blends -------------------------------
+    def blend_back_stop(self, on: bool) -> None:
+        """Approaches pass their back stop without stopping (on) where the driver blends moves."""
+        self._blend = bool(on) and self.driver.blends_moves
+
+    def blends_back_stop(self) -> bool:
+        return self._blend
+
+    def move_joints_through(self, via: np.ndarray, q: np.ndarray) -> None:
+        q = np.asarray(q, dtype=float)
+        self.driver.move_joints_through(np.asarray(via, dtype=float), q)
+        self._check_reached(q)
+
+    def _check_reached(self, q: np.ndarray) -> None:
+        """RobotFaultError unless the controller reports ``q`` (6,) rad within the joint tolerance."""
         reached = self.driver.read_joints()
         error = np.degrees(np.abs(reached - q))
         if np.max(error) > self.joint_tolerance_deg:

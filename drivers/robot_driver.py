@@ -82,6 +82,16 @@ class RobotDriver(abc.ABC):
     def move_joints(self, q: np.ndarray) -> None:
         """Joint move to controller angles ``q`` (6,) rad; returns when the robot stopped."""
 
+    #: whether :meth:`move_joints_through` passes its via point without stopping (the protocol
+    #: has a blended termination: RMI's CNT); False: it stops there (two moves)
+    blends_moves: bool = False
+
+    def move_joints_through(self, via: np.ndarray, q: np.ndarray) -> None:
+        """Joint move to ``q`` (6,) rad through ``via`` (6,) rad; returns when the robot stopped at
+        ``q``. Here two full moves; a driver whose protocol blends overrides it (``blends_moves``)."""
+        self.move_joints(via)
+        self.move_joints(q)
+
     @abc.abstractmethod
     def jog_tool(self, delta: np.ndarray) -> None:
         """Linear move by a tool-frame jog (see :mod:`drivers.tool_jog`), FINE; blocks."""

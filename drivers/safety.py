@@ -81,10 +81,12 @@ from drivers.tool_jog import as_jog, jog_size, jog_transform, pose_difference
 from linecal_env.backend import (
     Backend,
     BackendError,
+    BlendedBackStop,
     CameraFrame,
     ConnectionLostError,
     SafetyError,
     SpeedOverride,
+    capability,
     paired_capture,
 )
 from linecal_env.config_base import StrictModel
@@ -592,6 +594,12 @@ class SafeBackend(Backend):
         q_back = q - back
         self._check_leg(command, q_now, q_back, limit_deg, name, " at the back position")
         self._check_leg(command, q_back, q, limit_deg, name)
+        blender = capability(self.inner, BlendedBackStop)
+        if blender is not None and blender.blends_back_stop():
+            # One motion through the back stop: its rounded corner stays within the back-off of the
+            # two legs judged above (joint space, every joint reversing there).
+            self._run(command, lambda legs: blender.move_joints_through(*legs), (q_back, q))
+            return
         self._run(command, self.inner.move_joints, q_back)
         reached = self._current_joints(command)
         if np.max(np.abs(reached - q_back)) > LEG_TOLERANCE_RAD:

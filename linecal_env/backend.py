@@ -122,6 +122,9 @@ class Backend(abc.ABC):
         (the thesis' backlash-aware approach, 5.1.3); ``back_rad = 0`` is a plain joint move."""
         q = np.asarray(q, dtype=float)
         if back_rad > 0:
+            if isinstance(self, BlendedBackStop) and self.blends_back_stop():
+                self.move_joints_through(q - back_rad, q)
+                return
             self.move_joints(q - back_rad)
         self.move_joints(q)
 
@@ -326,6 +329,28 @@ class MeasuredSettle(Protocol):
     def settle_ceiling_s(self) -> float: ...
 
     def measure_settle(self, on: bool) -> None: ...
+
+
+@runtime_checkable
+class BlendedBackStop(Protocol):
+    """A controller that passes through a move's back stop without stopping there (FANUC RMI's
+    ``TermType`` CNT, ABB's zone data, KUKA's C_PTP, Yaskawa's PL): an approach through its back
+    stop is one motion, not two, and costs one move's overhead (command round trip, FINE
+    positioning) instead of two.
+
+    Every joint still reverses at the back stop (it lies ``back_rad`` below the target on every
+    joint, far beyond the gears' play), so the target is reached from below as after a full stop:
+    the lost motion is taken up on the same side. ``blend_back_stop(True)`` makes the backend's
+    :meth:`Backend.approach_joints` and :meth:`Backend.jog_joints` blend (a reader's choice, as
+    :class:`MeasuredSettle`'s); ``blends_back_stop()`` says whether they do now (False where the
+    controller or its link cannot); ``move_joints_through(via, q)`` is the blended move to ``q``
+    (6,) rad through ``via`` (6,) rad, blocking until the arm stands at ``q``."""
+
+    def blend_back_stop(self, on: bool) -> None: ...
+
+    def blends_back_stop(self) -> bool: ...
+
+    def move_joints_through(self, via: np.ndarray, q: np.ndarray) -> None: ...
 
 
 def check_exposure_s(seconds: float) -> float:

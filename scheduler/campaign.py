@@ -357,7 +357,7 @@ class Campaign:
         settings = EnvSettings(
             readings=cfg.readings, threshold_px=cfg.threshold_px, angle_threshold_deg=cfg.angle_threshold_deg,
             max_steps=cfg.max_steps, fusion=fusion, nominal_fusion=nominal_fusion,
-            measure_settle=cfg.fusion.settle_probability is not None,
+            measure_settle=cfg.fusion.settle_probability is not None, blend_back_stop=cfg.blend_back_stop,
             auto_exposure=cfg.exposure.settings() if cfg.exposure.auto else None,
         )
         return LineCalEnv(backend, plan, settings, owns_backend=False)

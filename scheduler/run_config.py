@@ -13,6 +13,7 @@ Example (``configs/runs/demo-sim.yaml``)::
     policy: jacobian               # thesis | jacobian | learned | an entry point | module:Class
     threshold_px: 3
     readings: rendered             # or analytic
+    blend_back_stop: true          # pass the back stop without stopping (CNT) where the controller can
     fusion: {min_frames: 3, max_frames: 8, gate_probability: 0.999}
     window: {start: "19:00", end: "06:30"}   # omit for "always"
     clock: simulated               # simulated (sim only, starts at start_time) | wall
@@ -340,6 +341,8 @@ class RunConfig(StrictModel):
     angle_threshold_deg: float = Field(EnvSettings.angle_threshold_deg, gt=0, le=45)
     max_steps: int = Field(EnvSettings.max_steps, ge=1, le=10_000)
     readings: Literal["rendered", "analytic"] = "rendered"  # EnvSettings.readings
+    # Pass each pose's back stop without stopping where the controller can (EnvSettings.blend_back_stop).
+    blend_back_stop: bool = False
     fusion: FusionSettings = Field(default_factory=FusionSettings)
     window: WindowSettings | None = None
     clock: Literal["simulated", "wall"] = "simulated"
@@ -432,6 +435,7 @@ class RunConfig(StrictModel):
         a campaign begun with ``kind: fanuc_rmi`` resumes with ``kind: real``."""
         exclude = {"output", "window", "sets", "goal"}  # the goal only says when to stop repeating sets
         exclude |= {"exposure"} if self.exposure == ExposureSettings() else set()
+        exclude |= set() if self.blend_back_stop else {"blend_back_stop"}  # a later key, unset
         payload = self.model_dump(exclude=exclude)
         if self.backend.kind == "real":
             payload["backend"]["kind"] = self.backend.driver or self._hardware_driver(root) or "real"

@@ -45,6 +45,11 @@ from linecal_env.rotations import matrix_to_wpr
 
 log = logging.getLogger(__name__)
 
+#: The back stop's CNT value: any CNT skips FINE's in-position wait there (the overhead saved); a
+#: small one keeps the rounded corner near the back stop, so every joint still reverses well past
+#: the gears' play before it climbs to the target.
+BLEND_CNT = 20
+
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
@@ -106,21 +111,33 @@ class FanucRmiRobot(RobotDriver):
     def read_tool_pose(self) -> np.ndarray:
         return self.client.read_cartesian().matrix()
 
+    #: RMI blends a CNT motion into the next one (B-84184EN: TermType CNT, TermValue 1-100)
+    blends_moves = True
+
     def move_joints(self, q: np.ndarray) -> None:
+        self._run([self._joint_motion(q, "FINE")])
+
+    def move_joints_through(self, via: np.ndarray, q: np.ndarray) -> None:
+        """``via`` with CNT (the controller blends it into the next motion, no stop), then ``q`` FINE,
+        sent together so that the second is queued before the first ends."""
+        self._run([self._joint_motion(via, "CNT"), self._joint_motion(q, "FINE")])
+
+    def _joint_motion(self, q: np.ndarray, term: str) -> dict:
+        """An FRC_JointMotionJRep packet to ``q`` (6,) rad ending ``term`` (FINE, or CNT at BLEND_CNT)."""
         q = np.asarray(q, dtype=float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
             raise ValueError(f"joint target must be 6 finite angles (rad), got {q!r}")
         deg = np.degrees(q)
         angles = {f"J{i + 1}": round(float(deg[i]), 6) for i in range(6)}
         angles.update({"J7": 0.0, "J8": 0.0, "J9": 0.0})
-        self._run([{
+        return {
             "Instruction": "FRC_JointMotionJRep",
             "JointAngle": angles,
             "SpeedType": "Percent",
             "Speed": self.joint_speed_percent,
-            "TermType": "FINE",
-            "TermValue": 0,
-        }])
+            "TermType": term,
+            "TermValue": BLEND_CNT if term == "CNT" else 0,
+        }
 
     def jog_tool(self, delta: np.ndarray) -> None:
         D = jog_transform(delta)

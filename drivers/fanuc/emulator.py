@@ -63,7 +63,7 @@ from drivers.fanuc.protocol import (
     rmit_error_id,
 )
 from drivers.tool_jog import jog_delta
-from linecal_env.backend import Backend, BackendError, UnreachableError
+from linecal_env.backend import Backend, BackendError, BlendedBackStop, UnreachableError, capability
 from linecal_env.errors import LineCalError
 from linecal_env.programs.fanuc_ls import FanucConfig, parse_config
 from linecal_env.rotations import invert_transform, matrix_to_pose, pose_to_matrix
@@ -170,6 +170,7 @@ class _Session:
     abort: threading.Event = field(default_factory=threading.Event)
     closed: threading.Event = field(default_factory=threading.Event)
     released: bool = False  # FRC_Disconnect answered: the controller takes a new client from then on
+    via: np.ndarray | None = None  # a CNT joint target (rad) the next joint motion blends through
 
 
 class RmiEmulator:
@@ -641,6 +642,7 @@ class RmiEmulator:
         deadline = time.monotonic() + 1.0
         while session.outstanding > 0 and time.monotonic() < deadline:
             time.sleep(0.001)
+        session.via = None  # a passed CNT target whose blend was aborted: the arm stayed where it was
         session.abort.clear()
 
     # -- instructions --------------------------------------------------------------------
@@ -758,6 +760,34 @@ class RmiEmulator:
             if reply is not None:
                 self._reply(session, reply)
 
+    def _joint_move(self, session: _Session, packet: dict, q: np.ndarray) -> None:
+        """FRC_JointMotionJRep / FRC_JointRelativeJRep to ``q`` (rad): a CNT target whose next joint
+        motion is already queued is passed through without stopping (the cell blends it into that
+        motion), as the controller blends CNT into the next motion it has; with nothing queued
+        behind it, a CNT motion stops at its target, as FINE does."""
+        blender = capability(self.backend, BlendedBackStop)
+        if packet.get("TermType") == "CNT" and blender is not None and self._next_is_joint_motion(session):
+            self._stop_at_via(session)
+            session.via = q
+            return
+        via, session.via = session.via, None
+        if via is not None and blender is not None:
+            blender.move_joints_through(via, q)
+        else:
+            self.backend.move_joints(q)
+
+    @staticmethod
+    def _next_is_joint_motion(session: _Session) -> bool:
+        with session.work.mutex:
+            queued = session.work.queue[0] if session.work.queue else None
+        return queued is not None and queued.get("Instruction") in ("FRC_JointMotionJRep", "FRC_JointRelativeJRep")
+
+    def _stop_at_via(self, session: _Session) -> None:
+        """A passed CNT target whose blend did not follow: the arm goes there and stops."""
+        via, session.via = session.via, None
+        if via is not None:
+            self.backend.move_joints(via)
+
     def _run(self, session: _Session, packet: dict) -> dict | None:
         name, seq = packet["Instruction"], packet["SequenceID"]
         reply = {"Instruction": name, "ErrorID": 0, "SequenceID": seq}
@@ -795,6 +825,8 @@ class RmiEmulator:
                         session.hold = session.paused = True
                     return self._error(reply, RMIT_INVALID_UTOOL if ut != self.utool else RMIT_INVALID_UFRAME)
                 values = np.array([float(packet["Position"][k]) for k in _XYZWPR])
+            if name != "FRC_JointMotionJRep" or fraction is not None:
+                self._stop_at_via(session)
             if name == "FRC_JointMotion":
                 q = solve(self.backend.robot, _matrix(values), rmi_configuration(config), self._uframe_matrix(uf),
                           self._utool_matrix(ut))
@@ -805,12 +837,12 @@ class RmiEmulator:
                 delta = self._jog_to(_matrix(target), uf, ut)
                 self.backend.jog_tool(delta if fraction is None else delta * fraction)
             else:
-                now = self.backend.joints()
+                now = self.backend.joints() if session.via is None else session.via  # relative to a passed CNT target
                 angles = np.radians([float(packet["JointAngle"][f"J{i}"]) for i in range(1, 7)])
                 q = now + angles if name == "FRC_JointRelativeJRep" else angles
                 if fraction is not None:
                     q = now + fraction * (q - now)
-                self.backend.move_joints(q)
+                self._joint_move(session, packet, q)
         except UnreachableError:
             with session.state_lock:
                 session.hold = session.paused = True

@@ -81,7 +81,9 @@ class PoseCycle:
     Each pose is approached through its back stop ``back_rad`` below (two joint moves of
     ``timing`` at ``speed_percent``), then the fixed ``settle_s``, then the reading's frames:
     ``frame_s`` (exposure and transfer) per frame of both cameras when they are triggered together
-    (``simultaneous``), twice that when they take their frames one after the other. Adjustment
+    (``simultaneous``), twice that when they take their frames one after the other; a back stop
+    passed without stopping (``blend``, :class:`~linecal_env.backend.BlendedBackStop`) saves the
+    first move's overhead. Adjustment
     jogs, a roll's nominal reading beyond ``frames``, pauses and retries are not in it: a night
     spends more (docs/BENCHMARKS.md compares the two).
     """
@@ -91,6 +93,7 @@ class PoseCycle:
     settle_s: float
     frame_s: float
     simultaneous: bool
+    blend: bool = False
 
     def pose_seconds(self, joints: np.ndarray, back_rad: float, frames: int) -> np.ndarray:
         """Seconds (N,) of each of ``joints`` (N, 6) rad, visited in that order (the first from its back stop)."""
@@ -100,7 +103,9 @@ class PoseCycle:
         previous = joints[0] - back_rad if len(joints) else np.zeros(6)
         for k, q in enumerate(joints):
             stop = q - back_rad  # the back stop; q itself without one
-            moves = self.timing.duration(previous, stop, self.speed_percent) if back_rad > 0 else 0.0
+            moves = 0.0
+            if back_rad > 0:
+                moves = self.timing.duration(previous, stop, self.speed_percent) - self.blend * self.timing.overhead_s
             out[k] = moves + self.timing.duration(stop if back_rad > 0 else previous, q, self.speed_percent) + reading
             previous = q
         return out

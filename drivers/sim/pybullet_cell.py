@@ -194,6 +194,7 @@ class PyBulletCell(Backend):
         self.frames = 0
         if not hasattr(self, "_measured_settle"):
             self._measured_settle = False  # a reader's choice: a reset (a new night on the cell) keeps it
+            self._blend_back_stop = False  # the same
 
     # -- Reseedable: a night replayed point by point ------------------------------------------
     @_serialised
@@ -274,9 +275,33 @@ class PyBulletCell(Backend):
             raise ValueError(f"speed override must be 1..100 %, got {percent}")
         self.speed_percent = int(percent)
 
-    def _execute(self, q_target: np.ndarray) -> None:
-        """Run a checked joint move: time passes, gears take up play, the arm comes to rest."""
+    # -- BlendedBackStop: the back stop passed without stopping (CNT) ---------------------------
+    @_serialised
+    def move_joints_through(self, via: np.ndarray, q: np.ndarray) -> None:
+        """A joint move to ``q`` (6,) rad through ``via`` (6,) rad without stopping there: both
+        legs' motion time, one move's overhead; the gears follow both legs (the play is taken up
+        on the last leg's side); one stop, so one ringing and one repeatability draw."""
+        self._check_open()
+        self.faults.check_robot("move_joints_through")
+        via = self.controller.check_joints(via, "via point")
+        self._execute(self.controller.check_joints(q), via=via)
+
+    def blend_back_stop(self, on: bool) -> None:
+        """Approaches and joint jogs through a back stop blend it (on) or stop there (off, the default)."""
+        self._blend_back_stop = bool(on)
+
+    def blends_back_stop(self) -> bool:
+        return self._blend_back_stop
+
+    def _execute(self, q_target: np.ndarray, via: np.ndarray | None = None) -> None:
+        """Run a checked joint move (through ``via`` without stopping, if given): time passes,
+        gears take up play, the arm comes to rest."""
         q_now = self.controller.joints
+        if via is not None:
+            # the first leg's motion without the overhead of a stop (round trip, FINE positioning)
+            self.clock.advance(self.timing.duration(q_now, via, self.speed_percent) - self.timing.overhead_s)
+            self.backlash.move(via - q_now)
+            q_now = via
         self.clock.advance(self.timing.duration(q_now, q_target, self.speed_percent))
         offset = self.backlash.move(q_target - q_now)
         self._q_true = q_target + offset + self.joint_noise.sample()

@@ -76,6 +76,7 @@ from linecal_env.backend import (
     BACKLASH_APPROACH_DEG,
     Backend,
     BackendError,
+    BlendedBackStop,
     CameraTimeoutError,
     ConnectionLostError,
     JogLimited,
@@ -137,6 +138,11 @@ class EnvSettings:
     # as the vector env's batches do (after the fixed settle); a night turns it on (run config
     # fusion.settle_probability not null).
     measure_settle: bool = False
+    # Pass each move's back stop without stopping on a backend whose controller can (BlendedBackStop:
+    # CNT / zone instead of FINE there): one move's overhead a pose instead of two, the target still
+    # reached from below. Off by default (as measure_settle); a night turns it on (run config
+    # blend_back_stop).
+    blend_back_stop: bool = False
     auto_exposure: AutoExposureSettings | None = None  # None: exposures are left as they are
 
     def __post_init__(self) -> None:
@@ -246,6 +252,12 @@ class LineCalEnv(gym.Env):
         self._settle_backend = capability(backend, MeasuredSettle) if wants_settle else None
         if self._settle_backend is not None:
             self._settle_backend.measure_settle(True)
+        blender = capability(backend, BlendedBackStop)
+        if blender is not None:
+            blender.blend_back_stop(self.settings.blend_back_stop)
+        if self.settings.blend_back_stop and (blender is None or not blender.blends_back_stop()):
+            log.info("this controller cannot pass a back stop without stopping (or its driver cannot): every "
+                     "approach stops there")
         self._stopped_at: float | None = None  # backend time of the last stop this env commanded
         self._frame_start = 0.0  # backend time when the frame just taken was asked for
 

@@ -90,6 +90,9 @@ class LineCalVectorEnv(gym.vector.VectorEnv):
         if self.settings.readings != "analytic":
             raise ValueError("the vector env reads analytically only (readings='analytic'); use the single env "
                              "(gymnasium.make) for rendered frames")
+        if self.settings.blend_back_stop:
+            raise ValueError("the vector env stops at every back stop (blend_back_stop=False); use the single env "
+                             "(gymnasium.make) for blended approaches")
         self.jog_scale = self.settings.jog_scale
         self.single_action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
         limit = np.array([OBS_LIMIT_MM, OBS_LIMIT_MM, OBS_LIMIT_DEG] * 2, dtype=np.float32)

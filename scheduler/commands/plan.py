@@ -259,7 +259,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, metavar="S", help="--search: seed of the draws (default 0)")
     parser.add_argument("--no-progress", action="store_true", help="--search: no progress bar on stderr")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the prediction as JSON (degrees, mm)")
-    parser.set_defaults(func=run, goal_min_sets=None)  # --run-config: its goal.min_sets
+    # --run-config: its goal.min_sets and blend_back_stop
+    parser.set_defaults(func=run, goal_min_sets=None, blend_back_stop=False)
 
 
 # -- what a cell or hardware config says --------------------------------------------------------
@@ -647,6 +648,7 @@ def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
     if config.identification.params is not None:
         args.params = ",".join(config.identification.params)
     args.frames = config.fusion.frames_per_reading
+    args.blend_back_stop = config.blend_back_stop
     ident = config.identification
     scale = [f"{key}={value!r}" for key, value in (("reading_scale_ppm", ident.reading_scale_ppm),
                                                     ("reading_scale_camera_ppm", ident.reading_scale_camera_ppm))
@@ -671,7 +673,7 @@ def _robot_time(cell: CellData | None, design: PlanResult, args: argparse.Namesp
         return None
     from linecal_env.backend import BACKLASH_APPROACH_DEG
 
-    cycle = cell.pose_cycle
+    cycle = replace(cell.pose_cycle, blend=args.blend_back_stop)
     frames = args.frames or FusionSettings().frames_per_reading  # the default fusion's, as fit_noise
     seconds = cycle.pose_seconds(design.data.joints, math.radians(BACKLASH_APPROACH_DEG), frames)
     per_set = float(seconds.sum())
@@ -679,10 +681,11 @@ def _robot_time(cell: CellData | None, design: PlanResult, args: argparse.Namesp
     sets = f"; {args.sets} sets {args.sets * per_set / 3600:.2f} h" if args.sets > 1 else ""
     text = (f"robot time: {np.median(seconds):.2f} s a pose (median), {per_set / 3600:.2f} h a set of "
             f"{len(seconds)} poses{sets} (each pose approached from {BACKLASH_APPROACH_DEG:g} deg below at "
-            f"{cycle.speed_percent:g} % speed, {cycle.timing.overhead_s:g} s a move, {cycle.settle_s:g} s settle, "
+            f"{cycle.speed_percent:g} % speed, {cycle.timing.overhead_s:g} s a move"
+            f"{', the back stop passed without stopping' if cycle.blend else ''}, {cycle.settle_s:g} s settle, "
             f"{frames} frames of {cycle.frame_s:g} s, {cameras}; a night's jogs and nominal readings add to it)")
     return {"text": text, "pose_median_s": float(np.median(seconds)), "set_s": per_set, "sets": args.sets,
-            "frames": frames, "simultaneous": cycle.simultaneous}
+            "frames": frames, "simultaneous": cycle.simultaneous, "blend_back_stop": cycle.blend}
 
 
 def _sets_for_goal(robot: RobotModel, design: PlanResult, names: tuple[str, ...], noise: NoiseModel, goal_mm: float,
