@@ -44,11 +44,12 @@ lines:
     spacing_mm: -100
     rolls: [0, 90, 180, 270]
     off_line: {offsets: "ring:20x15:16", at_points: all}
-sets: 12
+sets: 14
 goal: {relative_distance_mm: 0.04}
 policy: jacobian
 threshold_px: 3
 readings: analytic
+blend_back_stop: true        # the back stop passed without stopping (CNT): 0.3 s less a pose
 window: {start: "19:00", end: "06:30"}
 clock: simulated
 start_time: "2026-12-14T18:55"

@@ -13,6 +13,9 @@ sets: 3
 policy: jacobian
 threshold_px: 3
 readings: rendered
+# Each pose's back stop passed without stopping (the controller's CNT/zone there): one move's
+# overhead a pose, not two; every joint still reaches the pose from below (docs/BENCHMARKS.md).
+blend_back_stop: true
 # Two frames a reading (target_std_ratio 0.71: σ/√2), from the fusion's stop rule: a third frame
 # would cut the fit's predicted variance by 9.4 % and cost 10.5 % more robot time per pose
 # (docs/identification.md, "The frames the fit needs"). Frames count once the cross stands still

@@ -11,6 +11,7 @@ sets: 2
 policy: jacobian
 threshold_px: 3
 readings: rendered
+blend_back_stop: true        # the back stop CNT, the pose FINE (RMI blends them)
 fusion: {min_frames: 3, max_frames: 6, gate_probability: 0.999, nominal_max_frames: 12}
 clock: wall
 retries: {point: 2, nominal: 3, reconnect_backoff_s: [1, 2, 5, 10, 30]}
