@@ -375,7 +375,7 @@ def test_a_run_config_plans_its_night_its_robot_time_and_the_sets_its_goal_needs
                     .replace("mode: rendered", f"mode: {config.readings}"))
     code, _, err = _plan(["--cell", str(cell), "--points", str(line.points), "--spacing", f"{line.spacing_mm:g}",
                           "--rolls", ",".join(f"{r:g}" for r in line.rolls),
-                          "--frames", str(config.fusion.frames_per_reading),
+                          "--frames", str(config.fusion.frames_per_reading), "--blend-back-stop",
                           "--sets", str(config.sets), "--params", ",".join(config.identification.params or ["all"]),
                           "--json", str(explicit)], capsys)
     assert code == 0, err

@@ -142,7 +142,8 @@ RUN_CONFIG_DESIGN = (("cell", "--cell", None), ("hardware", "--hardware", None),
                      ("nominal_joints", "--nominal-joints", None), ("points", "--points", None),
                      ("spacing", "--spacing", -100.0), ("offsets", "--offsets", None),
                      ("offset_points", "--offset-points", "all"), ("rolls", "--rolls", "0"),
-                     ("params", "--params", "all"), ("frames", "--frames", None))
+                     ("params", "--params", "all"), ("frames", "--frames", None),
+                     ("blend_back_stop", "--blend-back-stop", False))
 SET_INDEPENDENT_NOISE = ("reading_scale_rel", "reading_scale_camera_rel")
 _TOOL_EXAMPLE = "0,0,100,90,0,0"
 _JOINTS_EXAMPLE = "10,25,-5,20,-35,0"
@@ -241,6 +242,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--frames", type=int, metavar="N",
                         help="frames each camera fuses into a reading (a run config's fusion: demo-sim and "
                         "complete-sim take 2; default: the default fusion's 4)")
+    parser.add_argument("--blend-back-stop", action="store_true",
+                        help="robot time with each pose's back stop passed without stopping (a run config's "
+                        "blend_back_stop: true)")
     add_noise_argument(parser)
     parser.add_argument("--box-distance", type=float, metavar="MM",
                         help=f"laser origin to screen 1 at the nominal pose (default: the config's; else line length + "
@@ -259,8 +263,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, metavar="S", help="--search: seed of the draws (default 0)")
     parser.add_argument("--no-progress", action="store_true", help="--search: no progress bar on stderr")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the prediction as JSON (degrees, mm)")
-    # --run-config: its goal.min_sets and blend_back_stop
-    parser.set_defaults(func=run, goal_min_sets=None, blend_back_stop=False)
+    parser.set_defaults(func=run, goal_min_sets=None)  # --run-config: its goal.min_sets
 
 
 # -- what a cell or hardware config says --------------------------------------------------------
@@ -624,8 +627,8 @@ def _take_run_config(args: argparse.Namespace) -> dict[str, Any] | None:
 
     for dest, option, default in RUN_CONFIG_DESIGN:
         if getattr(args, dest) != default:
-            raise CliError(f"{option}: --run-config gives the design (cell, line, rolls, offsets, parameters, frames); "
-                           f"drop {option} or change the run config")
+            raise CliError(f"{option}: --run-config gives the design (cell, line, rolls, offsets, parameters, frames, "
+                           f"back stops); drop {option} or change the run config")
     try:
         config, base = load_run_config(args.run_config)
     except ConfigError as exc:
