@@ -1,13 +1,14 @@
 # The complete calibration on the embedded PyBullet cell (simulated clock): every parameter, the
 # lengths included. Sets of one 1.1 m line x four rolls x 12 points, every point followed by 16
 # poses off the line on a 20 x 15 mm ring across the beam (48 poses on the line and 768 off it per
-# set): 0.56 h of robot time a set on the cell's clock with both cameras triggered together, the
-# fixed 1 s settle and three frames a reading (docs/BENCHMARKS.md, issues 26.1, 26.4). The night
+# set): 0.50 h of robot time a set on the cell's clock with both cameras triggered together, each
+# back stop passed without stopping, the fixed 1 s settle and three frames a reading
+# (docs/BENCHMARKS.md, issues 26.1, 26.4, "Back stops passed without stopping"). The night
 # repeats sets until the joint fit of every set so far predicts 0.04 mm relative distance RMS for
 # poses approached from below as the night's are (`goal`; the noise part of the prediction falls
-# as 1/sqrt(sets)), at most 12 sets (0.52-0.62 h a set measured: 7.4 h at most); on the default
-# cell 11 sets, 6.3 h. For a night of at most 3 h take `sets: 3` and drop the goal (1.7 h; 0.06
-# mm on the default cell).
+# as 1/sqrt(sets)), at most 14 sets (0.46-0.55 h a set: 7.7 h at most); on the default cell 11
+# sets, 5.6 h. For a night of at most 3 h take `sets: 3` and drop the goal (1.5 h; predicted
+# 0.064 mm approached from below on the default cell, 0.026 mm measured).
 # Analytic camera readings: rendered frames would take hours of compute for these poses (0.5 s a
 # pose at 1280x960); analytic ones take about two minutes a set on 2 cores, the joint fit after
 # every set and the report included. Backlash, repeatability and vibration bursts stay on.
@@ -27,11 +28,13 @@
 # says where the nominal readings may land for an arm with the default priors' errors: 4-10 mm
 # (1σ) off the centres at rolls 90-270, so at 2σ a third of the ring shrinks and up to a third
 # drops at the worst roll; `linecal plan --run-config configs/runs/complete-sim.yaml --search 40`,
-# which ranks placements by the goal's figure, keeps it. After the 11 sets its goal took on the default cell (6.3 h) the
-# relative distance RMS is 0.17 mm with plain moves (predicted 0.16 mm; the cell's floor of
-# backlash and repeatability 0.10 mm: every pose is approached from one side, so each joint zero is
-# known only to ±half its lost motion) and 0.028 mm for poses approached from below as the night's
-# (predicted 0.039 mm; `linecal validate --approach 0.25`).
+# which ranks placements by the goal's figure, keeps it. After the 11 sets its goal took on the
+# default cell (5.6 h) the relative distance RMS is 0.18 mm with plain moves (predicted 0.16 mm;
+# the cell's floor of backlash and repeatability 0.10 mm: every pose is approached from one side,
+# so each joint zero is known only to ±half its lost motion) and 0.050 mm for poses approached
+# from below as the night's
+# (predicted 0.039 mm, 90 % of nights within 0.061 mm; another night's draw: 0.028 mm;
+# `linecal validate --approach 0.25`).
 name: complete-sim
 backend:
   kind: sim
