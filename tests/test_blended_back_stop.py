@@ -147,3 +147,25 @@ def test_plan_counts_the_blended_back_stop_in_the_robot_time(tmp_path):
         seconds.append(block["set_s"])
     poses = 4 * 2
     assert seconds[0] - seconds[1] == pytest.approx(poses * 0.3, rel=1e-9)  # the default cell's move overhead
+
+
+def test_the_env_blends_when_its_settings_say_so_and_counts_one_motion():
+    from linecal_env.env import EnvSettings, LineCalEnv
+    from linecal_env.line_plan import LinePlan
+
+    cell = PyBulletCell("default", QUIET)
+    try:
+        plan = LinePlan(cell.nominal_joints, points=4)
+        outcome = {}
+        for blend in (False, True):
+            env = LineCalEnv(cell, plan, EnvSettings(readings="analytic", blend_back_stop=blend), owns_backend=False)
+            assert cell.blends_back_stop() is blend
+            env.reset(seed=3, options={"point": 1})
+            t0, moves = cell.time, cell.moves
+            before = env._moves
+            env.step(np.zeros(6, dtype=np.float32))  # a jog through the back stop
+            outcome[blend] = (cell.time - t0, cell.moves - moves, env._moves - before)
+        assert outcome[False][1:] == (2, 2) and outcome[True][1:] == (1, 1)  # the cell's stops, the env's count
+        assert outcome[False][0] - outcome[True][0] == pytest.approx(cell.timing.overhead_s, abs=1e-9)
+    finally:
+        cell.close()

@@ -255,7 +255,8 @@ class LineCalEnv(gym.Env):
         blender = capability(backend, BlendedBackStop)
         if blender is not None:
             blender.blend_back_stop(self.settings.blend_back_stop)
-        if self.settings.blend_back_stop and (blender is None or not blender.blends_back_stop()):
+        self._blends = blender is not None and blender.blends_back_stop()  # an approach is one motion
+        if self.settings.blend_back_stop and not self._blends:
             log.info("this controller cannot pass a back stop without stopping (or its driver cannot): every "
                      "approach stops there")
         self._stopped_at: float | None = None  # backend time of the last stop this env commanded
@@ -571,7 +572,7 @@ class LineCalEnv(gym.Env):
             self.backend.jog_joints(solutions[0], back)
         else:
             self.backend.approach_joints(solutions[0], back)
-        self._moves += 2 if back > 0 else 1
+        self._moves += 2 if back > 0 and not self._blends else 1
         self._stopped()
 
     def _stopped(self) -> None:
