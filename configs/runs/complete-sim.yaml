@@ -27,10 +27,11 @@
 # after correction, against 0.283 mm at the cell's own placement, whose line barely turns J1), and
 # says where the nominal readings may land for an arm with the default priors' errors: 4-10 mm
 # (1σ) off the centres at rolls 90-270, so at 2σ a third of the ring shrinks and up to a third
-# drops at the worst roll; `linecal plan --run-config configs/runs/complete-sim.yaml --search 40`,
-# which ranks placements by the goal's figure, keeps it. After the 11 sets its goal took on the
-# default cell (5.6 h) the relative distance RMS is 0.18 mm with plain moves (predicted 0.16 mm;
-# the cell's floor of backlash and repeatability 0.10 mm: every pose is approached from one side,
+# drops at the worst roll; `linecal plan --run-config configs/runs/complete-sim.yaml --search 200`,
+# which ranks placements by the goal's figure, finds one 3 % better (0.035 against 0.036 mm after
+# 14 sets): the same 10 sets planned for the goal, so the box stays. After the 11 sets its goal
+# took on the default cell (5.6 h) the relative distance RMS is 0.18 mm with plain moves (predicted
+# 0.16 mm; the cell's floor of backlash and repeatability 0.10 mm: every pose is approached from one side,
 # so each joint zero is known only to ±half its lost motion) and 0.050 mm for poses approached
 # from below as the night's
 # (predicted 0.039 mm, 90 % of nights within 0.061 mm; another night's draw: 0.028 mm;

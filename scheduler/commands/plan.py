@@ -12,7 +12,7 @@
                  --noise screen_mm=0.002,cross_angle_deg=0.003,joint_deg=0.0005,reading_scale_ppm=10
     linecal plan --cell default --points 12 --rolls 0,90,180,270 --offsets ring:20x15:16 \\
                  --noise reading_scale_ppm=10 --sets 3 --search 40 --seed 0
-    linecal plan --run-config configs/runs/complete-sim.yaml --search 40
+    linecal plan --run-config configs/runs/complete-sim.yaml --search 200
 
 ``--nominal-joints J1..J6``: the line as a run config walks it — from the pose the box was
 placed at (deg: a run config line's ``nominal_joints_deg``, else the cell's or the hardware's
