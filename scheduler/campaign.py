@@ -358,6 +358,7 @@ class Campaign:
             readings=cfg.readings, threshold_px=cfg.threshold_px, angle_threshold_deg=cfg.angle_threshold_deg,
             max_steps=cfg.max_steps, fusion=fusion, nominal_fusion=nominal_fusion,
             measure_settle=cfg.fusion.settle_probability is not None, blend_back_stop=cfg.blend_back_stop,
+            centre_nominal_mm=cfg.centre_nominal_mm,
             auto_exposure=cfg.exposure.settings() if cfg.exposure.auto else None,
         )
         return LineCalEnv(backend, plan, settings, owns_backend=False)

@@ -14,6 +14,7 @@ Example (``configs/runs/demo-sim.yaml``)::
     threshold_px: 3
     readings: rendered             # or analytic
     blend_back_stop: true          # pass the back stop without stopping (CNT) where the controller can
+    centre_nominal_mm: 1           # a roll whose nominal reading lands > 1 mm off the centres starts across the beam
     fusion: {min_frames: 3, max_frames: 8, gate_probability: 0.999}
     window: {start: "19:00", end: "06:30"}   # omit for "always"
     clock: simulated               # simulated (sim only, starts at start_time) | wall
@@ -343,6 +344,9 @@ class RunConfig(StrictModel):
     readings: Literal["rendered", "analytic"] = "rendered"  # EnvSettings.readings
     # Pass each pose's back stop without stopping where the controller can (EnvSettings.blend_back_stop).
     blend_back_stop: bool = False
+    # Start a roll again from a pose translated across the beam when its nominal reading (the mean of
+    # both screens) lands farther than this from the centres (EnvSettings.centre_nominal_mm); None: never.
+    centre_nominal_mm: float | None = Field(None, ge=0, le=50)
     fusion: FusionSettings = Field(default_factory=FusionSettings)
     window: WindowSettings | None = None
     clock: Literal["simulated", "wall"] = "simulated"
@@ -435,7 +439,8 @@ class RunConfig(StrictModel):
         a campaign begun with ``kind: fanuc_rmi`` resumes with ``kind: real``."""
         exclude = {"output", "window", "sets", "goal"}  # the goal only says when to stop repeating sets
         exclude |= {"exposure"} if self.exposure == ExposureSettings() else set()
-        exclude |= set() if self.blend_back_stop else {"blend_back_stop"}  # a later key, unset
+        exclude |= set() if self.blend_back_stop else {"blend_back_stop"}  # later keys, unset
+        exclude |= set() if self.centre_nominal_mm is not None else {"centre_nominal_mm"}
         payload = self.model_dump(exclude=exclude)
         if self.backend.kind == "real":
             payload["backend"]["kind"] = self.backend.driver or self._hardware_driver(root) or "real"

@@ -369,3 +369,27 @@ def test_the_measured_settle_waits_for_the_ringing_and_starts_almost_at_once_wit
         assert all("settle_s" not in f for f in info["fusion"])
     finally:
         e.close()
+
+
+def test_a_nominal_reading_off_the_centres_is_taken_again_from_a_start_across_the_beam():
+    """The default cell's wrist flip (roll 180) puts its nominal reading ~1 mm off the centres:
+    with centre_nominal_mm the roll starts from a pose translated across the beam and reads
+    near the centres; the translation is the roll's start shift, applied to every point."""
+    cell = PyBulletCell("default", {"readings": {"mode": "analytic"}, **SMALL})
+    try:
+        plan = LinePlan(cell.nominal_joints, points=3, rolls_deg=(0.0, 180.0))
+        means = {}
+        for limit in (None, 0.2):
+            env = LineCalEnv(cell, plan, EnvSettings(readings="analytic", centre_nominal_mm=limit), owns_backend=False)
+            env.reset(seed=1, options={"roll": 180.0})
+            r = env.session.nominal(180.0)
+            means[limit] = np.hypot((r.x1_mm + r.x2_mm) / 2, (r.z1_mm + r.z2_mm) / 2)
+            shift = env.session.start_shift(180.0)
+            assert bool(np.linalg.norm(shift) > 0) == (limit is not None)
+            if limit is not None:  # every point of the roll moved by it, in the tool frame
+                moved = invert_transform(plan.target_pose(cell.robot, 2, 180.0)) @ env.session.planned_pose(2, 180.0)
+                np.testing.assert_allclose(moved[:3, 3], shift, atol=1e-9)
+                assert np.linalg.norm(shift) == pytest.approx(means[None], rel=0.05)
+        assert means[None] > 0.5 and means[0.2] < 0.1 * means[None]
+    finally:
+        cell.close()

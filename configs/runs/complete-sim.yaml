@@ -54,6 +54,10 @@ policy: jacobian
 threshold_px: 3
 readings: analytic
 blend_back_stop: true        # the back stop passed without stopping (CNT): 0.3 s less a pose
+# A roll whose nominal reading lands more than 2 mm off the screens' centres (an arm whose beam the
+# wrist flip moves far) starts again from a pose translated across the beam, so its line and ring
+# keep the whole field (the default cell's land 0.1-1.6 mm off: unchanged).
+centre_nominal_mm: 2
 window: {start: "19:00", end: "06:30"}
 clock: simulated
 start_time: "2026-12-14T18:55"

@@ -143,6 +143,10 @@ class EnvSettings:
     # reached from below. Off by default (as measure_settle); a night turns it on (run config
     # blend_back_stop).
     blend_back_stop: bool = False
+    # Centre each roll's nominal reading: when the mean of its two crosses lands farther than this
+    # (mm) from the screens' centres, the roll starts from a pose translated across the beam so that
+    # it lands there (LineCalEnv._centred_nominal); None: where the plan's pose puts it.
+    centre_nominal_mm: float | None = None
     auto_exposure: AutoExposureSettings | None = None  # None: exposures are left as they are
 
     def __post_init__(self) -> None:
@@ -156,6 +160,8 @@ class EnvSettings:
             raise ValueError("prediction_window must be at least 1 point")
         if self.prediction_earlier_sets < 0:
             raise ValueError("prediction_earlier_sets must be 0 or more")
+        if self.centre_nominal_mm is not None and not self.centre_nominal_mm >= 0:
+            raise ValueError("centre_nominal_mm must be 0 or more (mm), or None")
 
     @property
     def jog_scale(self) -> JogScale:
@@ -470,7 +476,33 @@ class LineCalEnv(gym.Env):
             # _read_both records why before it returns None; BACKEND only if it ever did not
             raise ReadFailedError(f"no nominal reading at roll {roll:g}°: {self._failure_detail}",
                                   self._failure or Failure.BACKEND)
+        reading = self._centred_nominal(roll, planned, reading)
         self.session.set_nominal(roll, reading, self._quality)
+
+    def _centred_nominal(self, roll: float, planned: np.ndarray, reading: BoxReading) -> BoxReading:
+        """``reading`` (the roll's nominal reading), or, when the mean of its two crosses lies more
+        than ``EnvSettings.centre_nominal_mm`` from the screens' centres, the nominal reading
+        taken again from the roll's start translated across the beam by minus that mean (a start
+        shift, as after a beam search): the line's points and the pattern off it then have the
+        whole field around them. If the translated start reads nothing, the start goes back and
+        the first reading stands."""
+        limit = self.settings.centre_nominal_mm
+        mean = 0.5 * np.array([reading.x1_mm + reading.x2_mm, reading.z1_mm + reading.z2_mm])
+        if limit is None or np.hypot(*mean) <= limit:
+            return reading
+        session, quality = self.session, self._quality
+        shift = session.start_shift(roll)
+        session.set_start_shift(roll, shift + tool_offset(self.backend.robot, np.tile(-mean, 2), roll)[:3, 3])
+        self._approach(session.nominal_pose(roll), planned=planned)
+        centred = self._read_both(fuser=self._nominal_fuser)
+        if centred is not None:
+            log.info("roll %g: nominal reading %+.2f, %+.2f mm (mean of both screens) off the centres: the roll "
+                     "starts %.2f mm across the beam from the plan's pose, read again", roll, *mean, np.hypot(*mean))
+            return centred
+        session.set_start_shift(roll, shift)
+        self._approach(session.nominal_pose(roll), planned=planned)
+        self._quality = quality
+        return reading
 
     def _search_beam(self, roll: float, planned: np.ndarray) -> bool:
         """Look for the beam around the roll's nominal pose (:mod:`linecal_env.env.beam_search`);
