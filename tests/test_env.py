@@ -393,3 +393,4 @@ def test_a_nominal_reading_off_the_centres_is_taken_again_from_a_start_across_th
         assert means[None] > 0.5 and means[0.2] < 0.1 * means[None]
     finally:
         cell.close()
+

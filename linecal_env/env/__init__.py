@@ -484,8 +484,8 @@ class LineCalEnv(gym.Env):
         than ``EnvSettings.centre_nominal_mm`` from the screens' centres, the nominal reading
         taken again from the roll's start translated across the beam by minus that mean (a start
         shift, as after a beam search): the line's points and the pattern off it then have the
-        whole field around them. If the translated start reads nothing, the start goes back and
-        the first reading stands."""
+        whole field around them. If the translated start is refused (unreachable, the envelope) or
+        reads nothing, the start goes back and the first reading stands."""
         limit = self.settings.centre_nominal_mm
         mean = 0.5 * np.array([reading.x1_mm + reading.x2_mm, reading.z1_mm + reading.z2_mm])
         if limit is None or np.hypot(*mean) <= limit:
@@ -493,7 +493,14 @@ class LineCalEnv(gym.Env):
         session, quality = self.session, self._quality
         shift = session.start_shift(roll)
         session.set_start_shift(roll, shift + tool_offset(self.backend.robot, np.tile(-mean, 2), roll)[:3, 3])
-        self._approach(session.nominal_pose(roll), planned=planned)
+        try:
+            self._approach(session.nominal_pose(roll), planned=planned)
+        except BackendError as exc:
+            if exc.reason not in (Failure.UNREACHABLE, Failure.SAFETY):
+                raise
+            session.set_start_shift(roll, shift)  # refused before it moved: the arm is still at the first start
+            log.info("roll %g: the centred start is refused (%s); the plan's start stands", roll, exc)
+            return reading
         centred = self._read_both(fuser=self._nominal_fuser)
         if centred is not None:
             log.info("roll %g: nominal reading %+.2f, %+.2f mm (mean of both screens) off the centres: the roll "
