@@ -75,15 +75,7 @@ def _replay_cameras(folder) -> tuple[ReplayCamera, ReplayCamera]:
 
 def test_fanuc_rmi_blends_with_cnt_and_the_emulated_cell_passes_through(cell, tmp_path):
     cell.blend_back_stop(False)  # the emulator's cell blends when told CNT, whatever a reader chose
-    sent: list[dict] = []
     with RmiEmulator(cell, move_duration_s=0.05) as emulator:
-        original = emulator._joint_move
-
-        def recording(session, packet, q):
-            sent.append(packet)
-            original(session, packet, q)
-
-        emulator._joint_move = recording
         driver = FanucRmiRobot(cell.robot, "127.0.0.1", emulator.connect_port, keepalive_s=None)
         backend = RealBackend(driver, _replay_cameras(tmp_path))
         backend.connect()
@@ -97,8 +89,16 @@ def test_fanuc_rmi_blends_with_cnt_and_the_emulated_cell_passes_through(cell, tm
                 moves, t0 = cell.moves, cell.time
                 safe.approach_joints(q - np.radians(0.6 * blend), BACK)
                 times.append((cell.moves - moves, cell.time - t0))
+            # a relative joint motion blends too, relative to the passed CNT target
+            via = cell.nominal_joints - np.radians(0.3)
+            relative = {**driver._joint_motion(np.radians([0.1] * 6), "FINE"), "Instruction": "FRC_JointRelativeJRep"}
+            moves = cell.moves
+            driver.client.run_instructions([driver._joint_motion(via, "CNT"), relative])
+            assert cell.moves - moves == 1
+            np.testing.assert_allclose(cell.joints(), via + np.radians(0.1), atol=1e-6)
         finally:
             backend.close()
+    sent = [p for p in emulator.received if p.get("Instruction") == "FRC_JointMotionJRep"][:4]
     assert [p["TermType"] for p in sent] == ["FINE", "FINE", "CNT", "FINE"]
     assert sent[2]["TermValue"] > 0
     assert times[0][0] == 2 and times[1][0] == 1  # the emulated cell stopped once for the blended approach

@@ -80,6 +80,7 @@ _MOTIONS = {
     "FRC_JointMotionJRep": _JOINT_SPEEDS,
     "FRC_JointRelativeJRep": _JOINT_SPEEDS,
 }
+_JOINT_ANGLES = ("FRC_JointMotionJRep", "FRC_JointRelativeJRep")  # motions to joint angles (a CNT one may blend)
 _CARTESIAN = ("FRC_LinearMotion", "FRC_LinearRelative", "FRC_JointMotion")
 _OTHER_INSTRUCTIONS = ("FRC_SetUFrame", "FRC_SetUTool", "FRC_WaitTime")
 _REGISTER_MODIFIERS = {"OffsetPRNumber": RMIT_INVALID_POSITION_REGISTER,
@@ -780,7 +781,7 @@ class RmiEmulator:
     def _next_is_joint_motion(session: _Session) -> bool:
         with session.work.mutex:
             queued = session.work.queue[0] if session.work.queue else None
-        return queued is not None and queued.get("Instruction") in ("FRC_JointMotionJRep", "FRC_JointRelativeJRep")
+        return queued is not None and queued.get("Instruction") in _JOINT_ANGLES
 
     def _stop_at_via(self, session: _Session) -> None:
         """A passed CNT target whose blend did not follow: the arm goes there and stops."""
@@ -825,7 +826,7 @@ class RmiEmulator:
                         session.hold = session.paused = True
                     return self._error(reply, RMIT_INVALID_UTOOL if ut != self.utool else RMIT_INVALID_UFRAME)
                 values = np.array([float(packet["Position"][k]) for k in _XYZWPR])
-            if name != "FRC_JointMotionJRep" or fraction is not None:
+            if name not in _JOINT_ANGLES or fraction is not None:
                 self._stop_at_via(session)
             if name == "FRC_JointMotion":
                 q = solve(self.backend.robot, _matrix(values), rmi_configuration(config), self._uframe_matrix(uf),
