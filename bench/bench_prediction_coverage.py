@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from bench_random_cells import validated_figures
 
 from linecal_env.calibration.predicted_accuracy import predicted_accuracy
 from linecal_env.calibration.result_file import load_result_json
@@ -26,8 +27,7 @@ from linecal_env.robot_config import load_robot
 
 def after_rms(report_file: Path) -> float:
     """Validated relative distance RMS after correction (mm) from ``linecal validate --json``."""
-    figures = json.loads(report_file.read_text())["figures"]
-    return float(next(f["relative_distance_mm"]["rms"] for k, f in figures.items() if k.startswith("after")))
+    return validated_figures(json.loads(report_file.read_text()))["after"]["distance"]
 
 
 def main() -> None:

@@ -292,6 +292,7 @@ class SafeBackend(Backend):
 
     def __init__(self, inner: Backend, envelope: SafetyEnvelope):
         self.inner = inner
+        self._blender = capability(inner, BlendedBackStop)  # found once: approaches ask it every time
         self.envelope = envelope
         self.robot = inner.robot
         problem = margin_problem(envelope, self.robot)
@@ -594,7 +595,7 @@ class SafeBackend(Backend):
         q_back = q - back
         self._check_leg(command, q_now, q_back, limit_deg, name, " at the back position")
         self._check_leg(command, q_back, q, limit_deg, name)
-        blender = capability(self.inner, BlendedBackStop)
+        blender = self._blender
         if blender is not None and blender.blends_back_stop():
             # One motion through the back stop: its rounded corner stays within the back-off of the
             # two legs judged above (joint space, every joint reversing there).

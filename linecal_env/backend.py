@@ -122,8 +122,10 @@ class Backend(abc.ABC):
         (the thesis' backlash-aware approach, 5.1.3); ``back_rad = 0`` is a plain joint move."""
         q = np.asarray(q, dtype=float)
         if back_rad > 0:
-            if isinstance(self, BlendedBackStop) and self.blends_back_stop():
-                self.move_joints_through(q - back_rad, q)
+            # BlendedBackStop by its method: a runtime Protocol check costs ~10 µs, 8 % of a simulated approach
+            blends = getattr(self, "blends_back_stop", None)
+            if blends is not None and blends():
+                cast(BlendedBackStop, self).move_joints_through(q - back_rad, q)
                 return
             self.move_joints(q - back_rad)
         self.move_joints(q)

@@ -487,12 +487,13 @@ class LineCalEnv(gym.Env):
         whole field around them. If the translated start is refused (unreachable, the envelope) or
         reads nothing, the start goes back and the first reading stands."""
         limit = self.settings.centre_nominal_mm
-        mean = 0.5 * np.array([reading.x1_mm + reading.x2_mm, reading.z1_mm + reading.z2_mm])
-        if limit is None or np.hypot(*mean) <= limit:
+        centred, centred_shift = self._centring(roll, np.zeros(2), reading.as_array()[[0, 1, 3, 4]])
+        off = float(np.hypot(*centred))  # the mean of both crosses from the centres, mm
+        if limit is None or off <= limit:
             return reading
         session, quality = self.session, self._quality
         shift = session.start_shift(roll)
-        session.set_start_shift(roll, shift + tool_offset(self.backend.robot, np.tile(-mean, 2), roll)[:3, 3])
+        session.set_start_shift(roll, centred_shift)
         try:
             self._approach(session.nominal_pose(roll), planned=planned)
         except BackendError as exc:
@@ -501,11 +502,11 @@ class LineCalEnv(gym.Env):
             session.set_start_shift(roll, shift)  # refused before it moved: the arm is still at the first start
             log.info("roll %g: the centred start is refused (%s); the plan's start stands", roll, exc)
             return reading
-        centred = self._read_both(fuser=self._nominal_fuser)
-        if centred is not None:
+        again = self._read_both(fuser=self._nominal_fuser)
+        if again is not None:
             log.info("roll %g: nominal reading %+.2f, %+.2f mm (mean of both screens) off the centres: the roll "
-                     "starts %.2f mm across the beam from the plan's pose, read again", roll, *mean, np.hypot(*mean))
-            return centred
+                     "starts %.2f mm across the beam from the plan's pose, read again", roll, *-centred, off)
+            return again
         session.set_start_shift(roll, shift)
         self._approach(session.nominal_pose(roll), planned=planned)
         self._quality = quality
@@ -551,11 +552,18 @@ class LineCalEnv(gym.Env):
             self._failure, self._failure_detail = failure, detail
             return False
         offset, seen = found
-        centred = offset - (seen[:2] + seen[2:]) / 2  # the translation that reads minus the mean of both
-        new_shift = shift + tool_offset(robot, np.tile(centred, 2), roll)[:3, 3]
+        centred, new_shift = self._centring(roll, offset, seen)
         session.set_start_shift(roll, new_shift)
         self._record_search(roll, stops, new_shift, t0, moves, images, offset=centred, seen=seen)
         return True
+
+    def _centring(self, roll: float, offset: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the cross lands near both screens' centres: the across-beam offset (x, z mm) from
+        the roll's start that reads minus the mean of both screens' ``seen`` (x1, z1, x2, z2 mm, read
+        at ``offset`` from it), and the roll's start shift (3,) mm with it."""
+        centred = offset - (seen[:2] + seen[2:]) / 2
+        shift = self.session.start_shift(roll) + tool_offset(self.backend.robot, np.tile(centred, 2), roll)[:3, 3]
+        return centred, shift
 
     def _record_search(self, roll: float, stops: int, shift: np.ndarray, t0: float, moves: int, images: int,
                        offset: np.ndarray | None = None, seen: np.ndarray | None = None, why: str = "") -> None:
